@@ -102,6 +102,12 @@ fn zero_length_member_names_the_line() {
 }
 
 #[test]
+fn non_positive_element_size_names_the_key_and_the_line() {
+    let err = error_at(&GOOD.replace("bays = 3", "bays = 3\nelement_size = 0.0"), 3);
+    assert!(err.contains("element_size"), "{err}");
+}
+
+#[test]
 fn bad_side_and_bay_name_the_line() {
     let err = error_at(&GOOD.replace("side = \"+y\"", "side = \"up\""), 8);
     assert!(err.contains("up"), "{err}");

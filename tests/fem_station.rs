@@ -159,6 +159,43 @@ fn refinement_keeps_geometry_and_mass_and_scales_dofs() {
 }
 
 #[test]
+fn element_size_bounds_every_element_and_keeps_geometry_and_mass() {
+    let h = 0.7;
+    let base = parse_spec(TINY, "tiny.toml").unwrap();
+    let sized = parse_spec(
+        &TINY.replace("refine = 2", &format!("refine = 2\nelement_size = {h}")),
+        "sized.toml",
+    )
+    .unwrap();
+    let len = |m: &Mesh, e: &Element| {
+        let (a, b) = (m.nodes[e.nodes[0]].x, m.nodes[e.nodes[1]].x);
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    // every element at most h long, and the total member length unchanged
+    let total = |m: &Mesh| m.elements.iter().map(|e| len(m, e)).sum::<f64>();
+    assert!(sized
+        .elements
+        .iter()
+        .all(|e| len(&sized, e) <= h * (1.0 + 1e-12)));
+    assert!((total(&base) - total(&sized)).abs() <= 1e-9 * total(&base));
+    // a member of length L got max(2, ceil(L/h)) elements: base elements
+    // come in pairs (refine = 2) of equal length L/2
+    let expected: usize = base
+        .elements
+        .chunks(2)
+        .map(|pair| 2usize.max((2.0 * len(&base, &pair[0]) / h - 1e-9).ceil() as usize))
+        .sum();
+    assert_eq!(sized.elements.len(), expected);
+    assert!(sized.elements.len() > base.elements.len());
+    let (m0, c0) = mass_properties(&base);
+    let (m1, c1) = mass_properties(&sized);
+    assert!((m0 - m1).abs() <= 1e-10 * m0);
+    for k in 0..3 {
+        assert!((c0[k] - c1[k]).abs() < 1e-9);
+    }
+}
+
+#[test]
 fn supports_remove_the_rigid_body_modes() {
     let text = format!("{TINY}\n[[station.support]]\nat = \"backbone_end_a\"\n");
     let mesh = parse_spec(&text, "held.toml").unwrap();

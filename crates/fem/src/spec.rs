@@ -186,6 +186,10 @@ pub struct StationSpec {
     pub width: Spanned<f64>,
     /// Frame elements per member (default 1).
     pub refine: Option<Spanned<usize>>,
+    /// Longest frame element (m): a member of length `L` is split into
+    /// `max(refine, ⌈L / element_size⌉)` elements, so short members (struts,
+    /// module segments) are not cut into needlessly short elements.
+    pub element_size: Option<Spanned<f64>>,
     pub material: Option<MaterialSpec>,
     /// Backbone member tube (default r = 0.1 m, t = 4 mm).
     pub backbone_tube: Option<TubeSpec>,

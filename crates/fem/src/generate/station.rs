@@ -17,7 +17,12 @@
 //!   directions on a node set (free-free by default).
 //!
 //! Every member is split into `refine` frame elements, so DOF scales as
-//! `≈ 6 · refine · members` while the geometry stays the same.
+//! `≈ 6 · refine · members` while the geometry stays the same; with
+//! `element_size = h` a member of length `L` gets `max(refine, ⌈L/h⌉)`
+//! elements instead, which keeps every element near `h` long. That
+//! matters for conditioning: the rigid-body modes of a free-floating
+//! model are zero only to `≈ eps · tr K / tr M`, and `tr K / tr M` grows
+//! like `h⁻⁴` for the shortest frame element `h`.
 //!
 //! Node sets (indices into `Mesh::nodes`): `backbone_end_a`,
 //! `backbone_end_b` (4 corners at x = ∓L/2), `backbone_mid` (corners of
@@ -84,6 +89,7 @@ fn face(ctx: &Ctx<'_>, side: &Spanned<String>) -> Result<([f64; 3], [usize; 2])>
 struct Builder {
     mesh: Mesh,
     refine: usize,
+    element_size: Option<f64>,
     sections: HashMap<(usize, u64, bool), usize>,
     tubes: Vec<Tube>,
 }
@@ -137,15 +143,27 @@ impl Builder {
         s
     }
 
-    /// A member from node `a` to node `b` split into `refine` frames;
-    /// returns the nodes along it (ends included).
+    /// Elements along a member of length `len`:
+    /// `max(refine, ⌈len / element_size⌉)`.
+    fn divisions(&self, len: f64) -> usize {
+        match self.element_size {
+            Some(h) => self.refine.max((len / h).ceil() as usize),
+            None => self.refine,
+        }
+    }
+
+    /// A member from node `a` to node `b` split into
+    /// [`Builder::divisions`] frames; returns the nodes along it (ends
+    /// included).
     fn member(&mut self, a: usize, b: usize, ti: usize, mu: f64) -> Vec<usize> {
         let (xa, xb) = (self.mesh.nodes[a].x, self.mesh.nodes[b].x);
         let axis = [xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]];
         let sec = self.section(ti, mu, axis);
+        let len = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+        let parts = self.divisions(len);
         let mut chain = vec![a];
-        for k in 1..self.refine {
-            let s = k as f64 / self.refine as f64;
+        for k in 1..parts {
+            let s = k as f64 / parts as f64;
             let n = self.node(add(xa, axis, s));
             chain.push(n);
         }
@@ -225,6 +243,10 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
         Some(r) => ctx.count(r, "refine")?,
         None => 1,
     };
+    let element_size = match &spec.element_size {
+        Some(h) => Some(ctx.pos(h, "element_size")?),
+        None => None,
+    };
     let material = match &spec.material {
         None => Material {
             name: "aluminium".into(),
@@ -251,6 +273,7 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
     let mut b = Builder {
         mesh: Mesh::default(),
         refine,
+        element_size,
         sections: HashMap::new(),
         tubes: Vec::new(),
     };
