@@ -217,6 +217,18 @@ pub struct QepInfo {
     pub factor_nnz: usize,
     pub factor_seconds: f64,
     pub iteration_seconds: f64,
+    /// Part of `iteration_seconds` in the n×n solves (with the M, D
+    /// products of the operator).
+    pub solve_seconds: f64,
+    /// Part of `iteration_seconds` orthogonalising against `Q` (n × r).
+    pub orthogonalization_seconds: f64,
+    /// Part of `iteration_seconds` in the projected (Krylov-size) dense
+    /// problems: Schur forms, reordering, Ritz residuals.
+    pub projected_seconds: f64,
+    /// Part of `iteration_seconds` recompressing `Q` at restarts.
+    pub restart_seconds: f64,
+    /// Time for the mode vectors, residuals and completeness check.
+    pub postprocess_seconds: f64,
     pub completeness: Completeness,
 }
 
@@ -348,6 +360,8 @@ struct Toar {
     b: Vec<f64>,
     x: Vec<f64>,
     coef: Mat<f64>,
+    solve_seconds: f64,
+    orth_seconds: f64,
 }
 
 enum Step {
@@ -379,6 +393,8 @@ impl Toar {
             b: vec![0.0; n],
             x: vec![0.0; n],
             coef: Mat::zeros(rmax, 1),
+            solve_seconds: 0.0,
+            orth_seconds: 0.0,
         }
     }
 
@@ -413,9 +429,12 @@ impl Toar {
         let mut a = std::mem::take(&mut self.a);
         let mut b = std::mem::take(&mut self.b);
         let mut x = std::mem::take(&mut self.x);
+        let t0 = Instant::now();
         self.expand(&c1, &mut a);
         self.expand(&c2, &mut b);
         op.apply(&a, &b, &mut x);
+        let t1 = Instant::now();
+        self.solve_seconds += (t1 - t0).as_secs_f64();
         let x_norm = norm(&x);
         // orthogonalise x against Q (classical Gram–Schmidt, twice)
         let par = self.par();
@@ -432,6 +451,7 @@ impl Toar {
             }
         }
         let alpha = norm(&x);
+        self.orth_seconds += t1.elapsed().as_secs_f64();
         let mut r_new = r;
         if alpha > 1e-13 * x_norm && r < self.q.ncols() {
             for (qi, xi) in self.q.col_as_slice_mut(r).iter_mut().zip(&x) {
@@ -686,6 +706,11 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     };
     op.gamma = gamma;
     let sigma_s = sigma / gamma;
+    tracing::info!(
+        "qep: {n} DOF, shift sigma = {sigma:.4e} rad/s, scale gamma = {gamma:.4e} rad/s, \
+         P(sigma) factored in {factor_seconds:.2} s (nnz(L) = {})",
+        sym.nnz_l()
+    );
 
     let t1 = Instant::now();
     let n_eig_max = 2 * n;
@@ -699,6 +724,8 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let mut toar = Toar::new(n, kmax, &start);
     let mut restarts = 0;
     let mut applications = 0;
+    let mut projected_seconds = 0.0;
+    let mut restart_seconds = 0.0;
     let check_every = (nev / 4).max(1);
     let status;
     let final_ritz;
@@ -710,9 +737,19 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         if !(invariant || full || (toar.k >= nev && toar.k.is_multiple_of(check_every))) {
             continue;
         }
+        let tp = Instant::now();
         let rz = ritz(&toar);
         let (count, enough) = wanted_count(&rz, params.n_modes, toar.k);
         let converged = (0..count).all(|p| rz.residual[rz.order[p]] <= params.tol);
+        projected_seconds += tp.elapsed().as_secs_f64();
+        tracing::debug!(
+            "qep: k = {}, rank {}, restart {restarts}: {} of {count} wanted Ritz values converged",
+            toar.k,
+            toar.r,
+            (0..count)
+                .filter(|&p| rz.residual[rz.order[p]] <= params.tol)
+                .count()
+        );
         if invariant {
             status = QepStatus::Exhausted;
             final_count = count;
@@ -741,10 +778,14 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             for p in 0..keep {
                 select[rz.order[p]] = true;
             }
+            let tp = Instant::now();
             dense::reorder(&mut rz.t, &mut rz.z, &select);
             let wc = rz.z.columns(0, keep).into_owned();
             let w = dense::real_basis(&wc, 1e-8);
+            projected_seconds += tp.elapsed().as_secs_f64();
+            let tr = Instant::now();
             toar.restart(&w);
+            restart_seconds += tr.elapsed().as_secs_f64();
             restarts += 1;
         }
     }
@@ -752,6 +793,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         final_count = final_ritz.order.len();
     }
     let iteration_seconds = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
 
     // --- modes from the converged Ritz pairs
     let rz = &final_ritz;
@@ -859,6 +901,18 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         eigenvalues_below,
         undamped_below,
     );
+    tracing::info!(
+        "qep: {status:?}, {} modes, {applications} solves, {restarts} restarts, rank {}; \
+         iteration {iteration_seconds:.2} s (solves {:.2}, orthogonalization {:.2}, projected {:.2}, \
+         restart {:.2}), postprocess {:.2} s",
+        modes.len(),
+        toar.max_rank,
+        toar.solve_seconds,
+        toar.orth_seconds,
+        projected_seconds,
+        restart_seconds,
+        t2.elapsed().as_secs_f64()
+    );
     Ok(QepResult {
         info: QepInfo {
             status,
@@ -874,6 +928,11 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             factor_nnz: sym.nnz_l(),
             factor_seconds,
             iteration_seconds,
+            solve_seconds: toar.solve_seconds,
+            orthogonalization_seconds: toar.orth_seconds,
+            projected_seconds,
+            restart_seconds,
+            postprocess_seconds: t2.elapsed().as_secs_f64(),
             completeness: Completeness {
                 search_radius,
                 cut,

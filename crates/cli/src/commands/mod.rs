@@ -3,6 +3,7 @@ use clap::{Args, Parser, Subcommand};
 
 pub mod batch;
 pub mod certify;
+pub mod damped;
 pub mod export;
 pub mod generate;
 pub mod info;

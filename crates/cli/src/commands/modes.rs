@@ -41,10 +41,20 @@ pub struct ModesArgs {
     /// Lanczos block size.
     #[arg(long, value_name = "B", default_value_t = ModalParams::default().block)]
     pub block: usize,
+    /// Close the loop with this controller spec (needs --damped).
+    #[arg(long, value_name = "CTRL.toml", requires = "damped")]
+    pub controller: Option<PathBuf>,
+    /// Damped modes (λ²M + λD + K) φ = 0 instead: adds "real", "imag",
+    /// "damping_ratio" per mode (see `damped.rs`).
+    #[arg(long)]
+    pub damped: bool,
 }
 
 /// Runs `dashpot modes`.
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
+    if args.damped {
+        return super::damped::run(args);
+    }
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     sys.validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
