@@ -205,6 +205,33 @@ impl Builder {
         }
         prev
     }
+
+    /// A [`Builder::ladder`] carrying `mass` (kg) spread over its two
+    /// masts, with node sets `NAME_root` and `NAME_tip` (2 nodes each).
+    #[allow(clippy::too_many_arguments)]
+    fn named_ladder(
+        &mut self,
+        name: &str,
+        roots: [usize; 2],
+        dir: [f64; 3],
+        length: f64,
+        panels: usize,
+        ti: usize,
+        mass: f64,
+    ) {
+        let tips = self.ladder(
+            roots[0],
+            roots[1],
+            dir,
+            length,
+            panels,
+            ti,
+            mass / (2.0 * length),
+        );
+        let sets = &mut self.mesh.node_sets;
+        sets.insert(format!("{name}_root"), roots.to_vec());
+        sets.insert(format!("{name}_tip"), tips.to_vec());
+    }
 }
 
 fn name_of(
@@ -418,21 +445,7 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
         let mast = tube(ctx, ws.mast.as_ref(), Tube { r: 0.06, t: 0.002 }, "mast")?;
         let ti = b.tube(mast);
         let roots = [corners[end][fc[0]], corners[end][fc[1]]];
-        let tips = b.ladder(
-            roots[0],
-            roots[1],
-            normal,
-            length,
-            panels,
-            ti,
-            blanket / (2.0 * length),
-        );
-        b.mesh
-            .node_sets
-            .insert(format!("{name}_root"), roots.to_vec());
-        b.mesh
-            .node_sets
-            .insert(format!("{name}_tip"), tips.to_vec());
+        b.named_ladder(&name, roots, normal, length, panels, ti, blanket);
     }
 
     for (m, rs) in spec.radiator.iter().enumerate() {
@@ -451,21 +464,7 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
         let mast = tube(ctx, rs.mast.as_ref(), Tube { r: 0.05, t: 0.002 }, "mast")?;
         let ti = b.tube(mast);
         let roots = [corners[k - 1][fc[0]], corners[k][fc[0]]];
-        let tips = b.ladder(
-            roots[0],
-            roots[1],
-            normal,
-            length,
-            panels,
-            ti,
-            panel_mass / (2.0 * length),
-        );
-        b.mesh
-            .node_sets
-            .insert(format!("{name}_root"), roots.to_vec());
-        b.mesh
-            .node_sets
-            .insert(format!("{name}_tip"), tips.to_vec());
+        b.named_ladder(&name, roots, normal, length, panels, ti, panel_mass);
     }
 
     let set = |mesh: &Mesh, at: &Spanned<String>| -> Result<Vec<usize>> {
