@@ -294,6 +294,14 @@ pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
         .map_err(|e| BatchError::io(path, e))
 }
 
+/// Stamps a case result with its wall time and finish time and writes it
+/// atomically to `path`: the one place a case's `result.json` lands.
+fn seal(r: &mut CaseResult, t0: Instant, path: &Path) -> Result<()> {
+    r.wall_s = t0.elapsed().as_secs_f64();
+    r.finished_unix = now_unix();
+    write_file(path, &serde_json::to_vec_pretty(r).expect("serializable"))
+}
+
 struct Shared<'a> {
     results: Mutex<Vec<Option<CaseResult>>>,
     counts: Mutex<(usize, usize, usize, usize)>, // ran, ok, failed, skipped
@@ -489,12 +497,7 @@ impl Runner<'_> {
         let fail = |mut r: CaseResult, msg: String| -> Result<(CaseResult, bool)> {
             r.status = CaseStatus::Failed;
             r.error = Some(msg);
-            r.wall_s = t0.elapsed().as_secs_f64();
-            r.finished_unix = now_unix();
-            write_file(
-                &result_path,
-                &serde_json::to_vec_pretty(&r).expect("serializable"),
-            )?;
+            seal(&mut r, t0, &result_path)?;
             Ok((r, false))
         };
 
@@ -620,12 +623,7 @@ impl Runner<'_> {
                         bytes as f64 / 1e9,
                         total as f64 / 1e9
                     ));
-                    result.wall_s = t0.elapsed().as_secs_f64();
-                    result.finished_unix = now_unix();
-                    write_file(
-                        &result_path,
-                        &serde_json::to_vec_pretty(&result).expect("serializable"),
-                    )?;
+                    seal(&mut result, t0, &result_path)?;
                     return Ok((result, false));
                 }
             }
@@ -685,12 +683,7 @@ impl Runner<'_> {
         if result.dof.is_none() {
             result.dof = summary::dof_from_outputs(&outputs);
         }
-        result.wall_s = t0.elapsed().as_secs_f64();
-        result.finished_unix = now_unix();
-        write_file(
-            &result_path,
-            &serde_json::to_vec_pretty(&result).expect("serializable"),
-        )?;
+        seal(&mut result, t0, &result_path)?;
         Ok((result, false))
     }
 }
