@@ -23,7 +23,7 @@ fn root() -> PathBuf {
 fn write_batch(dir: &Path, masses: &str, dashpots: &str) -> PathBuf {
     let m = root().join("models");
     let text = format!(
-        "name = \"ex1\"\nmodel = {:?}\ncontroller = {:?}\nanalyses = [\"info\", \"modes\", \"certify\"]\n[args]\nmodes = [\"--count\", \"1\"]\n[sweep.model]\n\"chain.masses.0\" = {masses}\n[sweep.controller]\n\"dashpot.0.c\" = {dashpots}\n",
+        "name = \"ex1\"\nmodel = {:?}\ncontroller = {:?}\nanalyses = [\"info\", \"modes\", \"certify\", \"damped\"]\n[args]\nmodes = [\"--count\", \"1\"]\ndamped = [\"--count\", \"2\"]\n[sweep.model]\n\"chain.masses.0\" = {masses}\n[sweep.controller]\n\"dashpot.0.c\" = {dashpots}\n",
         m.join("paper_example1.toml").display().to_string(),
         m.join("controllers/paper_example1.toml").display().to_string(),
     );
@@ -51,6 +51,34 @@ fn col(header: &[String], name: &str) -> usize {
         .unwrap_or_else(|| panic!("no column {name}"))
 }
 
+/// The smallest damping ratio `ζ = −Re λ / |λ|` of the closed loop of
+/// models/controllers/paper_example1.toml on a plant of mass `m` (k = 1):
+/// `Mt = diag(m, 0.5)`, `Kt = [[11, −10], [−10, 10]]`, `Dt = diag(0, c)`;
+/// roots of `det(λ²Mt + λDt + Kt)` from the eigenvalues of the 4×4
+/// companion matrix (nalgebra, dense: independent of dashpot's TOAR).
+fn example1_min_damping_ratio(m: f64, c: f64) -> f64 {
+    let (mc, kc, k) = (0.5, 10.0, 1.0);
+    // det = (mλ² + k + kc)(mcλ² + cλ + kc) − kc² = a4λ⁴ + a3λ³ + a2λ² + a1λ + a0
+    let a = [
+        m * mc,
+        m * c,
+        m * kc + mc * (k + kc),
+        c * (k + kc),
+        (k + kc) * kc - kc * kc,
+    ];
+    let mut comp = nalgebra::Matrix4::<f64>::zeros();
+    for j in 0..4 {
+        comp[(0, j)] = -a[j + 1] / a[0];
+    }
+    for i in 1..4 {
+        comp[(i, i - 1)] = 1.0;
+    }
+    comp.complex_eigenvalues()
+        .iter()
+        .map(|l| -l.re / l.norm())
+        .fold(f64::INFINITY, f64::min)
+}
+
 #[test]
 fn example1_sweep_gives_analytic_frequencies_and_certificates() {
     let dir = tempfile::tempdir().unwrap();
@@ -67,8 +95,12 @@ fn example1_sweep_gives_analytic_frequencies_and_certificates() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (h, r) = rows(&out.join("summary.csv"));
     assert_eq!(r.len(), 6);
-    let (m, f1, dof, verdict, status, peak) = (
+    let (m, c, zeta) = (
         col(&h, "model.chain.masses.0"),
+        col(&h, "controller.dashpot.0.c"),
+        col(&h, "min_damping_ratio"),
+    );
+    let (f1, dof, verdict, status, peak) = (
         col(&h, "f1_hz"),
         col(&h, "dof"),
         col(&h, "verdict"),
@@ -87,6 +119,15 @@ fn example1_sweep_gives_analytic_frequencies_and_certificates() {
             "m = {mass}: f1 = {f}, exact {exact}"
         );
         assert_eq!(row[verdict], "asymptotically stable");
+        // min ζ of the closed loop (from the `damped` analysis) against the
+        // roots of its characteristic polynomial
+        let c: f64 = row[c].parse().unwrap();
+        let exact = example1_min_damping_ratio(mass, c);
+        let z: f64 = row[zeta].parse().unwrap();
+        assert!(
+            (z - exact).abs() < 1e-8,
+            "m = {mass}, c = {c}: min ζ = {z}, exact {exact}"
+        );
         // a child's peak RSS was measured
         assert!(row[peak].parse::<f64>().unwrap() > 1.0);
     }
