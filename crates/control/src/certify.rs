@@ -41,6 +41,7 @@ use faer::{Mat, Side};
 use serde::Serialize;
 
 use crate::controller::{close_loop, Controller};
+use crate::deflate;
 use crate::dense;
 use crate::error::{ControlError, Result};
 
@@ -66,6 +67,16 @@ pub struct CertifyParams {
     pub pivot_rel: f64,
     /// Largest closed loop for the dense observability check.
     pub dense_limit: usize,
+    /// Row-relative residual below which a candidate rigid-body motion
+    /// counts as a null vector of `Kt` (or `Dt`): the threshold on the
+    /// row-scaled residual norm is `rigid_tol·√nt` ([`crate::deflate`]).
+    /// Rounding gives ~1e-14 per row; a controller spring `k` to ground
+    /// on a node whose structural row stiffness is `s` gives `k/s`.
+    pub rigid_tol: f64,
+    /// The rounding floor `ε·tr(A)/tr(Mt)` of a matrix's zero eigenvalues
+    /// counts as "well below" the zero threshold σ when
+    /// `floor·floor_margin <= σ`; otherwise the reason says so.
+    pub floor_margin: f64,
 }
 
 impl Default for CertifyParams {
@@ -75,6 +86,8 @@ impl Default for CertifyParams {
             zero_decay_rate: 1e-7,
             pivot_rel: 1e-12,
             dense_limit: 400,
+            rigid_tol: 1e-10,
+            floor_margin: 100.0,
         }
     }
 }
@@ -158,8 +171,35 @@ pub struct CertifyInfo {
     /// Shifts used for the stiffness and damping counts (0 if unused).
     pub stiffness_shift: f64,
     pub damping_shift: f64,
+    /// `ε·tr(Kt)/tr(Mt)` and `ε·tr(Dt)/tr(Mt)`: where the computed
+    /// eigenvalues of exact null vectors sit (rounding floor).
+    pub stiffness_floor: f64,
+    pub damping_floor: f64,
+    /// Rigid-body deflation of the `Kt` and `Dt` counts (`None`: no
+    /// candidates were given).
+    pub stiffness_deflation: Option<DeflationInfo>,
+    pub damping_deflation: Option<DeflationInfo>,
+    /// Wall time in the numeric factorizations and bordered solves.
+    pub factor_seconds: f64,
     /// Wall time in seconds.
     pub seconds: f64,
+}
+
+/// How the candidate rigid-body motions were used for one matrix.
+#[derive(Clone, Debug, Default)]
+pub struct DeflationInfo {
+    /// Linearly independent candidates.
+    pub candidates: usize,
+    /// Null vectors of the matrix among them, deflated exactly (0 when
+    /// the two-shift count was used instead).
+    pub deflated: usize,
+    /// Row-scaled residual of every candidate direction, ascending.
+    pub residuals: Vec<f64>,
+    /// The residual accepted as a null vector.
+    pub threshold: f64,
+    /// False when the bordered counts were inconsistent and the two-shift
+    /// count was used.
+    pub consistent: bool,
 }
 
 fn nu(f: &SymmetricFactor) -> usize {
@@ -170,10 +210,12 @@ struct Counter<'a> {
     sym: Option<SymbolicFactor>,
     pattern_of: &'a SparseMat,
     factorizations: usize,
+    factor_seconds: f64,
 }
 
 impl Counter<'_> {
     fn factor(&mut self, a: &SparseMat) -> Result<std::result::Result<SymmetricFactor, CoreError>> {
+        let t0 = Instant::now();
         let sym = if sparse::same_pattern(a, self.pattern_of) {
             if self.sym.is_none() {
                 self.sym = Some(SymbolicFactor::analyze(self.pattern_of)?);
@@ -183,11 +225,13 @@ impl Counter<'_> {
             SymbolicFactor::analyze(a)?
         };
         self.factorizations += 1;
-        match SymmetricFactor::ldlt(&sym, a) {
+        let out = match SymmetricFactor::ldlt(&sym, a) {
             Ok(f) => Ok(Ok(f)),
             Err(e @ CoreError::ZeroPivot { .. }) => Ok(Err(e)),
             Err(e) => Err(e.into()),
-        }
+        };
+        self.factor_seconds += t0.elapsed().as_secs_f64();
+        out
     }
 
     /// Counts of `a` relative to `r` (see the module docs). Returns the
@@ -199,50 +243,97 @@ impl Counter<'_> {
         r: &SparseMat,
         sigma: f64,
         pivot_rel: f64,
-    ) -> Result<(Counts, f64)> {
+    ) -> Result<std::result::Result<(Counts, f64), CoreError>> {
         let n = a.nrows();
         if a.val().iter().all(|v| *v == 0.0) {
-            return Ok((
+            return Ok(Ok((
                 Counts {
                     positive: 0,
                     zero: n,
                     negative: 0,
                 },
                 0.0,
-            ));
+            )));
         }
         if let Ok(f) = self.factor(a)? {
             let max = f.pivots().iter().fold(0.0f64, |m, d| m.max(d.abs()));
             if f.pivots().iter().all(|d| *d > pivot_rel * max) {
-                return Ok((
+                return Ok(Ok((
                     Counts {
                         positive: n,
                         zero: 0,
                         negative: 0,
                     },
                     0.0,
-                ));
+                )));
             }
         }
         let plus = sparse::linear_combination(&[(1.0, a), (sigma, r)]);
         let minus = sparse::linear_combination(&[(1.0, a), (-sigma, r)]);
         let neg_plus = match self.factor(&plus)? {
             Ok(f) => nu(&f),
-            Err(e) => return Err(e.into()),
+            Err(e) => return Ok(Err(e)),
         };
         let neg_minus = match self.factor(&minus)? {
             Ok(f) => nu(&f),
-            Err(e) => return Err(e.into()),
+            Err(e) => return Ok(Err(e)),
         };
         let zero = neg_minus.saturating_sub(neg_plus);
-        Ok((
+        Ok(Ok((
             Counts {
                 positive: n - neg_minus.max(neg_plus),
                 zero,
                 negative: neg_plus,
             },
             sigma,
-        ))
+        )))
+    }
+
+    /// Counts of `a` relative to `mt` with the orthonormal null vectors
+    /// `null` of `a` deflated exactly ([`crate::deflate`]): with `r`
+    /// deflated vectors and `ν_b(s)` the bordered count at shift `s`,
+    /// `negative = ν_b(−s) − r`, `zero = r + ν_b(s) − ν_b(−s)`. The shifts
+    /// tried are `shifts` in order: the next one is used when `A ± s Mt` is
+    /// singular to working precision (a shift below the rounding of `A`'s
+    /// diagonal does not change it) or the two bordered counts are
+    /// inconsistent (`ν_b(−s) < r` or `ν_b(s) < ν_b(−s)`, which exact
+    /// arithmetic excludes). Returns the counts and the shift, or `None`.
+    fn deflated_counts(
+        &mut self,
+        a: &SparseMat,
+        mt: &SparseMat,
+        null: &[Vec<f64>],
+        shifts: &[f64],
+    ) -> Result<Option<(Counts, f64)>> {
+        let n = a.nrows();
+        let r = null.len();
+        let c = deflate::border(mt, null);
+        'shift: for &sigma in shifts {
+            let mut nu_b = [0usize; 2];
+            for (k, s) in [-sigma, sigma].into_iter().enumerate() {
+                let shifted = sparse::linear_combination(&[(1.0, a), (-s, mt)]);
+                let Ok(mut f) = self.factor(&shifted)? else {
+                    continue 'shift;
+                };
+                let t0 = Instant::now();
+                nu_b[k] = deflate::bordered_negative_count(&mut f, &c)?;
+                self.factor_seconds += t0.elapsed().as_secs_f64();
+            }
+            if nu_b[0] < r || nu_b[1] < nu_b[0] || nu_b[1] > n {
+                continue;
+            }
+            let negative = nu_b[0] - r;
+            let zero = r + nu_b[1] - nu_b[0];
+            return Ok(Some((
+                Counts {
+                    positive: n - zero - negative,
+                    zero,
+                    negative,
+                },
+                sigma,
+            )));
+        }
+        Ok(None)
     }
 }
 
@@ -320,10 +411,47 @@ fn undamped_mode(closed: &SecondOrderSystem, limit: usize) -> Result<Option<f64>
 }
 
 /// Certifies a closed loop (from [`close_loop`]); `controller` (when
-/// given) is checked for passivity of its own blocks.
+/// given) is checked for passivity of its own blocks. No rigid-body
+/// vectors are known: zero modes are counted by two shifted
+/// factorizations (see [`certify_with_rigid_body`]).
 pub fn certify(
     closed: &SecondOrderSystem,
     controller: Option<&Controller>,
+    params: &CertifyParams,
+) -> Result<Certificate> {
+    certify_with_rigid_body(closed, controller, None, params)
+}
+
+/// `√floor / 2π`: the frequency (Hz) of an eigenvalue `floor`.
+fn hz(lambda: f64) -> f64 {
+    lambda.max(0.0).sqrt() / (2.0 * std::f64::consts::PI)
+}
+
+fn trace(a: &SparseMat) -> f64 {
+    sparse::diagonal(a).iter().map(|v| v.abs()).sum()
+}
+
+/// As [`certify`], with candidate rigid-body motions of the plant (e.g.
+/// `dashpot_fem::rigid::rigid_body_vectors(mesh, &plant.dofs)`; plant
+/// length — the controller DOFs are filled in — or closed-loop length).
+///
+/// The candidates that are null vectors of `Kt` (to rounding; a
+/// controller spring to ground breaks some, see [`crate::deflate`]) are
+/// deflated exactly from the stiffness count by the bordered inertia
+/// `ν([[Kt − sMt, MtN], [NᵀMt, 0]]) = ν(Zᵀ(Kt − sMt)Z) + r` at
+/// `s = ±σ_K`: they are the uncontrolled rigid-body modes, and the
+/// restriction of `Kt` to their `Mt`-orthogonal complement is counted with
+/// no rounding-level eigenvalues in the way. The same is done for `Dt`
+/// with the candidates that are null vectors of `Dt`. Without candidates
+/// (or when none is a null vector) the two-shift count of the module docs
+/// is used, and its rounding floor `ε·tr(Kt)/tr(Mt)` is compared with
+/// `σ_K`: when the floor is not at least [`CertifyParams::floor_margin`]
+/// times below, the reason says so, and negative counts that may be
+/// rounding give `not certified` instead of a guess.
+pub fn certify_with_rigid_body(
+    closed: &SecondOrderSystem,
+    controller: Option<&Controller>,
+    rigid: Option<&[Vec<f64>]>,
     params: &CertifyParams,
 ) -> Result<Certificate> {
     let t0 = Instant::now();
@@ -333,6 +461,7 @@ pub fn certify(
         sym: None,
         pattern_of: &closed.M,
         factorizations: 0,
+        factor_seconds: 0.0,
     };
     let identity = {
         let dm = sparse::diagonal(&closed.M);
@@ -341,24 +470,162 @@ pub fn certify(
         sparse::from_triplets(n, n, &t)
     };
     // Mt: direct, shifted against a scaled identity if not clearly definite
-    let (mass, _) = counter.counts(&closed.M, &identity, 1e-12, params.pivot_rel)?;
-    let mass_pd = mass.positive == n;
+    let (mass, mass_singular) =
+        match counter.counts(&closed.M, &identity, 1e-12, params.pivot_rel)? {
+            Ok((c, _)) => (c, false),
+            Err(_) => (Counts::default(), true),
+        };
+    let mass_pd = !mass_singular && mass.positive == n;
     let reference = if mass_pd { &closed.M } else { &identity };
+    let tr_ref = trace(reference).max(f64::MIN_POSITIVE);
+    let stiffness_floor = f64::EPSILON * trace(&closed.K) / tr_ref;
+    let damping_floor = f64::EPSILON * trace(&closed.D) / tr_ref;
     let sigma_k = (2.0 * std::f64::consts::PI * params.zero_frequency_hz).powi(2);
-    let (stiffness, ks) = counter.counts(&closed.K, reference, sigma_k, params.pivot_rel)?;
-    let (damping, ds) = counter.counts(
-        &closed.D,
-        reference,
-        params.zero_decay_rate,
-        params.pivot_rel,
-    )?;
-    let r = stiffness.zero;
+    let sigma_d = params.zero_decay_rate;
+    let candidates = rigid.filter(|v| mass_pd && !v.is_empty());
+
+    // one matrix: deflated count when null candidates exist, else two
+    // shifts; `Err(what)` when a shifted matrix is singular to working
+    // precision (the shift is below the rounding of its diagonal)
+    let mut count = |a: &SparseMat,
+                     sigma: f64,
+                     floor: f64|
+     -> Result<(
+        std::result::Result<(Counts, f64), String>,
+        Option<DeflationInfo>,
+    )> {
+        let nonzero = a.val().iter().any(|v| *v != 0.0);
+        let mut info = None;
+        if let Some(cands) = candidates.filter(|_| nonzero) {
+            let ns = deflate::null_subspace(a, cands, params.rigid_tol)?;
+            let mut d = DeflationInfo {
+                candidates: ns.candidates,
+                deflated: ns.vectors.len(),
+                residuals: ns.residuals.clone(),
+                threshold: ns.threshold,
+                consistent: true,
+            };
+            if !ns.vectors.is_empty() {
+                let raised = params.floor_margin * floor;
+                let shifts: Vec<f64> = std::iter::once(sigma)
+                    .chain((raised > sigma).then_some(raised))
+                    .collect();
+                if let Some((c, s)) = counter.deflated_counts(a, &closed.M, &ns.vectors, &shifts)? {
+                    return Ok((Ok((c, s)), Some(d)));
+                }
+                d.consistent = false;
+            }
+            d.deflated = 0;
+            info = Some(d);
+        }
+        let out = counter
+            .counts(a, reference, sigma, params.pivot_rel)?
+            .map_err(|e| format!("A ± {sigma:.1e}·Mt is singular to working precision ({e})"));
+        Ok((out, info))
+    };
+    let (k_out, kdefl) = count(&closed.K, sigma_k, stiffness_floor)?;
+    let (d_out, ddefl) = count(&closed.D, sigma_d, damping_floor)?;
+    let singular = match (&k_out, &d_out) {
+        (Err(e), _) => Some(format!("Kt: {}", e.replacen("A ±", "Kt ±", 1))),
+        (_, Err(e)) => Some(format!("Dt: {}", e.replacen("A ±", "Dt ±", 1))),
+        _ => None,
+    };
+    let (stiffness, ks) = k_out.unwrap_or((Counts::default(), sigma_k));
+    let (damping, ds) = d_out.unwrap_or((Counts::default(), sigma_d));
+    let deflated = |d: &Option<DeflationInfo>| d.as_ref().map_or(0, |d| d.deflated);
+    let r_rigid = deflated(&kdefl);
+    // zero modes of Kt that are not verified rigid-body motions
+    let r_other = stiffness.zero - r_rigid.min(stiffness.zero);
+    let r = if r_rigid > 0 { r_rigid } else { stiffness.zero };
+    let k_floor_ok = stiffness_floor * params.floor_margin <= sigma_k || ks == 0.0;
+    let d_floor_ok = damping_floor * params.floor_margin <= sigma_d || ds == 0.0;
     let ctrl_reason = match controller {
         Some(c) => controller_checks(c)?,
         None => None,
     };
+    let floor_note = |what: &str, floor: String, sigma: String, defl: usize| {
+        format!(
+            "{what}'s rounding floor ε·tr({what})/tr(Mt) = {floor} is not {}x below the zero threshold {sigma}{}",
+            params.floor_margin,
+            if defl > 0 {
+                "; the rigid-body modes are deflated exactly, but a flexible eigenvalue within the floor of the threshold may be miscounted"
+            } else {
+                ": zero and negative counts near the threshold may be rounding (give the rigid-body vectors, i.e. a model with geometry, or raise the threshold)"
+            }
+        )
+    };
+    let rad = |l: f64| format!("{l:.2e} rad²/s² (≈ (2π·{:.2e} Hz)²)", hz(l));
+    let mut notes = Vec::new();
+    // only when the count depended on the shift (not a clearly definite
+    // direct factorization)
+    if !k_floor_ok && ks > 0.0 {
+        notes.push(floor_note(
+            "Kt",
+            rad(stiffness_floor),
+            rad(sigma_k),
+            r_rigid,
+        ));
+    }
+    if !d_floor_ok && ds > 0.0 {
+        notes.push(floor_note(
+            "Dt",
+            format!("{damping_floor:.2e} 1/s"),
+            format!("{sigma_d:.2e} 1/s"),
+            deflated(&ddefl),
+        ));
+    }
+    for (what, used, sigma, unit) in [("Kt", ks, sigma_k, " rad²/s²"), ("Dt", ds, sigma_d, " 1/s")]
+    {
+        if used > sigma {
+            notes.push(format!(
+                "{what} ± {sigma:.2e}·Mt was singular or inconsistent to working precision, so the deflated count used the shift {used:.2e}{unit} (floor_margin × rounding floor): \"zero\" means a flexible eigenvalue within ±{used:.2e}{unit}"
+            ));
+        }
+    }
+    for (what, d) in [("Kt", &kdefl), ("Dt", &ddefl)] {
+        if let Some(d) = d {
+            if !d.consistent {
+                notes.push(format!(
+                    "the bordered inertia of {what} with its rigid-body null vectors was inconsistent (rounding); counted by two shifts instead"
+                ));
+            }
+        }
+    }
+    let rigid_text = match &kdefl {
+        Some(d) if d.deflated > 0 => format!(
+            "{} of {} rigid-body motion(s) are null vectors of Kt and were deflated exactly{}{}",
+            d.deflated,
+            d.candidates,
+            if d.candidates > d.deflated {
+                format!(
+                    " (the closed loop holds the other {})",
+                    d.candidates - d.deflated
+                )
+            } else {
+                String::new()
+            },
+            if r_other > 0 {
+                format!(
+                    "; {r_other} further zero-stiffness mode(s) below {} Hz (mechanisms or very soft modes)",
+                    params.zero_frequency_hz
+                )
+            } else {
+                String::new()
+            }
+        ),
+        _ => format!(
+            "{r} zero-stiffness (rigid-body) mode(s) below {} Hz",
+            params.zero_frequency_hz
+        ),
+    };
     let (verdict, argument, reason) = if let Some(why) = ctrl_reason {
         (Verdict::NotCertified, Argument::None, why)
+    } else if mass_singular {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            "Mt is singular to working precision: not positive definite".into(),
+        )
     } else if !mass_pd {
         (
             Verdict::NotCertified,
@@ -368,13 +635,55 @@ pub fn certify(
                 mass.negative, mass.zero
             ),
         )
+    } else if let Some(why) = singular {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            format!("{why}: the inertia cannot be counted at this threshold"),
+        )
+    } else if ks > sigma_k && r_other > 0 {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            format!(
+                "Kt has {r_other} eigenvalue(s) on the complement of its rigid-body modes within ±{ks:.1e}, a shift raised above the zero threshold by rounding: their sign is not decided"
+            ),
+        )
+    } else if ds > sigma_d && damping.zero > deflated(&ddefl) {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            format!(
+                "Dt has {} eigenvalue(s) on the complement of its null vectors within ±{ds:.1e}, a shift raised above the zero threshold by rounding: their sign is not decided",
+                damping.zero - deflated(&ddefl)
+            ),
+        )
+    } else if stiffness.negative > 0 && !k_floor_ok && r_rigid == 0 {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            format!(
+                "Kt has {} negative pivot(s) at the shift −{ks:.1e}, but they may be rounding of rigid-body modes, not a static divergence: stability is not decided",
+                stiffness.negative
+            ),
+        )
     } else if stiffness.negative > 0 {
         (
             Verdict::NotCertified,
             Argument::None,
             format!(
-                "Kt has {} negative eigenvalue(s) below −{ks:.1e}: the closed loop diverges statically",
-                stiffness.negative
+                "Kt has {} negative eigenvalue(s) below −{ks:.1e}{}: the closed loop diverges statically",
+                stiffness.negative,
+                if r_rigid > 0 { " on the complement of its rigid-body modes" } else { "" }
+            ),
+        )
+    } else if damping.negative > 0 && !d_floor_ok && deflated(&ddefl) == 0 {
+        (
+            Verdict::NotCertified,
+            Argument::None,
+            format!(
+                "Dt has {} negative pivot(s) at the shift −{ds:.1e}, but they may be rounding of its null space, not energy injection: stability is not decided",
+                damping.negative
             ),
         )
     } else if damping.negative > 0 {
@@ -386,13 +695,12 @@ pub fn certify(
                 damping.negative
             ),
         )
-    } else if r > 0 {
+    } else if stiffness.zero > 0 {
         (
             Verdict::Stable,
             Argument::Energy,
             format!(
-                "Mt > 0, Kt >= 0, Dt >= 0: energy never grows; {r} zero-stiffness (rigid-body) mode(s) below {} Hz are not held by the controller, so displacement along them is not restored{}",
-                params.zero_frequency_hz,
+                "Mt > 0, Kt >= 0, Dt >= 0: energy never grows; {rigid_text}; they are not held by the controller, so displacement along them is not restored{}",
                 if damping.zero > 0 { " and may drift if undamped" } else { " (Dt > 0: the drift velocity decays)" }
             ),
         )
@@ -430,6 +738,11 @@ pub fn certify(
             ),
         )
     };
+    let reason = if notes.is_empty() {
+        reason
+    } else {
+        format!("{reason}; note: {}", notes.join("; "))
+    };
     Ok(Certificate {
         verdict,
         reason,
@@ -444,6 +757,11 @@ pub fn certify(
             factorizations: counter.factorizations,
             stiffness_shift: ks,
             damping_shift: ds,
+            stiffness_floor,
+            damping_floor,
+            stiffness_deflation: kdefl,
+            damping_deflation: ddefl,
+            factor_seconds: counter.factor_seconds,
             seconds: t0.elapsed().as_secs_f64(),
         },
     })
@@ -476,9 +794,20 @@ pub fn certify_design(
     controller: &Controller,
     params: &CertifyParams,
 ) -> Result<(Certificate, Option<SecondOrderSystem>)> {
+    certify_design_with_rigid_body(plant, controller, None, params)
+}
+
+/// As [`certify_design`], with the plant's candidate rigid-body motions
+/// (plant length) deflated as in [`certify_with_rigid_body`].
+pub fn certify_design_with_rigid_body(
+    plant: &SecondOrderSystem,
+    controller: &Controller,
+    rigid: Option<&[Vec<f64>]>,
+    params: &CertifyParams,
+) -> Result<(Certificate, Option<SecondOrderSystem>)> {
     match close_loop(plant, controller) {
         Ok(closed) => {
-            let c = certify(&closed, Some(controller), params)?;
+            let c = certify_with_rigid_body(&closed, Some(controller), rigid, params)?;
             Ok((c, Some(closed)))
         }
         Err(e @ (ControlError::Asymmetric { .. } | ControlError::Placement { .. })) => Ok((

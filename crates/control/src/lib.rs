@@ -11,11 +11,13 @@
 //! * [`network`]: the physical form — virtual masses, springs, dashpots;
 //! * [`controller`]: the [`Controller`] type and [`close_loop`] (Eq. 12);
 //! * [`certify`]: the inertia-based stability certificate;
+//! * [`deflate`]: exact deflation of known rigid-body motions from its counts;
 //! * [`spec`]: the controller TOML spec.
 #![allow(non_snake_case)]
 
 pub mod certify;
 pub mod controller;
+pub mod deflate;
 pub mod dense;
 pub mod design;
 pub mod error;
@@ -24,7 +26,10 @@ pub mod network;
 pub mod placement;
 pub mod spec;
 
-pub use certify::{certify, certify_design, Certificate, CertifyParams, Verdict};
+pub use certify::{
+    certify, certify_design, certify_design_with_rigid_body, certify_with_rigid_body, Certificate,
+    CertifyParams, Verdict,
+};
 pub use controller::{close_loop, Controller};
 pub use error::{ControlError, Result};
 pub use instrument::{instrument, Actuator, DofRef, Quantity, Sensor};

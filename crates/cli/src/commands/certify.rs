@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use dashpot_control::certify::{certify_design, CertifyParams, Verdict};
+use dashpot_control::certify::{certify_design_with_rigid_body, CertifyParams, Verdict};
 use dashpot_control::spec::{load_controller_file, NodeSets};
 
 /// Arguments of `dashpot certify`.
@@ -20,8 +20,8 @@ pub struct CertifyArgs {
     /// Also write the certificate as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// Modes of (Kt, Mt) below this frequency count as rigid-body modes
-    /// (computed rigid-body modes are zero only up to rounding).
+    /// Flexible modes of (Kt, Mt) below this frequency count as zero
+    /// modes (the model's rigid-body motions are deflated exactly).
     #[arg(long, value_name = "HZ", default_value_t = CertifyParams::default().zero_frequency_hz)]
     pub zero_frequency: f64,
 }
@@ -30,6 +30,9 @@ pub struct CertifyArgs {
 pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let sets: NodeSets = crate::model::node_sets(&mesh);
+    // the geometry's rigid-body motions, deflated exactly from the counts
+    // (the certificate checks which of them the closed loop leaves free)
+    let rigid: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into();
     drop(mesh);
     let spec = load_controller_file(&args.controller, &sets)?;
     let (plant, controller) = spec.build(plant).with_context(|| {
@@ -46,7 +49,7 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
         zero_frequency_hz: args.zero_frequency,
         ..CertifyParams::default()
     };
-    let (cert, _) = certify_design(&plant, &controller, &params)?;
+    let (cert, _) = certify_design_with_rigid_body(&plant, &controller, Some(&rigid), &params)?;
     println!("verdict: {}", cert.verdict);
     println!("reason:  {}", cert.reason);
     println!(
@@ -67,8 +70,11 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
         );
     }
     println!(
-        "uncontrolled rigid-body modes: {}; {} factorizations in {:.2} s",
-        cert.uncontrolled_rigid_body_modes, cert.info.factorizations, cert.info.seconds
+        "uncontrolled rigid-body modes: {}; {} factorizations, {:.2} s of {:.2} s",
+        cert.uncontrolled_rigid_body_modes,
+        cert.info.factorizations,
+        cert.info.factor_seconds,
+        cert.info.seconds
     );
     if let Some(path) = &args.json {
         let json = serde_json::to_string_pretty(&cert)?;
