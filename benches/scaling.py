@@ -1,21 +1,24 @@
 #!/usr/bin/env python3
 """Scaling of the dashpot CLI with problem size (stdlib only).
 
-Runs the release binary over space stations of the bundled medium layout
-(models/station_medium.toml) with member refinement 1 ... 427, i.e. from
-~2.3e3 to ~1.0e6 DOF, and records per stage the wall time and the peak
-resident memory reported by /usr/bin/time -v:
+Runs the release binary over space stations of the bundled large layout
+(models/station_large.toml: 100 bays, 35-rung wings) with the longest frame
+element `element_size` from one element per member down to 3.75 cm, i.e.
+from ~4.5e3 to ~1.0e6 DOF, and records per stage the wall time and the
+peak resident memory reported by /usr/bin/time -v. Uniform elements keep
+every size well conditioned (see models/README.md, "Conditioning"):
 
   info      generate + assemble (dashpot info)
   modes     20 lowest modes, shift-invert Lanczos + Sturm check (dashpot modes)
   certify   closed loop with the bundled station controller + certificate
+  damped    20 lowest damped closed-loop modes (dashpot modes --damped)
   simulate  20 generalised-alpha steps of an impulse on a wing tip
 
 Writes benches/results/scaling.csv, scaling.md (table, fitted log-log
 exponents, machine) and scaling.svg (time and memory against DOF).
 
     cargo build --release
-    python3 benches/scaling.py [--max-refine 427] [--timeout 1200] [--bin target/release/dashpot]
+    python3 benches/scaling.py [--max-dof 1100000] [--timeout 1200] [--bin target/release/dashpot]
 
 A stage that times out or fails is recorded and not run at larger sizes.
 """
@@ -33,8 +36,9 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benches", "results")
-REFINES = [1, 2, 4, 9, 21, 43, 100, 213, 427]
-STAGES = ["info", "modes", "certify", "simulate"]
+# longest element (m); None = one element per member
+SIZES = [None, 2.0, 0.9, 0.4, 0.18, 0.08, 0.0375]
+STAGES = ["info", "modes", "certify", "damped", "simulate"]
 COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
 
 SCENARIO = """
@@ -175,7 +179,7 @@ def loglog_svg(panels, path, width=980, height=420):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", default=os.environ.get("DASHPOT_BIN", os.path.join(ROOT, "target", "release", "dashpot")))
-    ap.add_argument("--max-refine", type=int, default=427)
+    ap.add_argument("--max-dof", type=int, default=1_100_000, help="stop before a model larger than this")
     ap.add_argument("--timeout", type=float, default=1200.0, help="seconds per stage")
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     args = ap.parse_args()
@@ -183,10 +187,10 @@ def main():
         sys.exit(f"{args.bin}: not found; run `cargo build --release` first or pass --bin")
     if not os.path.exists("/usr/bin/time"):
         sys.exit("/usr/bin/time not found (apt-get install -y time)")
-    with open(os.path.join(ROOT, "models", "station_medium.toml")) as f:
+    with open(os.path.join(ROOT, "models", "station_large.toml")) as f:
         base = f.read()
-    if not re.search(r"^refine = \d+", base, re.M):
-        sys.exit("station_medium.toml has no `refine = N` line")
+    if not re.search(r"^element_size = [\d.]+", base, re.M):
+        sys.exit("station_large.toml has no `element_size = H` line")
     ctrl = os.path.join(ROOT, "models", "controllers", "station.toml")
     work = tempfile.mkdtemp(prefix="dashpot-scaling-")
     scen = os.path.join(work, "scenario.toml")
@@ -195,26 +199,30 @@ def main():
     os.makedirs(RESULTS, exist_ok=True)
     rows = []
     dead = set()
-    for r in [r for r in REFINES if r <= args.max_refine]:
-        spec = os.path.join(work, f"station_r{r}.toml")
+    for h in SIZES:
+        r = "1 per member" if h is None else f"{h} m"
+        spec = os.path.join(work, f"station_h{h}.toml")
+        line = "refine = 1" if h is None else f"element_size = {h}"
         with open(spec, "w") as f:
-            f.write(re.sub(r"^refine = \d+", f"refine = {r}", base, count=1, flags=re.M))
-        row = {"refine": r}
+            f.write(re.sub(r"^element_size = [\d.]+", line, base, count=1, flags=re.M))
+        row = {"element_size": r}
         cmds = {
             "info": ["info", spec, "--json", os.path.join(work, "info.json")],
             "modes": ["modes", spec, "--count", "20", "--json", os.path.join(work, "modes.json")],
             "certify": ["certify", spec, "--controller", ctrl, "--json", os.path.join(work, "certify.json")],
+            "damped": ["modes", spec, "--controller", ctrl, "--damped", "--count", "20",
+                       "--json", os.path.join(work, "damped.json")],
             "simulate": ["simulate", spec, "--controller", ctrl, "--scenario", scen, "-o", os.path.join(work, "run.mcap")],
         }
         for stage in STAGES:
-            if stage in dead:
+            if stage in dead or (stage != "info" and row.get("dof", 0) > args.max_dof):
                 continue
             ok, wall, peak, tail, stdout = timed([args.bin, "-q"] + cmds[stage], args.timeout)
             row[f"{stage}_s"] = wall if ok else None
             row[f"{stage}_mb"] = peak / 1e6 if (ok and peak) else None
             if not ok:
                 row[f"{stage}_error"] = tail.splitlines()[-1] if tail else "failed"
-                print(f"refine {r}: {stage} failed: {tail}", file=sys.stderr)
+                print(f"element size {r}: {stage} failed: {tail}", file=sys.stderr)
                 dead.add(stage)
             if stage == "info" and ok:
                 import json
@@ -229,15 +237,17 @@ def main():
                 nl = re.search(r"nnz\(L\) = (\d+)", stdout)
                 row["nnz_l"] = int(nl.group(1)) if nl else None
         if "dof" not in row:
-            print(f"refine {r}: no DOF count; stopping", file=sys.stderr)
+            print(f"element size {r}: no DOF count; stopping", file=sys.stderr)
+            break
+        if row["dof"] > args.max_dof:
             break
         rows.append(row)
-        print(f"refine {r:4d}  dof {row['dof']:8d}  " + "  ".join(
+        print(f"element size {r:>12}  dof {row['dof']:8d}  " + "  ".join(
             f"{s} {row.get(s + '_s') or float('nan'):8.2f} s {row.get(s + '_mb') or float('nan'):8.0f} MB" for s in STAGES),
             file=sys.stderr)
 
     # CSV
-    cols = ["refine", "dof", "f1_hz", "nnz_l"] + [f"{s}_{u}" for s in STAGES for u in ("s", "mb")]
+    cols = ["element_size", "dof", "f1_hz", "nnz_l"] + [f"{s}_{u}" for s in STAGES for u in ("s", "mb")]
     with open(os.path.join(RESULTS, "scaling.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
@@ -255,16 +265,17 @@ def main():
     md = ["# CLI scaling against DOF", "",
           f"Machine: {machine()}. Measured {time.strftime('%Y-%m-%d')} with `python3 benches/scaling.py` "
           "(release build, `/usr/bin/time -v`: wall time and maximum resident set size of each command).",
-          "Stations of the bundled medium layout (models/station_medium.toml) with `refine` frame elements per member; "
-          "free-free; the bundled station controller (24 collocated ports at the wing roots).", "",
-          "| refine | DOF | f1 (Hz) | " + " | ".join(f"{s} s | {s} MB" for s in STAGES) + " |",
+          "Stations of the bundled large layout (models/station_large.toml) with longest frame element `element_size`; "
+          "free-free; the bundled station controller (24 collocated ports at the wing roots); "
+          "`damped` = 20 lowest damped closed-loop modes.", "",
+          "| element size | DOF | f1 (Hz) | " + " | ".join(f"{s} s | {s} MB" for s in STAGES) + " |",
           "|---:|---:|---:|" + "---:|" * (2 * len(STAGES))]
 
     def fmt(x, p=2):
         return "—" if x is None else f"{x:.{p}f}"
 
     for row in rows:
-        md.append(f"| {row['refine']} | {row['dof']} | {fmt(row.get('f1_hz'), 4)} | " + " | ".join(
+        md.append(f"| {row['element_size']} | {row['dof']} | {fmt(row.get('f1_hz'), 4)} | " + " | ".join(
             f"{fmt(row.get(s + '_s'))} | {fmt(row.get(s + '_mb'), 0)}" for s in STAGES) + " |")
     md += ["", "Fitted exponents (time ∝ n^a, memory ∝ n^b, least squares in log–log over the sizes ≥ 10^4 DOF):", "",
            "| stage | a (time) | b (memory) |", "|---|---:|---:|"]
@@ -276,11 +287,14 @@ def main():
         md += ["", f"Factor size of K − σM (AMD ordering, from `dashpot modes`): nnz(L) ≈ {nl[0]:.3g} · n^{nl[1]:.3f} "
                "over all sizes — the model `dashpot batch` uses to admit cases by memory "
                "(`[memory] nnz_l_coeff`, `nnz_l_exponent`)."]
-    errors = [(row["refine"], s, row[f"{s}_error"]) for row in rows for s in STAGES if f"{s}_error" in row]
+    errors = [(row["element_size"], s, row[f"{s}_error"]) for row in rows for s in STAGES if f"{s}_error" in row]
     if errors:
         md += ["", "Stages that failed or timed out (not run at larger sizes):", ""]
-        md += [f"- refine {r}, {s}: {e}" for r, s, e in errors]
-    md += ["", "Note: the machine was shared with other jobs while this ran, so times are upper bounds.", ""]
+        md += [f"- element size {r}, {s}: {e}" for r, s, e in errors]
+    la = os.getloadavg()
+    md += ["", f"Load average at the end of the run: {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f} (1/5/15 min) on "
+           f"{os.cpu_count()} cores; above the core count means other jobs shared the machine and the times "
+           "are upper bounds.", ""]
     with open(os.path.join(RESULTS, "scaling.md"), "w") as f:
         f.write("\n".join(md))
 
