@@ -196,17 +196,21 @@ fn passive_closed_loop_free_vibration_never_gains_energy() {
             prev < 0.05 * e0,
             "{scheme:?}: asymptotically stable loop decays ({prev} of {e0})"
         );
+        // the balance closes to round-off for every scheme: the
+        // algorithmic loss is its own term, zero for average acceleration
+        assert!(
+            e.balance_error.abs() < 1e-12 * e0,
+            "{scheme:?}: balance {:e} of {e0:e}",
+            e.balance_error
+        );
         if scheme == Scheme::AverageAcceleration {
-            assert!(e.balance_error.abs() < 1e-12 * e0);
+            assert_eq!(e.numerical, 0.0);
         } else {
-            // the audit's mid-step dissipation differs from the scheme's
-            // D v_{n+1-αf} by O(h); the balance error is that plus the
-            // algorithmic loss, small against the initial energy
-            assert!(
-                e.balance_error.abs() < 0.05 * e0,
-                "{scheme:?}: balance {:e} of {e0:e}",
-                e.balance_error
-            );
+            // this loop decays through its dashpots within a few periods;
+            // the algorithmic part is small and, against the mid-step
+            // physical dissipation, not sign-definite (the scheme takes D
+            // at v_{n+1-αf}): measured −7.6e-5 E_0 for ρ∞ = 0.7
+            assert!(e.numerical.abs() < 1e-3 * e0, "{scheme:?}: {e:?}");
         }
     }
 }

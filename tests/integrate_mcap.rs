@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, HashMap};
 use dashpot_core::{sparse, sparse::Pattern, Channel, DofMap, SecondOrderSystem};
 use dashpot_integrate::output::{CsvRecorder, McapRecorder};
 use dashpot_integrate::{
-    run, LoadCase, NodalLoad, OutputGroup, Params, SceneGeometry, State, TimeFunction,
+    run, LoadCase, NodalLoad, OutputGroup, Params, SceneGeometry, SceneInfo, State, TimeFunction,
 };
 
 /// A 3-node cantilever of springs along x with uz DOFs only, a sensor on
@@ -46,6 +46,7 @@ fn tiny() -> (SecondOrderSystem, SceneGeometry) {
             [None, None, Some(2)],
         ],
         edges: vec![[0, 1], [1, 2], [2, 3]],
+        reference: true,
         scale: 10.0,
         every: 3,
         frame_id: "world".into(),
@@ -215,4 +216,138 @@ fn failed_run_leaves_no_output() {
         0,
         "temporary file removed"
     );
+}
+
+/// A square lattice of `j × j` joints in the plane z = 0, each member
+/// between neighbouring joints refined into `s` elements, plus one closed
+/// ring of `ring` elements whose nodes all have two neighbours. Returns
+/// nodes, elements, the joint node indices and the member count (the
+/// corners of the lattice bend by 90°: joints).
+/// Nodes, elements, joints, member count.
+type Lattice = (Vec<[f64; 3]>, Vec<[usize; 2]>, Vec<usize>, usize);
+
+fn lattice(j: usize, s: usize, ring: usize) -> Lattice {
+    let mut nodes = Vec::new();
+    let mut joints = Vec::new();
+    for a in 0..j {
+        for b in 0..j {
+            joints.push(nodes.len());
+            nodes.push([a as f64, b as f64, 0.0]);
+        }
+    }
+    let mut elements = Vec::new();
+    let mut members = 0;
+    for a in 0..j {
+        for b in 0..j {
+            for (da, db) in [(1usize, 0usize), (0, 1)] {
+                if a + da >= j || b + db >= j {
+                    continue;
+                }
+                members += 1;
+                let (p, q) = (joints[a * j + b], joints[(a + da) * j + b + db]);
+                let mut prev = p;
+                for k in 1..s {
+                    let t = k as f64 / s as f64;
+                    let id = nodes.len();
+                    nodes.push([a as f64 + t * da as f64, b as f64 + t * db as f64, 0.0]);
+                    elements.push([prev, id]);
+                    prev = id;
+                }
+                elements.push([prev, q]);
+            }
+        }
+    }
+    let first = nodes.len();
+    for k in 0..ring {
+        let phi = 2.0 * std::f64::consts::PI * k as f64 / ring as f64;
+        nodes.push([phi.cos(), phi.sin(), 5.0]);
+        elements.push([first + k, first + (k + 1) % ring]);
+    }
+    (nodes, elements, joints, members + usize::from(ring > 0))
+}
+
+#[test]
+fn scene_draws_members_within_the_segment_budget() {
+    // 400 ring elements bend by 0.9° each: one closed member
+    let (j, s, ring) = (30, 8, 400);
+    let (nodes, mut elements, joints, members) = lattice(j, s, ring);
+    let nel = elements.len();
+    // a duplicated element and a reversed duplicate are drawn once
+    elements.push(elements[0]);
+    elements.push([elements[1][1], elements[1][0]]);
+    let translations: Vec<[Option<usize>; 3]> =
+        (0..nodes.len()).map(|i| [None, None, Some(i)]).collect();
+    let build = |budget: usize| {
+        SceneGeometry::from_elements(
+            nodes.clone(),
+            translations.clone(),
+            &elements,
+            budget,
+            1.0,
+            1,
+            "world",
+        )
+    };
+    let on_member = |g: &SceneGeometry, [a, b]: [usize; 2]| {
+        // both ends on one straight lattice line (same x or same y) or on the ring
+        let (p, q) = (g.nodes[a], g.nodes[b]);
+        p[2] == q[2] && (p[2] == 5.0 || p[0] == q[0] || p[1] == q[1])
+    };
+    // everything fits twice: all elements, with the undeformed reference
+    let (g, info) = build(2 * nel);
+    assert_eq!(info.elements, nel);
+    assert_eq!(info.members, members);
+    assert_eq!((info.segments, info.stride, info.reference), (nel, 1, true));
+    // fits once: deformed only, every element
+    let (g1, info) = build(nel + 10);
+    assert_eq!(
+        (info.segments, info.stride, info.reference),
+        (nel, 1, false)
+    );
+    assert!(!g1.reference);
+    let mut e1: Vec<[usize; 2]> = g1
+        .edges
+        .iter()
+        .map(|&[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    let mut e0: Vec<[usize; 2]> = g.edges.clone();
+    e1.sort_unstable();
+    e0.sort_unstable();
+    assert_eq!(e0, e1, "same segments, grouped by member");
+    // decimated: the smallest stride that fits, every joint kept
+    let budget = 5000;
+    let (g, info) = build(budget);
+    assert!(info.segments <= budget && info.members_drawn == members);
+    assert!(info.stride > 1);
+    let count = |k: usize| (members - 1) * s.div_ceil(k) + ring.div_ceil(k);
+    assert_eq!(info.segments, count(info.stride));
+    assert!(
+        count(info.stride - 1) > budget,
+        "stride is the smallest that fits"
+    );
+    let drawn: std::collections::HashSet<usize> = g.edges.iter().flatten().copied().collect();
+    assert!(
+        joints.iter().all(|v| drawn.contains(v)),
+        "every joint drawn"
+    );
+    assert!(g.edges.iter().all(|&e| on_member(&g, e)));
+    // fewer segments than members: a subset of members as chords, said so
+    let (g, info) = build(500);
+    assert!(info.segments <= 500 && info.members_drawn < members);
+    assert_eq!(info.members_drawn, g.edges.len());
+    assert!(g.edges.iter().all(|&e| on_member(&g, e)));
+    let summary = info.summary();
+    assert!(summary.contains("dropped"), "{summary}");
+    // the scene message carries exactly the budgeted points, no reference
+    let mut buf = String::new();
+    let x = vec![0.0; nodes.len()];
+    g.scene_update(&mut buf, 0.5, "c", &x);
+    let v: serde_json::Value = serde_json::from_str(&buf).unwrap();
+    let lines = v["entities"][0]["lines"].as_array().unwrap();
+    assert_eq!(lines.len(), 1);
+    assert_eq!(
+        lines[0]["points"].as_array().unwrap().len(),
+        2 * info.segments
+    );
+    let _: &SceneInfo = &info;
 }

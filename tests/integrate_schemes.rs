@@ -170,7 +170,7 @@ fn average_acceleration_conserves_energy_without_damping() {
             "T+U drifted: {} vs {e0}",
             e.kinetic + e.strain
         );
-        assert!(e.dissipated == 0.0 && e.input == 0.0);
+        assert!(e.dissipated == 0.0 && e.input == 0.0 && e.numerical == 0.0);
     }
 }
 
@@ -337,26 +337,167 @@ fn simulated_numerical_damping_matches_spectral_radius() {
 }
 
 #[test]
-fn dissipative_schemes_lose_energy_and_report_it_as_balance_error() {
+fn dissipative_schemes_report_their_numerical_dissipation_and_balance_closes() {
     let n = 30;
     let sys = chain(n, 1.0, 1e4, 0.0, 0.0);
     let x0: Vec<f64> = (0..n)
         .map(|i| if i % 2 == 0 { 1e-3 } else { -1e-3 })
         .collect();
-    let params = Params {
-        scheme: Scheme::GeneralizedAlpha { rho_inf: 0.6 },
-        dt: 0.02,
-        ..Default::default()
-    };
-    let mut integ = Integrator::new(&sys, &params, &[start(x0)]).unwrap();
-    let e0 = integ.energy(0).initial;
-    for _ in 0..500 {
-        integ.step().unwrap();
+    for scheme in [
+        Scheme::GeneralizedAlpha { rho_inf: 0.6 },
+        Scheme::Hht { alpha: -0.2 },
+    ] {
+        let params = Params {
+            scheme,
+            dt: 0.02,
+            ..Default::default()
+        };
+        let mut integ = Integrator::new(&sys, &params, &[start(x0.clone())]).unwrap();
+        let e0 = integ.energy(0).initial;
+        for _ in 0..500 {
+            integ.step().unwrap();
+            let e = integ.energy(0);
+            // W_num is computed from the step increments, not as the
+            // remainder: the balance closing checks the α-weighted equation
+            assert!(
+                e.balance_error.abs() < 1e-12 * e0,
+                "{scheme:?}: balance {:e} of {e0:e}",
+                e.balance_error
+            );
+        }
+        let e = integ.energy(0);
+        // no physical damping: the loss is all algorithmic
+        assert!(e.kinetic + e.strain < 0.9 * e0);
+        assert!(e.dissipated == 0.0 && e.input == 0.0);
+        assert!((e.numerical - (e0 - e.kinetic - e.strain)).abs() < 1e-12 * e0);
     }
-    let e = integ.energy(0);
-    // no physical damping: the loss is all algorithmic
-    assert!(e.kinetic + e.strain < 0.9 * e0);
-    assert!((e.balance_error - (e.kinetic + e.strain - e0)).abs() < 1e-12 * e0);
+}
+
+/// Least-squares slope of `ln y` against the step index.
+fn log_slope(y: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+    for (i, v) in y.iter().enumerate() {
+        let (x, l) = (i as f64, v.ln());
+        sx += x;
+        sy += l;
+        sxx += x * x;
+        sxy += x * l;
+    }
+    (n * sxy - sx * sy) / (n * sxx - sx * sx)
+}
+
+#[test]
+fn numerical_dissipation_rate_matches_spectral_radius() {
+    // undamped SDOF: the algorithmic energy loss per step is set by the
+    // principal roots of the amplification matrix, |λ| = ρ(Ωh), so
+    // T + U ~ ρ^{2n}; the audit's W_num must follow that rate and make up
+    // the whole loss
+    let w = 2.0 * PI;
+    let sys = sdof(1.0, 0.0, w * w);
+    for scheme in [
+        Scheme::Hht { alpha: -0.3 },
+        Scheme::GeneralizedAlpha { rho_inf: 0.5 },
+        Scheme::GeneralizedAlpha { rho_inf: 0.0 },
+    ] {
+        let omega_h = 0.6;
+        let dt = omega_h / w;
+        let rho = spectral_radius(&amplification(scheme.coefficients().unwrap(), omega_h));
+        let params = Params {
+            scheme,
+            dt,
+            ..Default::default()
+        };
+        let mut integ = Integrator::new(&sys, &params, &[start(vec![1.0])]).unwrap();
+        for _ in 0..20 {
+            integ.step().unwrap(); // the spurious root dies out
+        }
+        // ten periods of the mechanical energy T + U = E_0 − W_num
+        let period_steps = (2.0 * PI / omega_h).round() as usize;
+        let mut mech = Vec::new();
+        for _ in 0..10 * period_steps {
+            integ.step().unwrap();
+            let e = integ.energy(0);
+            mech.push(e.initial - e.numerical);
+            assert!(
+                (e.initial - e.numerical - e.kinetic - e.strain).abs() < 1e-12 * e.initial,
+                "{scheme:?}: W_num is not the whole loss"
+            );
+        }
+        let slope = log_slope(&mech);
+        assert!(
+            (slope - 2.0 * rho.ln()).abs() < 0.02 * (2.0 * rho.ln()).abs(),
+            "{scheme:?} Ωh = {omega_h}: d ln(T+U)/dn = {slope}, theory 2 ln ρ = {}",
+            2.0 * rho.ln()
+        );
+    }
+}
+
+#[test]
+fn energy_balance_closes_for_every_scheme_with_damping_and_forcing() {
+    let n = 40;
+    let sys = chain(n, 1.0, 1e4, 2e-3, 0.0);
+    let case = LoadCase {
+        x0: Some((0..n).map(|i| 1e-4 * (i as f64).sin()).collect()),
+        forces: vec![
+            NodalLoad {
+                dof: n - 1,
+                scale: 10.0,
+                function: TimeFunction::Harmonic {
+                    frequency: 3.0,
+                    phase: 0.2,
+                    start: 0.0,
+                },
+            },
+            NodalLoad {
+                dof: n / 2,
+                scale: 5.0,
+                function: TimeFunction::SineSweep {
+                    f0: 1.0,
+                    f1: 20.0,
+                    start: 0.0,
+                    duration: 2.0,
+                },
+            },
+        ],
+        ..LoadCase::named("forced")
+    };
+    for (scheme, dt) in [
+        (Scheme::Hht { alpha: -0.25 }, 2e-3),
+        (Scheme::GeneralizedAlpha { rho_inf: 0.3 }, 2e-3),
+        (Scheme::LinearAcceleration, 2e-3),
+        (
+            Scheme::Newmark {
+                beta: 0.3,
+                gamma: 0.6,
+            },
+            2e-3,
+        ),
+        (Scheme::CentralDifference, 2e-4),
+    ] {
+        let params = Params {
+            scheme,
+            dt,
+            ..Default::default()
+        };
+        let mut integ = Integrator::new(&sys, &params, std::slice::from_ref(&case)).unwrap();
+        let mut scale = 0.0f64;
+        for _ in 0..(3.0 / dt) as usize {
+            integ.step().unwrap();
+            let e = integ.energy(0);
+            scale = scale.max(e.input.abs()).max(e.kinetic + e.strain);
+            assert!(
+                e.balance_error.abs() < 1e-10 * scale,
+                "{scheme:?}: balance {:e} vs scale {scale:e}",
+                e.balance_error
+            );
+        }
+        let e = integ.energy(0);
+        assert!(e.dissipated > 0.0 && e.input != 0.0);
+        if matches!(scheme, Scheme::Hht { .. } | Scheme::GeneralizedAlpha { .. }) {
+            assert!(e.numerical > 0.0, "{scheme:?} dissipates: {e:?}");
+        }
+    }
 }
 
 #[test]

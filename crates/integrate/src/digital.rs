@@ -48,6 +48,8 @@ pub struct DigitalLoop {
     b_cols: Vec<Vec<(usize, f64)>>,
     y: Vec<f64>,
     u: Vec<f64>,
+    /// `u_n` of every case (`p · cases`, case-major), for the outputs.
+    u_all: Vec<f64>,
     gy: Vec<f64>,
     uc: Vec<f64>,
     scratch: Vec<(usize, f64)>,
@@ -129,6 +131,7 @@ impl DigitalLoop {
             b_cols,
             y: vec![0.0; m],
             u: vec![0.0; p],
+            u_all: vec![0.0; p * cases.len().max(1)],
             gy: vec![0.0; p],
             uc: vec![0.0; nc],
             scratch: Vec::with_capacity(n.min(1 << 16)),
@@ -152,6 +155,8 @@ impl DigitalLoop {
             for (u, gy) in self.u.iter_mut().zip(&self.gy) {
                 *u -= gy;
             }
+            let p = self.u.len();
+            self.u_all[case * p..(case + 1) * p].copy_from_slice(&self.u);
             self.scratch.clear();
             for (j, &uj) in self.u.iter().enumerate() {
                 self.scratch
@@ -183,9 +188,11 @@ impl DigitalLoop {
         &self.controller
     }
 
-    /// The actuator forces `u_n` held over the next step (last case).
-    pub fn u(&self) -> &[f64] {
-        &self.u
+    /// The actuator forces `u_n` held over the next step, of load case
+    /// `case`.
+    pub fn u(&self, case: usize) -> &[f64] {
+        let p = self.u.len();
+        &self.u_all[case * p..(case + 1) * p]
     }
 }
 
@@ -216,6 +223,12 @@ impl State for DigitalLoop {
     }
     fn case_name(&self, case: usize) -> &str {
         self.plant.case_name(case)
+    }
+    fn actuator_forces(&self, case: usize) -> Option<&[f64]> {
+        Some(self.u(case))
+    }
+    fn controller_states(&self, case: usize) -> Option<&[f64]> {
+        Some(self.controller.x(case))
     }
 }
 

@@ -14,15 +14,38 @@
 //! `S`; the updates are one elementwise pass. Nothing is allocated inside
 //! [`Integrator::step`].
 //!
-//! **Energy audit.** With `v̄ = (v_n + v_{n+1})/2` and
-//! `f̄ = (f_n + f_{n+1})/2`, the audit accumulates
-//! `W_d += h v̄ᵀ D v̄` (dissipated) and `W_in += h v̄ᵀ f̄` (input work) and
-//! reports `T = ½ vᵀ M v`, `U = ½ xᵀ K x` and the balance error
-//! `T + U + W_d − W_in − (T_0 + U_0)`. For average acceleration the
-//! balance is exact (to round-off): with `x_{n+1} − x_n = h v̄`,
-//! multiplying the mean of the equations of motion at `n` and `n+1` by
-//! `h v̄` gives `ΔT + ΔU = −h v̄ᵀ D v̄ + h v̄ᵀ f̄`. For the dissipative
-//! schemes the balance error is the energy removed by the algorithm.
+//! **Energy audit.** With `v̄ = ⟨v⟩ = (v_n + v_{n+1})/2`,
+//! `f̄ = ⟨f⟩ = (f_n + f_{n+1})/2` and `Δz = z_{n+1} − z_n`, the audit
+//! accumulates `W_d += h v̄ᵀ D v̄` (physical dissipation, mid-step rule),
+//! `W_in += h v̄ᵀ f̄` (input work) and the algorithmic (numerical)
+//! dissipation `W_num`, and reports `T = ½ vᵀ M v`, `U = ½ xᵀ K x` and
+//! the balance error `T + U + W_d + W_num − W_in − (T_0 + U_0)`, which is
+//! zero to round-off for every scheme.
+//!
+//! Derivation. For symmetric `M, K`, exactly, `ΔT = v̄ᵀ M Δv` and
+//! `ΔU = ⟨x⟩ᵀ K Δx`; the Newmark relations give
+//! `Δv = h⟨a⟩ + h(γ−½)Δa` and `Δx = h v̄ + h²(β−γ/2)Δa`. The scheme's
+//! equation `M a_{n+1−α_m} + D v_{n+1−α_f} + K x_{n+1−α_f} = f_{n+1−α_f}`
+//! with `z_{n+1−α} = ⟨z⟩ + (½−α)Δz` is the mean equation plus a defect,
+//!
+//! $$ M\langle a\rangle + D\langle v\rangle + K\langle x\rangle - \langle f\rangle
+//!    = -\big[(\tfrac12-\alpha_m) M\Delta a + (\tfrac12-\alpha_f)(D\Delta v + K\Delta x - \Delta f)\big], $$
+//!
+//! and multiplying by `h v̄` gives `ΔT + ΔU + h v̄ᵀ D v̄ − h v̄ᵀ f̄ + ΔW_num = 0` with
+//!
+//! $$ \Delta W_{num} = h\,\bar v^T\big[(1-\alpha_m-\gamma) M\Delta a + (\tfrac12-\alpha_f)(K\Delta x + D\Delta v - \Delta f)\big]
+//!    - h^2(\beta-\tfrac\gamma2)\,\langle x\rangle^T K \Delta a . $$
+//!
+//! (The explicit scheme takes the damping force at the predicted velocity
+//! `v_{n+1} − (h/2) a_{n+1}`, which adds `−(h²/2) v̄ᵀ D a_{n+1}`.) For
+//! Newmark's average acceleration (`α_m = α_f = 0`, `β = ¼`, `γ = ½`) the
+//! second term vanishes and the first is `−(h/2) v̄ᵀ (r_{n+1} − r_n)` with
+//! `r = f − M a − D v − K x` the pointwise residual, which the scheme
+//! makes zero at every step: `W_num = 0` and the audit skips that pass
+//! (except on the first step of a singular-mass start, where `r_0 ≠ 0`).
+//! `W_num` is therefore computed from the increments, not as the remainder
+//! of the balance: the balance closing to round-off checks that every step
+//! satisfied the α-weighted equation with the scheme's coefficients.
 use std::time::Instant;
 
 use dashpot_core::factor::{SymbolicFactor, SymmetricFactor};
@@ -33,7 +56,7 @@ use serde::Serialize;
 
 use crate::error::{IntegrateError, Result};
 use crate::explicit;
-use crate::kernel::{FusedOperator, CHUNK};
+use crate::kernel::{FusedOperator, NumericalCoeffs, CHUNK};
 use crate::load::{CompiledCase, LoadCase};
 use crate::scheme::{Coefficients, Scheme};
 
@@ -86,11 +109,19 @@ pub struct Energy {
     pub dissipated: f64,
     /// `∫ vᵀ D_i v dt` for each [`DampingPart`], in order.
     pub dissipated_parts: Vec<f64>,
+    /// The scheme's algorithmic (numerical) dissipation `W_num` (see the
+    /// module docs); zero for average acceleration, positive on the whole
+    /// for HHT-α and generalised-α in undamped motion (it may oscillate
+    /// step by step). With physical damping it also holds the difference
+    /// between the scheme's `D v_{n+1−α_f}` and the mid-step rule of
+    /// `dissipated`, which has no fixed sign (small: 1e-4 of the initial
+    /// energy in the strongly damped closed-loop test).
+    pub numerical: f64,
     /// `∫ vᵀ f dt` (mid-step rule), forces and actuator commands.
     pub input: f64,
     /// `T_0 + U_0`.
     pub initial: f64,
-    /// `T + U + W_d − W_in − (T_0 + U_0)`.
+    /// `T + U + W_d + W_num − W_in − (T_0 + U_0)`.
     pub balance_error: f64,
 }
 
@@ -145,6 +176,17 @@ pub trait State {
     fn a(&self, case: usize) -> &[f64];
     fn energy(&self, case: usize) -> &Energy;
     fn case_name(&self, case: usize) -> &str;
+    /// The actuator forces `u` applied over the next step, when the state
+    /// holds them as samples (the digital-controller form); `None` when
+    /// `u` is a linear function of the state (the assembled closed loop).
+    fn actuator_forces(&self, _case: usize) -> Option<&[f64]> {
+        None
+    }
+    /// The controller states `x_c`, when the controller is integrated as
+    /// its own system (the digital-controller form).
+    fn controller_states(&self, _case: usize) -> Option<&[f64]> {
+        None
+    }
 }
 
 /// The time integrator (see the module docs).
@@ -171,6 +213,12 @@ pub struct Integrator {
     energy: Vec<Energy>,
     qf: Vec<[f64; 3]>,
     partials: Vec<f64>,
+    /// Algorithmic-dissipation pass: its coefficients (None for average
+    /// acceleration, where `W_num = 0`), `a_n` kept for `Δa`, scratch.
+    numerical: Option<NumericalCoeffs>,
+    a_old: Vec<f64>,
+    num_partials: Vec<f64>,
+    num_out: Vec<f64>,
     info: SetupInfo,
 }
 
@@ -274,6 +322,20 @@ impl Integrator {
             }
         }
         let nchunks = n.div_ceil(CHUNK).max(1);
+        let trapezoidal = alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5;
+        let num_coeffs = NumericalCoeffs {
+            h,
+            c_m: 1.0 - alpha_m - gamma,
+            c_f: 0.5 - alpha_f,
+            b2: beta - 0.5 * gamma,
+            one_minus_gamma: 1.0 - gamma,
+            cd: if params.scheme.is_explicit() {
+                1.0
+            } else {
+                0.0
+            },
+        };
+        let needs_num = params.energy_audit && (!trapezoidal || mass_factor.is_none());
         let mut me = Integrator {
             coeffs,
             h,
@@ -303,9 +365,22 @@ impl Integrator {
             parts,
             qf: vec![[0.0; 3]; k],
             partials: vec![0.0; 3 * k * nchunks],
+            numerical: (params.energy_audit && !trapezoidal).then_some(num_coeffs),
+            a_old: if needs_num { vec![0.0; nk] } else { Vec::new() },
+            num_partials: if needs_num {
+                vec![0.0; k * nchunks]
+            } else {
+                Vec::new()
+            },
+            num_out: vec![0.0; k],
             info,
         };
         me.initial_acceleration(mass_factor)?;
+        if me.numerical.is_none() && needs_num {
+            // average acceleration from a singular-mass start: r_0 ≠ 0,
+            // the first step has W_num = (h/2) v̄ᵀ r_0 (cleared after it)
+            me.numerical = Some(num_coeffs);
+        }
         me.audit_quadratic();
         for e in &mut me.energy {
             e.initial = e.kinetic + e.strain;
@@ -412,6 +487,9 @@ impl Integrator {
                 col[i] += f;
             }
         }
+        if self.numerical.is_some() {
+            self.a_old.copy_from_slice(&self.a);
+        }
         match &mut self.solver {
             Solver::Factor(f) => {
                 f.solve_in_place(MatMut::from_column_major_slice_mut(&mut self.rhs, n, k))
@@ -463,6 +541,24 @@ impl Integrator {
         self.step += 1;
         if self.energy_audit {
             self.audit_quadratic();
+            let num = self.numerical;
+            if let Some(c) = num {
+                self.op.numerical_forms(
+                    &self.x,
+                    &self.vbar,
+                    &self.a,
+                    &self.a_old,
+                    c,
+                    k,
+                    &mut self.num_partials,
+                    &mut self.num_out,
+                    self.parallel,
+                );
+                if alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5 {
+                    // the singular-mass start's one step is done
+                    self.numerical = None;
+                }
+            }
             for case in 0..k {
                 let w = &self.vbar[case * n..(case + 1) * n];
                 let mut input = self.compiled[case].power(t0, t1, w);
@@ -472,11 +568,17 @@ impl Integrator {
                 let e = &mut self.energy[case];
                 e.dissipated += h * self.qf[case][2];
                 e.input += h * input;
+                if let Some(c) = num {
+                    // the held external force does not change within a step
+                    let df = self.compiled[case].power_change(t0, t1, w);
+                    e.numerical += h * (self.num_out[case] - c.c_f * df);
+                }
                 for (p, (_, entries)) in self.parts.iter().enumerate() {
                     let q: f64 = entries.iter().map(|&(i, j, d)| w[i] * d * w[j]).sum();
                     e.dissipated_parts[p] += h * q;
                 }
-                e.balance_error = e.kinetic + e.strain + e.dissipated - e.input - e.initial;
+                e.balance_error =
+                    e.kinetic + e.strain + e.dissipated + e.numerical - e.input - e.initial;
                 if !(e.kinetic + e.strain).is_finite() {
                     return Err(IntegrateError::Diverged {
                         step: self.step,

@@ -266,6 +266,108 @@ impl FusedOperator {
     }
 }
 
+/// Coefficients of the algorithmic-dissipation pass
+/// ([`FusedOperator::numerical_forms`]).
+#[derive(Copy, Clone, Debug)]
+pub(crate) struct NumericalCoeffs {
+    pub h: f64,
+    /// `1 − α_m − γ` (weight of `w̄ᵀ M Δa`).
+    pub c_m: f64,
+    /// `½ − α_f` (weight of `w̄ᵀ K Δx`, `w̄ᵀ D Δv`).
+    pub c_f: f64,
+    /// `β − γ/2` (in `Δx = h v̄ + h² (β − γ/2) Δa`).
+    pub b2: f64,
+    /// `1 − γ` (in `Δv = h (a_{n+1} − (1 − γ) Δa)`).
+    pub one_minus_gamma: f64,
+    /// 1 for the explicit scheme, whose damping force is taken at the
+    /// predicted velocity `v_{n+1} − (h/2) a_{n+1}`; 0 otherwise.
+    pub cd: f64,
+}
+
+impl FusedOperator {
+    /// Per case, the matrix part of the algorithmic energy of one step
+    /// (see [`crate::integrator`]):
+    ///
+    /// $$ \sum_j \bar v_j \big[c_m (M\Delta a)_j + c_f (K\Delta x)_j + (D\Delta v')_j\big]
+    ///    - h b_2 \langle x\rangle_j (K\Delta a)_j, $$
+    ///
+    /// with `Δa = a − a_old`, `Δx = h v̄ + h² b_2 Δa`, `⟨x⟩ = x − Δx/2`,
+    /// `Δv = h(a − (1−γ)Δa)`, `Δv' = c_f Δv − cd (h/2) a`, all formed on
+    /// the fly from the stored `x`, `v̄`, `a` and `a_old`. Same
+    /// chunk-ordered reduction as [`Self::quadratic_forms`]; `partials`
+    /// has length `cases · ⌈n / CHUNK⌉`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn numerical_forms(
+        &self,
+        x: &[f64],
+        w: &[f64],
+        a: &[f64],
+        a_old: &[f64],
+        c: NumericalCoeffs,
+        cases: usize,
+        partials: &mut [f64],
+        out: &mut [f64],
+        parallel: bool,
+    ) {
+        let n = self.n;
+        let NumericalCoeffs {
+            h,
+            c_m,
+            c_f,
+            b2,
+            one_minus_gamma,
+            cd,
+        } = c;
+        let chunk_sum = |chunk: usize, p: &mut [f64]| {
+            p.iter_mut().for_each(|z| *z = 0.0);
+            for j in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
+                let (s, e) = (self.col_ptr[j], self.col_ptr[j + 1]);
+                let rows = &self.row_idx[s..e];
+                for (case, pc) in p.iter_mut().enumerate().take(cases) {
+                    let off = case * n;
+                    let (xc, wc, ac, oc) = (
+                        &x[off..off + n],
+                        &w[off..off + n],
+                        &a[off..off + n],
+                        &a_old[off..off + n],
+                    );
+                    let (mut acc_a, mut acc_b) = (0.0, 0.0);
+                    for (q, &i) in rows.iter().enumerate() {
+                        let da = ac[i] - oc[i];
+                        let dx = h * wc[i] + h * h * b2 * da;
+                        let kq = self.k[s + q];
+                        acc_a += c_m * self.m[s + q] * da + c_f * kq * dx;
+                        acc_b += kq * da;
+                    }
+                    if let Some(d) = &self.d {
+                        for (q, &i) in rows.iter().enumerate() {
+                            let da = ac[i] - oc[i];
+                            let dv = h * (ac[i] - one_minus_gamma * da);
+                            acc_a += d[s + q] * (c_f * dv - cd * 0.5 * h * ac[i]);
+                        }
+                    }
+                    let da = ac[j] - oc[j];
+                    let xm = xc[j] - 0.5 * (h * wc[j] + h * h * b2 * da);
+                    *pc += wc[j] * acc_a - h * b2 * xm * acc_b;
+                }
+            }
+        };
+        if parallel && n >= 2 * CHUNK {
+            partials
+                .par_chunks_mut(cases)
+                .enumerate()
+                .for_each(|(chunk, p)| chunk_sum(chunk, p));
+        } else {
+            for (chunk, p) in partials.chunks_mut(cases).enumerate() {
+                chunk_sum(chunk, p);
+            }
+        }
+        for (case, o) in out.iter_mut().enumerate().take(cases) {
+            *o = partials.chunks(cases).map(|p| p[case]).sum();
+        }
+    }
+}
+
 struct SyncPtr(*mut f64);
 // SAFETY: used only for disjoint writes (see `step_residual`).
 unsafe impl Sync for SyncPtr {}

@@ -52,6 +52,6 @@ pub use digital::{DigitalController, DigitalLoop};
 pub use error::{IntegrateError, Result};
 pub use integrator::{DampingPart, Energy, Integrator, Params, SetupInfo, State};
 pub use load::{ActuatorLoad, LoadCase, NodalLoad, TimeFunction};
-pub use output::{OutputGroup, Recorder, SceneGeometry};
+pub use output::{OutputGroup, Recorder, SceneGeometry, SceneInfo};
 pub use run::{run, RunInfo};
 pub use scheme::{Coefficients, Scheme};

@@ -322,4 +322,19 @@ impl CompiledCase {
         }
         p
     }
+
+    /// `wᵀ (f(t1) − f(t0))`: the force change over a step against a
+    /// velocity (the algorithmic-energy term of the α-weighted force).
+    pub fn power_change(&self, t0: f64, t1: f64, w: &[f64]) -> f64 {
+        let mut p = 0.0;
+        for (entries, g) in &self.terms {
+            let s = g.eval(t1) - g.eval(t0);
+            if s != 0.0 {
+                for &(i, c) in entries {
+                    p += c * s * w[i];
+                }
+            }
+        }
+        p
+    }
 }

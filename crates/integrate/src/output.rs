@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use dashpot_core::atomic::temp_path;
 use dashpot_core::{SecondOrderSystem, SparseMat};
+use serde::Serialize;
 
 use crate::error::{IntegrateError, Result};
 use crate::integrator::State;
@@ -26,9 +27,21 @@ pub struct OutputGroup {
     /// One label per row, sanitised to `[A-Za-z0-9_]` (Foxglove message
     /// paths use them as field names).
     pub labels: Vec<String>,
+    source: Source,
     acc: Option<RowMap>,
     vel: Option<RowMap>,
     disp: Option<RowMap>,
+}
+
+/// Where an output group takes its values from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Source {
+    /// `A ẍ + V ẋ + X x` of the integrated state.
+    Linear,
+    /// The sampled actuator forces ([`State::actuator_forces`]).
+    Actuators,
+    /// The separately integrated controller states ([`State::controller_states`]).
+    Controller,
 }
 
 /// `node 12 uz` → `node_12_uz`.
@@ -85,6 +98,7 @@ impl OutputGroup {
         Ok(OutputGroup {
             topic,
             labels: labels.iter().map(|l| sanitize(l)).collect(),
+            source: Source::Linear,
             acc,
             vel,
             disp,
@@ -134,6 +148,53 @@ impl OutputGroup {
         Self::linear(topic, labels, n, None, None, Some(&X))
     }
 
+    /// The actuator forces `u` held by the state (digital-controller form:
+    /// `u_n = H_vc ẋ_c + H_dc x_c − G y_n`), one label per actuator. The
+    /// assembled closed loop records the same quantity as a
+    /// [`OutputGroup::linear`] group of its state.
+    pub fn actuator_forces(topic: impl Into<String>, labels: &[String]) -> OutputGroup {
+        Self::sampled(topic.into(), labels, Source::Actuators)
+    }
+
+    /// The controller states `x_c` of a separately integrated controller
+    /// (digital-controller form), one label per controller DOF.
+    pub fn controller_states(topic: impl Into<String>, labels: &[String]) -> OutputGroup {
+        Self::sampled(topic.into(), labels, Source::Controller)
+    }
+
+    fn sampled(topic: String, labels: &[String], source: Source) -> OutputGroup {
+        OutputGroup {
+            topic,
+            labels: labels.iter().map(|l| sanitize(l)).collect(),
+            source,
+            acc: None,
+            vel: None,
+            disp: None,
+        }
+    }
+
+    /// Checks that `state` provides this group's values (a sampled group
+    /// needs the digital-controller form) with one value per label.
+    pub fn check(&self, state: &dyn State) -> Result<()> {
+        let got = match self.source {
+            Source::Linear => return Ok(()),
+            Source::Actuators => state.actuator_forces(0).map(|u| u.len()),
+            Source::Controller => state.controller_states(0).map(|x| x.len()),
+        };
+        match got {
+            Some(len) if len == self.len() => Ok(()),
+            Some(len) => Err(IntegrateError::Length {
+                what: format!("output group {}", self.topic),
+                len,
+                expected: self.len(),
+            }),
+            None => Err(IntegrateError::Controller(format!(
+                "output group {} needs the controller in digital form",
+                self.topic
+            ))),
+        }
+    }
+
     /// Number of outputs.
     pub fn len(&self) -> usize {
         self.labels.len()
@@ -147,6 +208,15 @@ impl OutputGroup {
     /// `out = A ẍ + V ẋ + X x` for one case.
     pub fn evaluate(&self, state: &dyn State, case: usize, out: &mut [f64]) {
         out.iter_mut().for_each(|z| *z = 0.0);
+        let sampled = match self.source {
+            Source::Linear => None,
+            Source::Actuators => state.actuator_forces(case),
+            Source::Controller => state.controller_states(case),
+        };
+        if let Some(z) = sampled {
+            out.copy_from_slice(z);
+            return;
+        }
         if let Some(m) = &self.acc {
             m.apply_add(state.a(case), out);
         }
@@ -168,14 +238,250 @@ pub struct SceneGeometry {
     /// Global DOF indices of each node's `ux, uy, uz` (None when fixed or
     /// absent).
     pub translations: Vec<[Option<usize>; 3]>,
-    /// Node index pairs drawn as line segments.
+    /// Node index pairs drawn as line segments (elements, or chords of
+    /// decimated members: see [`SceneGeometry::from_elements`]).
     pub edges: Vec<[usize; 2]>,
+    /// Also draw the undeformed structure (grey) in every message.
+    pub reference: bool,
     /// Displacement magnification.
     pub scale: f64,
     /// A scene message every this many records.
     pub every: usize,
     /// Foxglove frame id.
     pub frame_id: String,
+}
+
+/// What [`SceneGeometry::from_elements`] drew and what it dropped to stay
+/// within the segment budget.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SceneInfo {
+    /// Distinct element edges of the mesh.
+    pub elements: usize,
+    /// Members: maximal straight chains of elements through nodes shared
+    /// by exactly two elements (a refined member between two joints is one
+    /// member; a bend over 1° or a third element makes a joint).
+    pub members: usize,
+    /// Members drawn (all of them unless there are more than the budget).
+    pub members_drawn: usize,
+    /// Line segments drawn per deformed drawing.
+    pub segments: usize,
+    /// Every `stride`-th node along a member is kept (1 = every element).
+    pub stride: usize,
+    /// Whether the undeformed reference drawing fits as well.
+    pub reference: bool,
+    /// The budget asked for.
+    pub max_segments: usize,
+}
+
+impl SceneInfo {
+    /// One line for the log saying what was drawn and what was dropped.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "scene: {} elements in {} members drawn as {} line segments (budget {})",
+            self.elements, self.members, self.segments, self.max_segments
+        );
+        if self.stride > 1 {
+            let _ = write!(
+                s,
+                "; members decimated to every {}th node (joints kept)",
+                self.stride
+            );
+        }
+        if self.members_drawn < self.members {
+            let _ = write!(
+                s,
+                "; {} of {} members dropped (every {}th member drawn as a chord)",
+                self.members - self.members_drawn,
+                self.members,
+                self.members.div_ceil(self.members_drawn.max(1))
+            );
+        }
+        if !self.reference {
+            s.push_str("; undeformed reference drawing dropped");
+        }
+        s
+    }
+}
+
+/// Largest bend (degrees) at a node inside one member.
+const MEMBER_BEND_DEGREES: f64 = 1.0;
+
+/// Splits the element graph into members: maximal paths whose interior
+/// nodes belong to exactly two element edges that continue straight on
+/// (bend at most [`MEMBER_BEND_DEGREES`]); closed loops of such nodes are
+/// members too. Each member is its node sequence.
+fn members(coords: &[[f64; 3]], edges: &[[usize; 2]]) -> Vec<Vec<usize>> {
+    let nnodes = coords.len();
+    let mut deg = vec![0usize; nnodes + 1];
+    for &[a, b] in edges {
+        deg[a + 1] += 1;
+        deg[b + 1] += 1;
+    }
+    for i in 0..nnodes {
+        deg[i + 1] += deg[i];
+    }
+    let ptr = deg; // CSR offsets
+    let mut fill = ptr.clone();
+    let mut adj = vec![(0usize, 0usize); ptr[nnodes]]; // (neighbour, edge)
+    for (e, &[a, b]) in edges.iter().enumerate() {
+        adj[fill[a]] = (b, e);
+        fill[a] += 1;
+        adj[fill[b]] = (a, e);
+        fill[b] += 1;
+    }
+    let cos_max = MEMBER_BEND_DEGREES.to_radians().cos();
+    let inner: Vec<bool> = (0..nnodes)
+        .map(|v| {
+            if ptr[v + 1] - ptr[v] != 2 {
+                return false;
+            }
+            let (a, b) = (adj[ptr[v]].0, adj[ptr[v] + 1].0);
+            let d = |w: usize| -> [f64; 3] { std::array::from_fn(|k| coords[w][k] - coords[v][k]) };
+            let (da, db) = (d(a), d(b));
+            let dot: f64 = (0..3).map(|k| da[k] * db[k]).sum();
+            let na = da.iter().map(|z| z * z).sum::<f64>().sqrt();
+            let nb = db.iter().map(|z| z * z).sum::<f64>().sqrt();
+            // straight on: the two neighbours lie in opposite directions
+            na > 0.0 && nb > 0.0 && -dot >= cos_max * na * nb
+        })
+        .collect();
+    let degree = |v: usize| if inner[v] { 2 } else { usize::MAX };
+    let mut used = vec![false; edges.len()];
+    let mut out = Vec::new();
+    let walk = |start: usize, first: (usize, usize), used: &mut [bool]| {
+        let mut chain = vec![start];
+        let (mut prev_edge, mut v) = (first.1, first.0);
+        used[prev_edge] = true;
+        chain.push(v);
+        while degree(v) == 2 && v != start {
+            let next = adj[ptr[v]..ptr[v + 1]]
+                .iter()
+                .find(|&&(_, e)| e != prev_edge && !used[e]);
+            match next {
+                Some(&(w, e)) => {
+                    used[e] = true;
+                    prev_edge = e;
+                    v = w;
+                    chain.push(v);
+                }
+                None => break,
+            }
+        }
+        chain
+    };
+    for v in 0..nnodes {
+        if !inner[v] {
+            for q in ptr[v]..ptr[v + 1] {
+                if !used[adj[q].1] {
+                    out.push(walk(v, adj[q], &mut used));
+                }
+            }
+        }
+    }
+    // what is left are closed loops of degree-2 nodes
+    for v in 0..nnodes {
+        for q in ptr[v]..ptr[v + 1] {
+            if !used[adj[q].1] {
+                out.push(walk(v, adj[q], &mut used));
+            }
+        }
+    }
+    out
+}
+
+impl SceneGeometry {
+    /// The drawing of a mesh's element edges within a budget of
+    /// `max_segments` line segments per scene message: the edges are
+    /// grouped into members (see [`SceneInfo::members`]); if every element
+    /// fits twice (deformed and undeformed), all are drawn; otherwise the
+    /// deformed drawing alone keeps every `stride`-th node along each
+    /// member plus its end joints, with the smallest stride that fits; if
+    /// even one chord per member does not fit, every `m`-th member is drawn
+    /// as a chord. Element edges are deduplicated; self-loops dropped.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_elements(
+        nodes: Vec<[f64; 3]>,
+        translations: Vec<[Option<usize>; 3]>,
+        elements: &[[usize; 2]],
+        max_segments: usize,
+        scale: f64,
+        every: usize,
+        frame_id: impl Into<String>,
+    ) -> (SceneGeometry, SceneInfo) {
+        let max_segments = max_segments.max(1);
+        let mut edges: Vec<[usize; 2]> = elements
+            .iter()
+            .filter(|e| e[0] != e[1])
+            .map(|&[a, b]| if a < b { [a, b] } else { [b, a] })
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let mut info = SceneInfo {
+            elements: edges.len(),
+            max_segments,
+            stride: 1,
+            ..Default::default()
+        };
+        let chains = members(&nodes, &edges);
+        info.members = chains.len();
+        let drawn = if 2 * edges.len() <= max_segments {
+            info.reference = true;
+            info.members_drawn = chains.len();
+            edges
+        } else {
+            // segments of a chain of L elements at stride k: ⌈L/k⌉
+            let count =
+                |k: usize| -> usize { chains.iter().map(|c| (c.len() - 1).div_ceil(k)).sum() };
+            let longest = chains.iter().map(|c| c.len() - 1).max().unwrap_or(1);
+            if chains.len() <= max_segments {
+                let (mut lo, mut hi) = (1usize, longest.max(1));
+                while lo < hi {
+                    let mid = (lo + hi) / 2;
+                    if count(mid) <= max_segments {
+                        hi = mid;
+                    } else {
+                        lo = mid + 1;
+                    }
+                }
+                info.stride = lo;
+                info.members_drawn = chains.len();
+                let mut out = Vec::with_capacity(count(lo));
+                for c in &chains {
+                    let last = c.len() - 1;
+                    let mut i = 0;
+                    while i < last {
+                        let j = (i + lo).min(last);
+                        out.push([c[i], c[j]]);
+                        i = j;
+                    }
+                }
+                out
+            } else {
+                let m = chains.len().div_ceil(max_segments);
+                info.stride = longest;
+                let out: Vec<[usize; 2]> = chains
+                    .iter()
+                    .step_by(m)
+                    .map(|c| [c[0], c[c.len() - 1]])
+                    .collect();
+                info.members_drawn = out.len();
+                out
+            }
+        };
+        info.segments = drawn.len();
+        (
+            SceneGeometry {
+                nodes,
+                translations,
+                edges: drawn,
+                reference: info.reference,
+                scale,
+                every,
+                frame_id: frame_id.into(),
+            },
+            info,
+        )
+    }
 }
 
 /// Something that receives the state at recorded steps.
@@ -194,10 +500,17 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> IntegrateError + '_ {
 }
 
 fn energy_fields(parts: &[String]) -> Vec<String> {
-    let mut f: Vec<String> = ["kinetic", "strain", "dissipated", "input", "balance_error"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut f: Vec<String> = [
+        "kinetic",
+        "strain",
+        "dissipated",
+        "numerical",
+        "input",
+        "balance_error",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     for p in parts {
         f.push(format!("dissipated_{}", sanitize(p)));
     }
@@ -206,7 +519,14 @@ fn energy_fields(parts: &[String]) -> Vec<String> {
 
 fn energy_values(e: &crate::Energy, out: &mut Vec<f64>) {
     out.clear();
-    out.extend([e.kinetic, e.strain, e.dissipated, e.input, e.balance_error]);
+    out.extend([
+        e.kinetic,
+        e.strain,
+        e.dissipated,
+        e.numerical,
+        e.input,
+        e.balance_error,
+    ]);
     out.extend(e.dissipated_parts.iter().copied());
 }
 
@@ -335,7 +655,7 @@ impl SceneGeometry {
             "{{\"deletions\":[],\"entities\":[{{\"timestamp\":{{\"sec\":{sec},\"nsec\":{nsec}}},\"frame_id\":\"{}\",\"id\":\"{}\",\"lifetime\":{{\"sec\":0,\"nsec\":0}},\"frame_locked\":false,\"metadata\":[{{\"key\":\"scale\",\"value\":\"{}\"}}],\"arrows\":[],\"cubes\":[],\"spheres\":[],\"cylinders\":[],\"lines\":[",
             self.frame_id, id, self.scale
         );
-        if self.edges.len() <= 20_000 {
+        if self.reference {
             self.line(buf, None, [0.6, 0.6, 0.6, 0.5], 1.0);
             buf.push(',');
         }
@@ -390,6 +710,9 @@ impl McapRecorder {
         scene: Option<SceneGeometry>,
         metadata: &BTreeMap<String, String>,
     ) -> Result<McapRecorder> {
+        for g in &groups {
+            g.check(state)?;
+        }
         let tmp = temp_path(path);
         let merr = |e: mcap::McapError| IntegrateError::Mcap {
             path: path.display().to_string(),
@@ -570,6 +893,9 @@ impl CsvRecorder {
         groups: Vec<OutputGroup>,
         damping_parts: &[String],
     ) -> Result<CsvRecorder> {
+        for g in &groups {
+            g.check(state)?;
+        }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let mut files = Vec::new();
         let efields = energy_fields(damping_parts);

@@ -34,13 +34,14 @@ pub struct RunInfo {
     pub records: usize,
     /// Largest `|balance error|` over cases at the recorded steps.
     pub max_balance_error: f64,
-    /// Largest increase of `T + U + W_d − W_in` above its initial value
+    /// Largest value of the balance error `T + U + W_d + W_num − W_in − E_0`
     /// at the recorded steps (positive means energy was created).
     pub max_energy_gain: f64,
 }
 
 /// Runs `steps` steps, recording at t = 0 and every `every` steps (and at
-/// the last step); `progress(done, total)` is called at each record.
+/// the last step); `progress(done, total)` is called after every step (it
+/// should be cheap: a progress bar position, a throttled log line).
 pub fn run(
     s: &mut dyn Stepper,
     steps: usize,
@@ -72,8 +73,8 @@ pub fn run(
         info.step_seconds += t0.elapsed().as_secs_f64();
         if i.is_multiple_of(every) || i == steps {
             record(&*s, &mut info, recorders)?;
-            progress(i, steps);
         }
+        progress(i, steps);
     }
     for r in recorders.iter_mut() {
         r.finish()?;

@@ -87,6 +87,9 @@ struct OutputSpec {
     scene_every: Option<usize>,
     /// Displacement magnification in the scene.
     scene_scale: Option<f64>,
+    /// At most this many line segments per scene message (default 20000):
+    /// elements are grouped into members and decimated beyond it.
+    scene_max_segments: Option<Spanned<usize>>,
     /// Node ids whose translations are recorded.
     #[serde(default)]
     nodes: Vec<Spanned<u64>>,
@@ -354,6 +357,15 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 )
             })?;
             if digital {
+                // the same topics and labels as the assembled form below,
+                // taken from the sampled u_n and the controller's own state
+                let labels: Vec<String> = plant.actuators.iter().map(|a| a.label.clone()).collect();
+                extra_groups.push(OutputGroup::actuator_forces("actuators", &labels));
+                let nc = c.Mc.nrows();
+                if nc > 0 {
+                    let cl_labels: Vec<String> = (0..nc).map(|i| c.dofs.label(i)).collect();
+                    extra_groups.push(OutputGroup::controller_states("controller", &cl_labels));
+                }
                 (plant, Some(c))
             } else {
                 let cl = dashpot_control::close_loop(&plant, &c)?;
@@ -528,6 +540,16 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         groups.push(OutputGroup::dofs("nodes", &labels, &idx, n)?);
     }
     let scene_every = scen.output.scene_every.unwrap_or(1);
+    let max_segments = match &scen.output.scene_max_segments {
+        Some(m) if *m.get_ref() == 0 => {
+            return Err(ctx.at(
+                m.span(),
+                "scene_max_segments must be at least 1 (use scene_every = 0 for no scene)",
+            ))
+        }
+        Some(m) => *m.get_ref(),
+        None => 20_000,
+    };
     let scene = (scene_every > 0 && !mesh.elements.is_empty()).then(|| {
         let translations = mesh
             .nodes
@@ -536,14 +558,22 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 [Direction::Ux, Direction::Uy, Direction::Uz].map(|d| sys.dofs.index_of(nd.id, d))
             })
             .collect();
-        SceneGeometry {
-            nodes: mesh.nodes.iter().map(|nd| nd.x).collect(),
+        let elements: Vec<[usize; 2]> = mesh.elements.iter().map(|e| e.nodes).collect();
+        let (geom, info) = SceneGeometry::from_elements(
+            mesh.nodes.iter().map(|nd| nd.x).collect(),
             translations,
-            edges: mesh.elements.iter().map(|e| e.nodes).collect(),
-            scale: scen.output.scene_scale.unwrap_or(1.0),
-            every: scene_every,
-            frame_id: "world".into(),
+            &elements,
+            max_segments,
+            scen.output.scene_scale.unwrap_or(1.0),
+            scene_every,
+            "world",
+        );
+        if info.segments < info.elements || !info.reference {
+            tracing::warn!("{}", info.summary());
+        } else {
+            tracing::info!("{}", info.summary());
         }
+        geom
     });
     let every = scen.output.every.unwrap_or_else(|| (steps / 1000).max(1));
     let part_names: Vec<String> = params
@@ -595,13 +625,24 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             );
             b
         });
-    let mut last_log = 0usize;
+    // not a terminal: a log line at every 10 % and at least every 10 s
+    let (mut last_tenth, mut last_time) = (0usize, std::time::Instant::now());
+    let started = last_time;
     let mut progress = |done: usize, total: usize| {
         if let Some(b) = &bar {
             b.set_position(done as u64);
-        } else if done * 10 / total.max(1) > last_log {
-            last_log = done * 10 / total.max(1);
-            tracing::info!("step {done}/{total}");
+            return;
+        }
+        let tenth = done * 10 / total.max(1);
+        if tenth > last_tenth || (done.is_multiple_of(64) && last_time.elapsed().as_secs() >= 10) {
+            last_tenth = tenth;
+            last_time = std::time::Instant::now();
+            let el = started.elapsed().as_secs_f64();
+            let eta = el / done.max(1) as f64 * (total - done) as f64;
+            tracing::info!(
+                "step {done}/{total} ({:.0} %), {el:.1} s elapsed, ~{eta:.0} s to go",
+                100.0 * done as f64 / total.max(1) as f64
+            );
         }
     };
     tracing::info!(
@@ -634,11 +675,12 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     for c in 0..stepper.cases() {
         let e = stepper.energy(c);
         print!(
-            "case {}: kinetic {:.4e} strain {:.4e} dissipated {:.4e} input {:.4e} balance error {:.3e}",
+            "case {}: kinetic {:.4e} strain {:.4e} dissipated {:.4e} numerical {:.4e} input {:.4e} balance error {:.3e}",
             stepper.case_name(c),
             e.kinetic,
             e.strain,
             e.dissipated,
+            e.numerical,
             e.input,
             e.balance_error
         );
