@@ -191,12 +191,35 @@ fn cube(skip_face: bool) -> Mesh {
 }
 
 #[test]
-#[ignore = "open bug: the braced 8-node lumped-mass cube (24 DOF) fails the residual gate, mode 7 residual 1.6e-6 > 1e-8 (also with block 8); the mechanism part is unverified"]
 fn a_missing_brace_is_reported_as_a_mechanism_naming_its_nodes() {
     // the braced cube: exactly the six rigid-body modes
     let mesh = cube(false);
     let sys = assemble(&mesh).unwrap();
+    // The old failure (mode 7 residual 1.6e-6 > 1e-8): the automatic shift
+    // −1e-12·tr K/tr M lies ~10¹¹ below λ₇, so OP = (K − σM)⁻¹M amplifies
+    // the zero modes by R = (λ₇ − σ)/|σ| ≈ 10¹¹ over the flexible ones;
+    // rounding in every OP image (relative ε in the zero-mode directions)
+    // then contaminates the flexible Ritz vectors at ε·R ≈ 10⁻⁵, far above
+    // what the 1e-8 gate allows. Without shift placement the residual gate
+    // still refuses that answer; with it (the default) σ moves to −λ̃/10 of
+    // the wanted eigenvalues (R ≈ 10) and the strict gate holds.
+    let fixed = ModalParams {
+        refine_shift: false,
+        ..ModalParams::lowest(8)
+    };
+    match solve(&sys.K, &sys.M, &fixed) {
+        Ok(r) => assert!(r
+            .modes
+            .iter()
+            .all(|m| m.residual <= 1e-8f64.max(10.0 * m.rounding_floor))),
+        Err(e) => eprintln!("without shift placement: {e}"),
+    }
     let r = solve(&sys.K, &sys.M, &ModalParams::lowest(8)).unwrap();
+    assert!(r.info.reshifts >= 1, "shifts {:?}", r.info.shifts);
+    assert!(
+        r.modes.iter().all(|m| m.residual <= 1e-8),
+        "the strict gate holds"
+    );
     assert_eq!((r.completeness.found, r.completeness.expected), (8, 8));
     assert_eq!(r.rigid_body_modes, 6);
     let rigid = rigid::rigid_body_vectors(&mesh, &sys.dofs);
@@ -217,11 +240,12 @@ fn a_missing_brace_is_reported_as_a_mechanism_naming_its_nodes() {
     let mech = &check.mechanisms[0];
     assert!(!mech.dofs.is_empty());
     assert!((mech.dofs[0].1.abs() - 1.0).abs() < 1e-12, "scaled to ±1");
-    // every DOF named moves on the unbraced face x = 1 (odd node index)
+    // every DOF named moves on the unbraced face x = 1 (odd node index,
+    // i.e. even user id: ids are index + 1)
     for &(dof, amp) in &mech.dofs {
         match sys.dofs.dof(dof) {
             Dof::Node { node, .. } => assert!(
-                node % 2 == 1 && amp.abs() > 1e-3,
+                (node - 1) % 2 == 1 && amp.abs() > 1e-3,
                 "DOF {} (node {node}, amplitude {amp}) is not on the unbraced face",
                 sys.dofs.label(dof)
             ),

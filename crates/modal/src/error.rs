@@ -50,6 +50,28 @@ pub enum ModalError {
         lower: f64,
         upper: f64,
     },
+    /// The Lanczos space collapsed numerically (no new direction although
+    /// far fewer vectors than the finite spectrum were spanned) even after
+    /// retries with fresh blocks and larger bases: the eigenpairs found
+    /// are not returned as a complete list.
+    #[error("incomplete modal solve: Lanczos at σ = {sigma:e} found no new direction after {spanned} vector(s) (the finite spectrum has up to {rank_bound}); {found} of {wanted} eigenpairs found (the shift is probably at the rounding level of the zero modes)")]
+    Breakdown {
+        sigma: f64,
+        spanned: usize,
+        rank_bound: usize,
+        found: usize,
+        wanted: usize,
+    },
+    /// Every direction was spanned but the Sturm count does not prove that
+    /// the finite spectrum holds no more eigenvalues than were found.
+    #[error("incomplete modal solve: {found} eigenvalue(s) found below {upper:e} and no more could be generated, but the Sturm count there is {count} of at most {rank_bound} finite eigenvalues (requested {wanted})")]
+    Unproven {
+        found: usize,
+        wanted: usize,
+        upper: f64,
+        count: usize,
+        rank_bound: usize,
+    },
     /// A returned eigenpair fails the residual gate.
     #[error("mode {mode} (λ = {eigenvalue:e}) has relative residual {residual:e} > {tol:e} (and above 10× its rounding floor)")]
     Residual {

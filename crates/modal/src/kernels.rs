@@ -13,8 +13,10 @@ const PAR_MIN_ROWS: usize = 4096;
 /// `Y = A X` for a symmetric `A` stored with both triangles and a block `X`
 /// of `b` columns (column-major, `n × b`). One pass over the entries of
 /// `A` serves all `b` columns: `y_{j,c} = Σ_k A_{kj} x_{k,c}` (`A = Aᵀ`).
-/// `scratch` must hold `n · b` values (row-major staging for the parallel
-/// pass).
+/// `X` is first staged row-major, so each entry of `A` reads `b`
+/// contiguous values (one cache line for `b ≤ 8`) instead of `b` values
+/// `n` apart. `scratch` is resized to `2 n b` values (row-major staging of
+/// `X` and of the result for the parallel pass).
 pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
     let n = a.ncols();
     assert_eq!(x.len(), n * b);
@@ -23,34 +25,58 @@ pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &m
         dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
         return;
     }
-    scratch.resize(n * b, 0.0);
+    scratch.resize(2 * n * b, 0.0);
+    let (xr, out_r) = scratch.split_at_mut(n * b);
     let col_ptr = a.symbolic().col_ptr();
     let row_idx = a.symbolic().row_idx();
     let val = a.val();
-    let row = |j: usize, out: &mut [f64]| {
-        out.fill(0.0);
-        for k in col_ptr[j]..col_ptr[j + 1] {
-            let (i, v) = (row_idx[k], val[k]);
-            for (c, o) in out.iter_mut().enumerate() {
-                *o += v * x[i + c * n];
-            }
+    let stage = |(i, r): (usize, &mut [f64])| {
+        for (c, v) in r.iter_mut().enumerate() {
+            *v = x[i + c * n];
         }
     };
+    let xr_ref: &[f64];
     if n < PAR_MIN_ROWS {
-        for (j, out) in scratch.chunks_mut(b).enumerate() {
+        xr.chunks_mut(b).enumerate().for_each(stage);
+        xr_ref = xr;
+        let row = |j: usize, out: &mut [f64]| {
+            out.fill(0.0);
+            for k in col_ptr[j]..col_ptr[j + 1] {
+                let (i, v) = (row_idx[k], val[k]);
+                for (o, xv) in out.iter_mut().zip(&xr_ref[i * b..(i + 1) * b]) {
+                    *o += v * xv;
+                }
+            }
+        };
+        for (j, out) in out_r.chunks_mut(b).enumerate() {
             row(j, out);
         }
     } else {
-        scratch
+        xr.par_chunks_mut(b)
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(stage);
+        xr_ref = xr;
+        let row = |j: usize, out: &mut [f64]| {
+            out.fill(0.0);
+            for k in col_ptr[j]..col_ptr[j + 1] {
+                let (i, v) = (row_idx[k], val[k]);
+                for (o, xv) in out.iter_mut().zip(&xr_ref[i * b..(i + 1) * b]) {
+                    *o += v * xv;
+                }
+            }
+        };
+        out_r
             .par_chunks_mut(b)
             .with_min_len(512)
             .enumerate()
             .for_each(|(j, out)| row(j, out));
     }
     // transpose the row-major staging into the column-major result
+    let out_r = &*out_r;
     y.par_chunks_mut(n).enumerate().for_each(|(c, yc)| {
         for (j, v) in yc.iter_mut().enumerate() {
-            *v = scratch[j * b + c];
+            *v = out_r[j * b + c];
         }
     });
 }

@@ -34,10 +34,15 @@ use crate::dense::sym_eig;
 use crate::error::{ModalError, Result};
 use crate::kernels::{self, par_for, view, view_mut, SplitMix64};
 use crate::operator::ShiftInvert;
+use crate::progress::{ModalEvent, Sink};
 
 /// A column is deflated when orthogonalization leaves less than this
 /// fraction of its `M`-norm.
 const DEFLATION: f64 = 1e-12;
+
+/// With `far_check`, a negative σ closer to zero than this fraction of the
+/// wanted eigenvalues is re-placed too.
+const NEAR_SHIFT: f64 = 1e-3;
 
 /// Counters and timers accumulated over a whole modal solve.
 #[derive(Clone, Debug, Default)]
@@ -77,13 +82,43 @@ pub(crate) struct LanczosConfig {
     /// accuracy asked of λ).
     pub floor: f64,
     pub max_restarts: usize,
+    /// An upper bound on `rank(M)` (the number of finite eigenvalues):
+    /// `n` minus the zero diagonal entries of `M`. A run that runs out of
+    /// new directions with fewer vectors (locked + basis) than this has
+    /// lost them to rounding (deflation broke), not spanned the space.
+    pub rank_bound: usize,
+    /// Shift placement: after the first Rayleigh–Ritz, if σ < 0 lies
+    /// further below the wanted eigenvalues than their own size
+    /// (`|σ| > λ̃_want`, with `λ̃_want` the Ritz upper bound of the last
+    /// wanted one: slow convergence), or so close to zero that
+    /// `|σ| < NEAR_SHIFT · λ̃_want` (zero modes amplified over the wanted
+    /// ones by more than 1/NEAR_SHIFT: accuracy and deflation suffer),
+    /// stop and return the estimate instead of iterating on.
+    pub far_check: bool,
+    /// Accept a collapsed space below the rank bound as invariant when
+    /// the explicit residuals of its Ritz pairs pass (after retries: `M`
+    /// may have null vectors its diagonal does not show). Otherwise it is
+    /// a breakdown.
+    pub accept_invariant: bool,
 }
 
 /// What one Lanczos run achieved.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub(crate) struct SliceOutcome {
-    /// The whole `M`-orthogonal complement of the locked set was spanned.
+    /// The whole `M`-orthogonal complement of the locked set was spanned
+    /// (locked + basis ≥ [`LanczosConfig::rank_bound`]): every finite
+    /// eigenvalue not locked is beyond reach, and the Ritz pairs of the
+    /// invariant basis were locked.
     pub exhausted: bool,
+    /// No new direction could be found although locked + basis is below
+    /// the rank bound: the Krylov space collapsed numerically (typically
+    /// `OP` amplifying a few directions by ~1/ε). Nothing was locked in
+    /// the final pass; the caller must retry or fail, never treat the
+    /// locked set as complete.
+    pub breakdown: Option<usize>,
+    /// `far_check` fired: the Ritz upper bound `λ̃` of the last wanted
+    /// eigenvalue at the first Rayleigh–Ritz; nothing was locked.
+    pub reshift: Option<f64>,
 }
 
 struct Work<'a> {
@@ -210,9 +245,10 @@ impl<'a> Work<'a> {
     /// already in `V` (zero modes not yet locked). With σ at the rounding
     /// level of the zero modes (θ_rigid/θ_flexible ~ 10¹³) every `OP`
     /// image, random top-ups included, is zero-mode to within 10⁻¹² of its
-    /// norm, the run reports "exhausted" and the Sturm check is taken
-    /// short (seen with block size 1: 3 of 6 modes). The shift must keep
-    /// that ratio moderate (σ from the lowest flexible eigenvalue).
+    /// norm and no new direction survives. `run` reports that as a
+    /// breakdown (fewer vectors than the rank bound), never as an
+    /// exhausted space; the driver keeps the ratio moderate by placing σ
+    /// from the Ritz estimate of the wanted eigenvalues (`far_check`).
     fn deflate_locked_then_record(&mut self, locked: &Locked, bb: usize, stats: &mut Stats) {
         if locked.len() > 0 {
             self.orth_pass(locked, 0, bb, None);
@@ -310,6 +346,7 @@ impl<'a> Work<'a> {
 /// Runs block thick-restart Lanczos at the shift of `op` until `want` more
 /// eigenpairs with the largest `θ > 0` (the eigenvalues just above σ) are
 /// locked, or the space is exhausted.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn run(
     op: &mut ShiftInvert,
     M: &SparseMat,
@@ -318,6 +355,7 @@ pub(crate) fn run(
     cfg: &LanczosConfig,
     rng: &mut SplitMix64,
     stats: &mut Stats,
+    sink: &Sink,
 ) -> Result<SliceOutcome> {
     let n = M.nrows();
     let b = cfg.block.max(1);
@@ -342,6 +380,7 @@ pub(crate) fn run(
     let mut cols = work.top_up(op, locked, 0, 0, rng, stats);
     let mut exhausted = cols == 0;
     let mut restarts_here = 0;
+    let mut far_pending = cfg.far_check;
     loop {
         while nt < m && !exhausted {
             let (j0, j1) = (nt, cols);
@@ -349,6 +388,25 @@ pub(crate) fn run(
             nt = j1;
             cols = j1 + added;
             exhausted = added == 0;
+            if far_pending && nt >= want + b {
+                // shift placement, as soon as the basis can bound the
+                // want-th eigenvalue: Ritz values bound the eigenvalues
+                // from above (θ̃_k ≤ θ_k), so λ̃ ≥ λ_want
+                far_pending = false;
+                let tm = Mat::from_fn(nt, nt, |i, j| work.t[(i, j)]);
+                let (theta, _) = sym_eig(&tm);
+                let th = theta[nt - want];
+                if th > 0.0 && op.sigma() < 0.0 {
+                    let est = op.eigenvalue(th);
+                    let dist = -op.sigma();
+                    if est > 0.0 && (dist > est || dist < NEAR_SHIFT * est) {
+                        return Ok(SliceOutcome {
+                            reshift: Some(est),
+                            ..Default::default()
+                        });
+                    }
+                }
+            }
         }
         // Rayleigh–Ritz on T[0..nt, 0..nt]
         let tm = Mat::from_fn(nt, nt, |i, j| work.t[(i, j)]);
@@ -370,11 +428,42 @@ pub(crate) fn run(
         let t_rem = want - converged;
         // ‖OP y − θy‖_M ≤ tol·θ bounds the error of λ relative to |λ − σ|;
         // relative to |λ| it needs the factor |λ|/|λ − σ| (λ ≪ |σ|)
+        let sigma = op.sigma();
         let bound = |i: usize| {
             let th = theta[i].abs().max(f64::MIN_POSITIVE);
-            let lam = op.eigenvalue(theta[i]);
+            let lam = sigma + 1.0 / theta[i];
             cfg.tol * th * (lam.abs().max(cfg.floor) * th).min(1.0)
         };
+        if exhausted && locked.len() + nt < cfg.rank_bound {
+            // no new direction although fewer vectors than the finite
+            // spectrum are spanned: a genuinely invariant space (then its
+            // Ritz pairs have small *explicit* residuals) or a numerical
+            // collapse (then they do not, and nothing is locked)
+            let cand: Vec<usize> = order
+                .iter()
+                .copied()
+                .take(t_rem.min(nt))
+                .filter(|&i| theta[i] > 0.0)
+                .collect();
+            let ok = cfg.accept_invariant
+                && !cand.is_empty()
+                && explicit_residuals(op, M, &work.v, nt, &u, &cand, &theta, stats)
+                    .iter()
+                    .zip(&cand)
+                    .all(|(&r, &i)| r <= bound(i));
+            if !ok {
+                tracing::debug!(
+                    "Lanczos σ = {:.4e}: no new direction after {} vectors (rank bound {}): breakdown",
+                    op.sigma(),
+                    locked.len() + nt,
+                    cfg.rank_bound
+                );
+                return Ok(SliceOutcome {
+                    breakdown: Some(locked.len() + nt),
+                    ..Default::default()
+                });
+            }
+        }
         let mut lock = Vec::new();
         for &i in order.iter().take(t_rem.min(nt)) {
             if theta[i] > 0.0 && (exhausted || resid[i] <= bound(i)) {
@@ -392,6 +481,14 @@ pub(crate) fn run(
             converged,
             lock.len()
         );
+        sink.emit(&ModalEvent::Iteration {
+            sigma: op.sigma(),
+            basis: nt,
+            converged: converged + lock.len(),
+            wanted: want,
+            locked_total: locked.len() + lock.len(),
+            worst_residual: max_res,
+        });
         if !lock.is_empty() {
             let t = Instant::now();
             let s = Mat::from_fn(nt, lock.len(), |k, c| u[(k, lock[c])]);
@@ -411,12 +508,10 @@ pub(crate) fn run(
             converged += lock.len();
         }
         if converged >= want || exhausted {
-            tracing::info!(
-                "σ = {:.4e}: {converged} eigenpair(s) converged (locked total {})",
-                op.sigma(),
-                locked.len()
-            );
-            return Ok(SliceOutcome { exhausted });
+            return Ok(SliceOutcome {
+                exhausted,
+                ..Default::default()
+            });
         }
         restarts_here += 1;
         stats.restarts += 1;
@@ -467,4 +562,50 @@ pub(crate) fn run(
         nt = p;
         cols = p + bl;
     }
+}
+
+/// `‖OP y − θ y‖_M` of the Ritz pairs `(θ_i, V u_i)`, `i ∈ idx`, computed
+/// explicitly (one block solve), for the rare case where the recurrence's
+/// own residual (the coupling block) is not available.
+#[allow(clippy::too_many_arguments)]
+fn explicit_residuals(
+    op: &mut ShiftInvert,
+    M: &SparseMat,
+    v: &[f64],
+    nt: usize,
+    u: &Mat<f64>,
+    idx: &[usize],
+    theta: &[f64],
+    stats: &mut Stats,
+) -> Vec<f64> {
+    let n = M.nrows();
+    let k = idx.len();
+    let par = par_for(n);
+    let s = Mat::from_fn(nt, k, |r, c| u[(r, idx[c])]);
+    let mut y = vec![0.0; n * k];
+    kernels::combine(view(v, n, nt), s.as_ref(), view_mut(&mut y, n, k), par);
+    let mut w = vec![0.0; n * k];
+    let mut scratch = Vec::new();
+    kernels::sym_matmat(M, &y, &mut w, k, &mut scratch);
+    stats.matvec_columns += k;
+    op.solve_block(&mut w, n, k);
+    stats.solve_columns += k;
+    stats.block_solves += 1;
+    for (c, &i) in idx.iter().enumerate() {
+        kernels::axpy(
+            -theta[i],
+            &y[c * n..(c + 1) * n],
+            &mut w[c * n..(c + 1) * n],
+        );
+    }
+    let mut mw = vec![0.0; n * k];
+    kernels::sym_matmat(M, &w, &mut mw, k, &mut scratch);
+    stats.matvec_columns += k;
+    (0..k)
+        .map(|c| {
+            kernels::dot(&w[c * n..(c + 1) * n], &mw[c * n..(c + 1) * n])
+                .max(0.0)
+                .sqrt()
+        })
+        .collect()
 }

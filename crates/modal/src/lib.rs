@@ -44,6 +44,7 @@ pub mod kernels;
 mod lanczos;
 pub mod operator;
 pub mod params;
+pub mod progress;
 mod solve;
 
 pub use analysis::{
@@ -51,5 +52,6 @@ pub use analysis::{
 };
 pub use error::{ModalError, Result};
 pub use operator::{ShiftInvert, ShiftedPencil};
-pub use params::{Completeness, ModalInfo, ModalParams, ModalResult, Mode, Timing};
+pub use params::{Completeness, Conditioning, ModalInfo, ModalParams, ModalResult, Mode, Timing};
+pub use progress::{ModalEvent, Progress};
 pub use solve::solve;

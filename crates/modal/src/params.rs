@@ -1,6 +1,8 @@
 //! Params in, Info out: the request and the result of a modal solve.
 use serde::Serialize;
 
+use crate::progress::Progress;
+
 /// What to compute and how. `Default` gives the 10 lowest modes.
 #[derive(Clone, Debug)]
 pub struct ModalParams {
@@ -15,17 +17,28 @@ pub struct ModalParams {
     /// Upper band edge in Hz: every eigenvalue up to it (at most `count`
     /// when both are given), by spectrum slicing.
     pub max_freq: Option<f64>,
-    /// Initial shift σ in eigenvalue units (rad²/s²). Default: the first
-    /// `σ = −a · tr(K)/tr(M)`, `a = auto_shift · 100^j`, at which
-    /// `LDLᵀ(K − σM)` shows no negative or zero pivot. Known limitation:
-    /// `tr(K)/tr(M)` grows under mesh refinement (and with stiff, light
-    /// rotational DOFs), so on the large station `−1e-12 · tr(K)/tr(M)`
-    /// lies far below the wanted eigenvalues (|σ| ≫ λ) and Lanczos stalls;
-    /// a much smaller `a` puts σ at the rounding level of the zero modes,
-    /// where `θ_rigid/θ_flexible ~ 10¹³` defeats the deflation test. The
-    /// cure (not yet implemented) is a shift placed from an estimate of the
-    /// lowest flexible eigenvalue.
+    /// Initial shift σ in eigenvalue units (rad²/s²), below the spectrum.
+    /// Default: the first `σ = −a · tr(K)/tr(M)`, `a = auto_shift · 100^j`,
+    /// at which `LDLᵀ(K − σM)` shows no negative or zero pivot. Its Sturm
+    /// count 0 is the lower end of the completeness proof.
+    /// `tr(K)/tr(M)` only sets units (it grows under mesh refinement and
+    /// with stiff, light rotational DOFs), so with [`refine_shift`] the
+    /// Lanczos shift is then placed from the spectrum itself: see there.
+    ///
+    /// [`refine_shift`]: ModalParams::refine_shift
     pub shift: Option<f64>,
+    /// Place the Lanczos shift from a spectrum estimate (lowest-modes
+    /// requests, σ < 0): when the first Rayleigh–Ritz shows σ further below
+    /// the wanted eigenvalues than their own size (`|σ| > λ̃`, `λ̃` the
+    /// Ritz upper bound of the last wanted one, guard included), or closer
+    /// to zero than `λ̃/1000` (where the zero modes' `θ` dwarfs the wanted
+    /// ones and rounding swamps them), re-factor
+    /// at `σ = −λ̃/10` — kept only if its Sturm count is still 0, so the
+    /// proof's lower end is unchanged — and repeat. This keeps
+    /// `θ = 1/(λ − σ)` of the wanted modes well separated (Lanczos
+    /// converges) and the rigid-body/flexible ratio `θ_0/θ_1 ≈ 1 + λ₁/|σ|`
+    /// moderate (deflation stays meaningful).
+    pub refine_shift: bool,
     /// Relative size of the first automatic negative shift (raised ×100,
     /// up to 1e-6, while rounding makes `K − σM` look indefinite).
     pub auto_shift: f64,
@@ -53,6 +66,8 @@ pub struct ModalParams {
     pub slice_modes: usize,
     /// Seed of the random start blocks.
     pub seed: u64,
+    /// Observer of the solve's progress; `None`: `tracing` log lines.
+    pub progress: Option<Progress>,
 }
 
 impl Default for ModalParams {
@@ -62,6 +77,7 @@ impl Default for ModalParams {
             min_freq: None,
             max_freq: None,
             shift: None,
+            refine_shift: true,
             auto_shift: 1e-12,
             tol: 1e-10,
             residual_tol: 1e-8,
@@ -72,6 +88,7 @@ impl Default for ModalParams {
             cluster_tol: 1e-6,
             slice_modes: 60,
             seed: 0x5eed,
+            progress: None,
         }
     }
 }
@@ -165,7 +182,43 @@ pub struct ModalInfo {
     pub flops: f64,
     /// tr(K)/tr(M): the scale of the rigid-body tolerance.
     pub spectrum_scale: f64,
+    /// Lanczos shifts moved closer to the wanted eigenvalues (see
+    /// [`ModalParams::refine_shift`]).
+    pub reshifts: usize,
+    /// Lanczos runs whose Krylov space collapsed numerically and were
+    /// retried with a fresh block and a larger basis.
+    pub breakdowns: usize,
+    /// Upper bound on the number of finite eigenvalues (`n` minus the zero
+    /// diagonal entries of `M`).
+    pub rank_bound: usize,
+    /// Rounding level of the zero modes against the first flexible
+    /// eigenvalue (`None` without both).
+    pub conditioning: Option<Conditioning>,
     pub time: Timing,
+}
+
+/// How well double precision separates the zero (rigid-body) modes from
+/// the first flexible one.
+///
+/// A zero eigenvalue of `K φ = λ M φ` is computed only to its rounding
+/// level: for an `M`-normalised zero mode `φ`, `|λ| ≲ ε ‖|K||φ|‖₂ /
+/// ‖Mφ‖₂` (the size of `Kφ` that rounding in `K` alone can produce, over
+/// the mass it acts on). When that floor reaches the first flexible
+/// eigenvalue, rigid-body and flexible modes cannot be told apart; the
+/// model (not the solver) is ill-conditioned: typically very short, stiff
+/// elements next to long ones, or light, stiff rotational DOFs.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Conditioning {
+    /// `max ε ‖|K||φ|‖₂ / ‖Mφ‖₂` over the zero modes found.
+    pub rounding_floor: f64,
+    /// The largest `|λ|` among the zero modes found (what rounding did).
+    pub largest_zero_eigenvalue: f64,
+    /// The first flexible eigenvalue found.
+    pub first_flexible_eigenvalue: f64,
+    /// `first_flexible_eigenvalue / rounding_floor`.
+    pub ratio: f64,
+    /// `ratio < 10`: the warning of an ill-conditioned model.
+    pub ill_conditioned: bool,
 }
 
 /// Eigenpairs sorted by eigenvalue, the rigid-body count and the proof of

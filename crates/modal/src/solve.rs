@@ -22,11 +22,29 @@ use crate::error::{ModalError, Result};
 use crate::kernels::{self, par_for, view, view_mut, SplitMix64};
 use crate::lanczos::{self, LanczosConfig, Locked, Stats};
 use crate::operator::{ShiftInvert, ShiftedPencil};
-use crate::params::{Completeness, ModalInfo, ModalParams, ModalResult, Mode, Timing};
+use crate::params::{
+    Completeness, Conditioning, ModalInfo, ModalParams, ModalResult, Mode, Timing,
+};
+use crate::progress::{ModalEvent, Sink};
 
 /// Sturm re-searches allowed before giving up with
 /// [`ModalError::Incomplete`].
 const MAX_STURM_RETRIES: usize = 12;
+
+/// Lanczos breakdowns (collapsed Krylov space) retried before giving up
+/// with [`ModalError::Breakdown`].
+const MAX_BREAKDOWNS: usize = 3;
+
+/// Shift placements ([`ModalParams::refine_shift`]) per solve.
+const MAX_RESHIFTS: usize = 8;
+
+/// The refined shift is `−RESHIFT_FRACTION · λ̃` (λ̃ the Ritz upper bound
+/// of the last wanted eigenvalue).
+const RESHIFT_FRACTION: f64 = 0.1;
+
+/// A model is flagged ill-conditioned when its first flexible eigenvalue
+/// is less than this many times the zero modes' rounding floor.
+const ILL_CONDITIONED_RATIO: f64 = 10.0;
 
 /// Solves `K φ = λ M φ` for the modes requested by `params`.
 ///
@@ -39,6 +57,7 @@ const MAX_STURM_RETRIES: usize = 12;
 pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<ModalResult> {
     let t_total = Instant::now();
     check_params(params)?;
+    let sink = Sink::new(params.progress.clone());
     let n = K.nrows();
     let dk = dashpot_core::sparse::diagonal(K);
     let dm = dashpot_core::sparse::diagonal(M);
@@ -50,7 +69,10 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let scale = if tr_k > 0.0 { tr_k / tr_m } else { 1.0 };
     // eigenvalues below this need no accuracy relative to |λ| (Lanczos)
     let lambda_floor = params.auto_shift * scale;
-    tracing::info!("modal: {n} DOF, ordering K − σM");
+    // M ⪰ 0: a zero diagonal entry is a zero row, so n minus their number
+    // bounds rank(M), the number of finite eigenvalues
+    let rank_bound = n - dm.iter().filter(|&&d| d == 0.0).count();
+    sink.emit(&ModalEvent::Ordering { dof: n });
     let pencil = ShiftedPencil::new(K, M)?;
     let mut info = ModalInfo {
         dof: n,
@@ -58,25 +80,25 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         flops: pencil.symbolic().flops(),
         spectrum_scale: scale,
         block: params.block,
+        rank_bound,
         ..Default::default()
     };
     info.time.ordering = pencil.ordering_seconds;
-    tracing::info!(
-        "modal: nnz(L) = {}, {:.3e} flops per factorization",
-        info.nnz_l,
-        info.flops
-    );
+    sink.emit(&ModalEvent::Ordered {
+        nnz_l: info.nnz_l,
+        flops: info.flops,
+        seconds: info.time.ordering,
+    });
     let factor = |sigma: f64, info: &mut ModalInfo| -> Result<ShiftInvert> {
         let op = pencil.factor(sigma)?;
         info.factorizations += 1;
         info.shifts.push(op.sigma());
         info.time.factorization += op.factor_seconds;
-        tracing::info!(
-            "modal: factored K − σM at σ = {:.6e} in {:.2} s: {} eigenvalue(s) below",
-            op.sigma(),
-            op.factor_seconds,
-            op.count_below()
-        );
+        sink.emit(&ModalEvent::Factored {
+            sigma: op.sigma(),
+            below: op.count_below(),
+            seconds: op.factor_seconds,
+        });
         Ok(op)
     };
 
@@ -126,13 +148,14 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
             op
         }
     };
-    let sigma0 = op.sigma();
+    let mut sigma0 = op.sigma();
     let base = op.count_below();
     // with no lower band edge the Sturm count at σ₀ is 0: nothing genuine
     // lies below it, but rounding-level zero eigenvalues may, so the first
     // interval is open to −∞
-    let floor_of = |sigma: f64| {
-        if lam_lo.is_none() && sigma == sigma0 {
+    let open_below = lam_lo.is_none();
+    let floor_of = |sigma: f64, sigma0: f64| {
+        if open_below && sigma == sigma0 {
             f64::NEG_INFINITY
         } else {
             sigma
@@ -147,7 +170,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let total = op_hi.count_below().saturating_sub(base);
         band_total = Some(total);
         hi_op = Some(op_hi);
-        tracing::info!("modal: the Sturm count proves {total} eigenvalue(s) in the band");
+        tracing::debug!("modal: the Sturm count proves {total} eigenvalue(s) in the band");
     }
     let goal = match (params.count, band_total) {
         (Some(c), Some(t)) => c.min(t),
@@ -157,11 +180,17 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     };
     let band_full = band_total == Some(goal);
     let b = params.block.max(1);
-    let basis_for = |want: usize| {
+    let basis_for = |want: usize, boost: usize| {
         params
             .basis
             .unwrap_or_else(|| (2 * want + 2 * b).max(want + 4 * b).max(20))
+            * boost
     };
+    // shift placement from the spectrum: lowest-modes requests only (a
+    // band's lower edge is where the user wants the shift)
+    let mut far_check = open_below && params.refine_shift;
+    let mut breakdowns = 0usize;
+    let mut boost = 1usize;
 
     let mut locked = Locked::default();
     let mut stats = Stats::default();
@@ -175,6 +204,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         final_check = Some((lam_hi.unwrap_or(sigma0), base));
     }
     'slices: while final_check.is_none() {
+        let first_slice = sigma_cur == sigma0;
         let found_below_cur = count_cur - base;
         let remaining = goal.saturating_sub(found_below_cur);
         let last_slice = remaining <= params.slice_modes;
@@ -189,20 +219,117 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let mut retries = 0usize;
         let mut check: Option<ShiftInvert> = None;
         loop {
-            let above = found_above(&locked, floor_of(sigma_cur));
+            let above = found_above(&locked, floor_of(sigma_cur, sigma0));
             let want = need_above.saturating_sub(above.len()).max(extra);
             if want > 0 && !exhausted {
                 let cfg = LanczosConfig {
                     block: b,
-                    basis: basis_for(want),
+                    basis: basis_for(want, boost),
                     tol: params.tol,
                     floor: lambda_floor.max(op.sigma().abs() * 1e-3),
                     max_restarts: params.max_restarts,
+                    rank_bound,
+                    far_check: far_check && first_slice && locked.len() == 0,
+                    accept_invariant: breakdowns >= MAX_BREAKDOWNS,
                 };
                 info.basis = info.basis.max(cfg.basis);
                 info.lanczos_runs += 1;
                 let old = locked.len();
-                let out = lanczos::run(&mut op, M, &mut locked, want, &cfg, &mut rng, &mut stats)?;
+                let out = lanczos::run(
+                    &mut op,
+                    M,
+                    &mut locked,
+                    want,
+                    &cfg,
+                    &mut rng,
+                    &mut stats,
+                    &sink,
+                )?;
+                if let Some(estimate) = out.reshift {
+                    // σ far below (or at the zero level of) the wanted
+                    // eigenvalues: move it to −λ̃/10, backing off ×10 while
+                    // rounding-level zero modes show below it (the count
+                    // must stay `base`)
+                    let from = op.sigma();
+                    let mut cand = -RESHIFT_FRACTION * estimate;
+                    let mut moved = false;
+                    // moving away from zero needs one try (the count can
+                    // only drop); moving closer backs off towards `from`
+                    let away = cand < from;
+                    while away || cand > from {
+                        match factor(cand, &mut info) {
+                            Ok(o) if o.count_below() == base => {
+                                sink.emit(&ModalEvent::Reshift {
+                                    from,
+                                    to: o.sigma(),
+                                    estimate,
+                                });
+                                op = o;
+                                moved = true;
+                                break;
+                            }
+                            Ok(_)
+                            | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot {
+                                ..
+                            })) if !away => cand *= 10.0,
+                            Ok(_)
+                            | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot {
+                                ..
+                            })) => break,
+                            Err(e) => return Err(e),
+                        }
+                    }
+                    if moved {
+                        info.reshifts += 1;
+                        sigma0 = op.sigma();
+                        sigma_cur = sigma0;
+                        far_check &= info.reshifts < MAX_RESHIFTS;
+                    } else {
+                        far_check = false;
+                    }
+                    continue;
+                }
+                if let Some(spanned) = out.breakdown {
+                    // the Krylov space collapsed (OP amplifies a few
+                    // directions by ~1/ε): keep what converged, retry with
+                    // a fresh block and a larger basis, and on the lowest
+                    // slice also move σ 100× further below (count stays 0)
+                    info.breakdowns += 1;
+                    purify(
+                        &mut op,
+                        K,
+                        M,
+                        &mut locked,
+                        old,
+                        params.rigid_tol,
+                        &mut stats,
+                    );
+                    if breakdowns >= MAX_BREAKDOWNS {
+                        return Err(ModalError::Breakdown {
+                            sigma: op.sigma(),
+                            spanned,
+                            rank_bound,
+                            found: found_above(&locked, floor_of(sigma_cur, sigma0)).len(),
+                            wanted: need_above,
+                        });
+                    }
+                    breakdowns += 1;
+                    tracing::debug!(
+                        "modal: Lanczos at σ = {:.4e} found no new direction after {spanned} vectors (rank bound {rank_bound}); retrying",
+                        op.sigma()
+                    );
+                    boost *= 2;
+                    if first_slice && open_below && op.sigma() < 0.0 {
+                        let o = factor(100.0 * op.sigma(), &mut info)?;
+                        if o.count_below() == base {
+                            op = o;
+                            sigma0 = op.sigma();
+                            sigma_cur = sigma0;
+                        }
+                    }
+                    continue;
+                }
+                far_check = false;
                 exhausted |= out.exhausted;
                 purify(
                     &mut op,
@@ -214,7 +341,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     &mut stats,
                 );
             }
-            let above = found_above(&locked, floor_of(sigma_cur));
+            let above = found_above(&locked, floor_of(sigma_cur, sigma0));
             let zero_level = locked.zero_level.iter().copied().fold(0.0, f64::max);
             // the check point σ_c and its factorization
             let (sigma_c, is_final) = if last_slice && band_full {
@@ -262,11 +389,27 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
             let expected = op_c.count_below() - count_cur;
             let upper = op_c.sigma();
             let got = above.iter().filter(|&&l| l < upper).count();
-            tracing::info!(
-                "modal: Sturm check at σ = {upper:.6e}: {expected} expected, {got} found in ({sigma_cur:.4e}, {upper:.4e})"
-            );
+            sink.emit(&ModalEvent::SturmCheck {
+                lower: sigma_cur,
+                sigma: upper,
+                expected,
+                found: got,
+            });
             if got == expected {
                 if is_final {
+                    let total = op_c.count_below() - base;
+                    if exhausted && !band_full && total < goal && op_c.count_below() < rank_bound {
+                        // every direction was spanned, but only a count
+                        // of all finite eigenvalues proves there are no
+                        // more above `upper`
+                        return Err(ModalError::Unproven {
+                            found: total,
+                            wanted: goal,
+                            upper,
+                            count: op_c.count_below(),
+                            rank_bound,
+                        });
+                    }
                     final_check = Some((upper, op_c.count_below()));
                     break 'slices;
                 }
@@ -293,7 +436,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     upper,
                 });
             }
-            tracing::info!(
+            tracing::debug!(
                 "modal: {} eigenvalue(s) missing below σ = {upper:.4e}; searching again",
                 expected - got
             );
@@ -305,7 +448,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
 
     // assemble the result: everything found in (σ₀, upper)
     let mut idx: Vec<usize> = (0..locked.len())
-        .filter(|&i| locked.lambda[i] > floor_of(sigma0) && locked.lambda[i] < upper)
+        .filter(|&i| locked.lambda[i] > floor_of(sigma0, sigma0) && locked.lambda[i] < upper)
         .collect();
     idx.sort_by(|&a, &c| locked.lambda[a].total_cmp(&locked.lambda[c]));
     let norm1 = |a: &SparseMat| -> f64 {
@@ -319,6 +462,8 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let mut mphi = vec![0.0; n];
     let mut abs_k = vec![0.0; n];
     let mut abs_m = vec![0.0; n];
+    // zero modes: max ε‖|K||φ|‖/‖Mφ‖ and max |λ|
+    let mut zero_floor: Option<(f64, f64)> = None;
     for (r, &i) in idx.iter().enumerate() {
         let phi = locked.vecs[i * n..(i + 1) * n].to_vec();
         dashpot_core::sparse::sym_matvec(K.as_ref(), &phi, &mut kphi);
@@ -334,6 +479,11 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         abs_product(M, &phi, &mut abs_m);
         let rigid = lambda.abs() * kernels::norm2(&mphi)
             <= params.rigid_tol * f64::EPSILON * kernels::norm2(&abs_k);
+        if rigid {
+            let level = f64::EPSILON * kernels::norm2(&abs_k) / kernels::norm2(&mphi);
+            let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
+            zero_floor = Some((f.max(level), l.max(lambda.abs())));
+        }
         let sum: Vec<f64> = abs_k
             .iter()
             .zip(&abs_m)
@@ -400,13 +550,41 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         total: t_total.elapsed().as_secs_f64(),
     };
     let rigid_body_modes = modes.iter().filter(|m| m.rigid_body).count();
-    tracing::info!(
-        "modal: found {} of {} eigenvalues below λ = {:.6e} in {:.2} s",
-        completeness.found,
-        completeness.expected,
-        upper,
-        info.time.total
-    );
+    // the first flexible eigenvalue: returned, or the guard found above
+    let first_flexible = modes
+        .iter()
+        .find(|m| !m.rigid_body)
+        .map(|m| m.eigenvalue)
+        .or_else(|| {
+            locked
+                .lambda
+                .iter()
+                .copied()
+                .filter(|&l| l >= upper)
+                .min_by(f64::total_cmp)
+        });
+    if let (Some((floor, largest)), Some(first)) = (zero_floor, first_flexible) {
+        let ratio = first / floor;
+        let c = Conditioning {
+            rounding_floor: floor,
+            largest_zero_eigenvalue: largest,
+            first_flexible_eigenvalue: first,
+            ratio,
+            ill_conditioned: ratio < ILL_CONDITIONED_RATIO,
+        };
+        if c.ill_conditioned {
+            tracing::warn!(
+                "modal: ill-conditioned model: the zero modes' rounding floor ε‖|K||φ|‖/‖Mφ‖ = {floor:.3e} (largest zero eigenvalue {largest:.3e}) is within {ILL_CONDITIONED_RATIO}× of the first flexible eigenvalue {first:.3e} (ratio {ratio:.2}): rigid-body and flexible modes cannot be told apart reliably in double precision"
+            );
+        }
+        info.conditioning = Some(c);
+    }
+    sink.emit(&ModalEvent::Done {
+        found: completeness.found,
+        expected: completeness.expected,
+        below: upper,
+        seconds: info.time.total,
+    });
     Ok(ModalResult {
         modes,
         rigid_body_modes,

@@ -4,12 +4,15 @@
 //! with the Sturm-count proof of completeness, rigid-body / mechanism
 //! check, effective masses, and ParaView mode shapes.
 use std::collections::BTreeMap;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
 use dashpot_core::{Dof, DofMap};
-use dashpot_modal::{ModalParams, ModalResult, Participation, RigidBodyCheck, DIRECTIONS};
+use dashpot_modal::{
+    ModalEvent, ModalParams, ModalResult, Participation, Progress, RigidBodyCheck, DIRECTIONS,
+};
 use serde_json::json;
 
 use super::generate::MassArg;
@@ -58,6 +61,17 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     sys.validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
+    // a spinner on a terminal (not with -q); log lines otherwise
+    let spinner = (std::io::stderr().is_terminal() && tracing::enabled!(tracing::Level::WARN))
+        .then(|| {
+            let b = indicatif::ProgressBar::new_spinner();
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{spinner} {elapsed:>4} {msg}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+            );
+            b.enable_steady_tick(std::time::Duration::from_millis(120));
+            b
+        });
     let params = ModalParams {
         count: args.count.or(if args.max_freq.is_none() {
             Some(10)
@@ -67,10 +81,14 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         min_freq: args.min_freq,
         max_freq: args.max_freq,
         block: args.block,
+        progress: spinner.as_ref().map(spinner_progress),
         ..Default::default()
     };
-    let result = dashpot_modal::solve(&sys.K, &sys.M, &params)
-        .with_context(|| format!("{}: modal solve failed", args.model.display()))?;
+    let solved = dashpot_modal::solve(&sys.K, &sys.M, &params);
+    if let Some(b) = &spinner {
+        b.finish_and_clear();
+    }
+    let result = solved.with_context(|| format!("{}: modal solve failed", args.model.display()))?;
     let rigid = dashpot_fem::rigid::rigid_body_vectors(&mesh, &sys.dofs);
     let part = dashpot_modal::participation(&sys.M, &result.modes, &rigid);
     let check =
@@ -84,6 +102,35 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         write_shapes(path, &mesh, &sys.dofs, &result)?;
     }
     Ok(())
+}
+
+/// Spinner updates from the solver's events: milestones are printed
+/// above the spinner, Lanczos cycles only change its message.
+fn spinner_progress(bar: &indicatif::ProgressBar) -> Progress {
+    let bar = bar.clone();
+    Progress::new(move |e| {
+        match e {
+        ModalEvent::Iteration {
+            sigma,
+            basis,
+            converged,
+            wanted,
+            worst_residual,
+            ..
+        } => bar.set_message(format!(
+            "Lanczos at σ = {sigma:.3e}: basis {basis}, {converged}/{wanted} converged, worst residual {worst_residual:.1e}"
+        )),
+        ModalEvent::Ordering { dof } => bar.set_message(format!("{dof} DOF: ordering")),
+        ModalEvent::Done { .. } => {}
+        other => {
+            bar.println(format!("modal: {other}"));
+            bar.set_message(match other {
+                ModalEvent::Factored { .. } | ModalEvent::Reshift { .. } => "Lanczos".to_string(),
+                _ => "factoring".to_string(),
+            });
+        }
+    }
+    })
 }
 
 fn print_table(r: &ModalResult, part: &Participation) {
@@ -133,6 +180,20 @@ fn print_table(r: &ModalResult, part: &Participation) {
         i.time.solves,
         i.time.orthogonalization
     );
+    if let Some(c) = &i.conditioning {
+        println!(
+            "zero-mode rounding floor {:.3e} (largest zero eigenvalue {:.3e}); first flexible eigenvalue {:.6e}: ratio {:.3e}{}",
+            c.rounding_floor,
+            c.largest_zero_eigenvalue,
+            c.first_flexible_eigenvalue,
+            c.ratio,
+            if c.ill_conditioned {
+                "  ILL-CONDITIONED (rigid-body and flexible modes are not separable)"
+            } else {
+                ""
+            }
+        );
+    }
 }
 
 /// Groups the listed DOFs of a mechanism by node: `node 12 (ux, uy)`.

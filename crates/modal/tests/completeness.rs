@@ -1,0 +1,173 @@
+//! A short list is never returned as complete: a Lanczos run whose Krylov
+//! space collapses numerically is retried or reported, and "found k of k"
+//! with fewer modes than requested needs a Sturm count of the whole finite
+//! spectrum. And the automatic placement of the Lanczos shift from Ritz
+//! estimates (too far below, or at the rounding level of the zero modes).
+#![allow(non_snake_case)]
+mod common;
+use common::*;
+use dashpot_modal::{solve, ModalError, ModalParams};
+
+/// Three disconnected free–free chains: a triple zero eigenvalue and
+/// triple flexible ones (λ₂ = 4·10⁶ sin²(π/120) ≈ 2.74·10³).
+fn three_chains() -> (dashpot_core::SparseMat, dashpot_core::SparseMat) {
+    let (a, ma) = chain(60, 1.0e6, 1.0, false);
+    let K = block_diag(&block_diag(&a, &a), &a);
+    let M = block_diag(&block_diag(&ma, &ma), &ma);
+    (K, M)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[test]
+fn a_shift_at_the_zero_modes_rounding_level_never_yields_a_short_complete_list() {
+    // σ = −1e-9 sits at the rounding level of the zero eigenvalues
+    // (ε·k/m ≈ 1e-9): OP amplifies them by ~10¹² over the flexible modes,
+    // every new Lanczos direction is rounding noise, and the run used to
+    // report an "exhausted" space: 3 modes came back as "found 3 of 3"
+    // for a request of 8. Without shift placement the solver must now
+    // either deliver all 8 or fail with a typed error.
+    let (K, M) = three_chains();
+    let exact = free_free_eigenvalues(60, 1.0e6, 1.0);
+    for block in [1, 2, 3] {
+        let params = ModalParams {
+            count: Some(8),
+            block,
+            shift: Some(-1e-9),
+            refine_shift: false,
+            ..Default::default()
+        };
+        match solve(&K, &M, &params) {
+            Ok(r) => {
+                assert!(
+                    r.modes.len() >= 8,
+                    "block {block}: short list {}",
+                    r.modes.len()
+                );
+                assert_eq!(r.completeness.found, r.completeness.expected);
+                for m in &r.modes[3..] {
+                    assert!(rel(m.eigenvalue, exact[1 + (m.index - 4) / 3]) < 1e-10);
+                }
+            }
+            Err(
+                ModalError::Breakdown { .. }
+                | ModalError::Residual { .. }
+                | ModalError::Incomplete { .. }
+                | ModalError::NoConvergence { .. },
+            ) => {}
+            Err(e) => panic!("block {block}: unexpected error {e}"),
+        }
+    }
+}
+
+#[test]
+fn the_lanczos_shift_is_moved_off_the_zero_modes_rounding_level() {
+    // the same bad starting shift, with placement (the default): the
+    // first Rayleigh–Ritz shows |σ| ≪ λ̃ and σ moves to −λ̃/10 (count 0
+    // kept), and the answer is complete and accurate
+    let (K, M) = three_chains();
+    let exact = free_free_eigenvalues(60, 1.0e6, 1.0);
+    for (shift, block) in [(-1e-9, 1), (-1e-9, 3), (-1e-6, 2), (-1e-8, 3)] {
+        let params = ModalParams {
+            count: Some(8),
+            block,
+            shift: Some(shift),
+            ..Default::default()
+        };
+        let r = solve(&K, &M, &params).unwrap_or_else(|e| panic!("σ {shift:e} b {block}: {e}"));
+        assert_eq!(r.modes.len(), 9, "the triple at 8 is returned whole");
+        assert_eq!((r.completeness.found, r.completeness.expected), (9, 9));
+        assert_eq!(r.rigid_body_modes, 3);
+        assert!(r.info.reshifts >= 1, "σ {shift:e}: {:?}", r.info.shifts);
+        let used = *r
+            .info
+            .shifts
+            .last()
+            .map(|_| &r.completeness.above_eigenvalue)
+            .unwrap();
+        assert!(
+            used < 0.0 && -used > 1e-3 * exact[1] && -used < exact[1] * 10.0,
+            "{used}"
+        );
+        for m in &r.modes[3..] {
+            assert!(rel(m.eigenvalue, exact[1 + (m.index - 4) / 3]) < 1e-10);
+            assert!(rel_residual(&K, &M, m.eigenvalue, &m.vector) <= 1e-8);
+        }
+        // three zero modes, well separated from λ₂: conditioning is fine
+        let c = r
+            .info
+            .conditioning
+            .as_ref()
+            .expect("zero and flexible modes");
+        assert!(!c.ill_conditioned && c.ratio > 1e6, "{c:?}");
+        assert!(c.largest_zero_eigenvalue <= 4.0 * c.rounding_floor);
+    }
+}
+
+#[test]
+fn a_far_automatic_shift_is_moved_next_to_the_wanted_modes() {
+    // stiff ground springs on half the DOFs make tr K / tr M (and the
+    // automatic shift −1e-12·tr K/tr M) large against the low modes of the
+    // soft half; placement brings σ to −λ̃/10 of the wanted ones
+    let (a, ma) = chain(200, 1.0, 1.0, true);
+    let (b, mb) = chain(200, 1.0e14, 1.0, true);
+    let K = block_diag(&a, &b);
+    let M = block_diag(&ma, &mb);
+    let exact = fixed_free_eigenvalues(200, 1.0, 1.0);
+    let r = solve(&K, &M, &ModalParams::lowest(10)).unwrap();
+    assert_eq!((r.completeness.found, r.completeness.expected), (10, 10));
+    let first = r.info.shifts[0];
+    assert!(
+        -first > 100.0 * exact[10],
+        "the automatic shift is far: {first}"
+    );
+    assert!(r.info.reshifts >= 1);
+    assert!(-r.completeness.above_eigenvalue < exact[10]);
+    for (m, ex) in r.modes.iter().zip(&exact) {
+        assert!(rel(m.eigenvalue, *ex) < 1e-10, "{} vs {ex}", m.eigenvalue);
+    }
+}
+
+#[test]
+fn asking_for_more_than_a_tiny_spectrum_returns_all_of_it_proven() {
+    // 5 DOF, 10 requested: the Sturm count just above the 5th equals the
+    // rank of M, so the whole finite spectrum is proven found
+    let (K, M) = chain(5, 2.0, 1.0, true);
+    let exact = fixed_free_eigenvalues(5, 2.0, 1.0);
+    let r = solve(&K, &M, &ModalParams::lowest(10)).unwrap();
+    assert_eq!((r.completeness.found, r.completeness.expected), (5, 5));
+    for (m, ex) in r.modes.iter().zip(&exact) {
+        assert!(rel(m.eigenvalue, *ex) < 1e-10);
+    }
+}
+
+#[test]
+fn a_short_list_the_sturm_count_cannot_prove_is_an_error() {
+    // M = blocks [[1, 1], [1, 1]]: rank 2 with no zero diagonal entry, so
+    // the diagonal bounds the finite spectrum by 4 while only 2 exist.
+    // Asking for 4 exhausts the space after 2; no Sturm count can show
+    // that nothing lies above them, so this is not "found 2 of 2".
+    let (K, _) = chain(4, 3.0, 1.0, true);
+    let M = sym_from(
+        4,
+        &[
+            (0, 0, 1.0),
+            (0, 1, 1.0),
+            (1, 1, 1.0),
+            (2, 2, 1.0),
+            (2, 3, 1.0),
+            (3, 3, 1.0),
+        ],
+    );
+    match solve(&K, &M, &ModalParams::lowest(4)) {
+        Err(ModalError::Unproven {
+            found, rank_bound, ..
+        }) => assert_eq!((found, rank_bound), (2, 4)),
+        other => panic!("expected Unproven, got {other:?}"),
+    }
+    // asking for what exists is fine
+    let r = solve(&K, &M, &ModalParams::lowest(2)).unwrap();
+    assert_eq!((r.completeness.found, r.completeness.expected), (2, 2));
+}
