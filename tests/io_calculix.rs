@@ -20,12 +20,15 @@ use std::path::Path;
 use std::process::Command;
 
 use dashpot_core::Direction;
+use dashpot_fem::spec::{load_spec_file, parse_spec};
 use dashpot_fem::{
     assembly::assemble, BeamShape, Discrete, Element, ElementKind, Material, Mesh, Node, PointMass,
     Section, Support,
 };
-use dashpot_io::inp::{sections::shape_properties, write_inp_file_with, InpWriteOptions};
-use io_common::{generalized_eigenvalues, have, read};
+use dashpot_io::inp::{
+    sections::shape_properties, write_inp_file_with, write_inp_noted, InpFlavour, InpWriteOptions,
+};
+use io_common::{generalized_eigenvalues, have, read, root};
 
 /// Runs `ccx -i job` in `dir`; returns the eigenvalues ω² from job.dat
 /// and the log. Panics with the log when ccx reports an error.
@@ -130,7 +133,10 @@ fn spring_mass_frequencies_match_calculix() {
     write_inp_file_with(
         &mesh,
         &dir.path().join("springs.inp"),
-        &InpWriteOptions { frequencies: 8 },
+        &InpWriteOptions {
+            frequencies: 8,
+            ..Default::default()
+        },
     )
     .unwrap();
     let (ccx, _) = run_ccx(dir.path(), "springs");
@@ -205,7 +211,10 @@ fn slender_cantilever_first_bending_frequency_matches_calculix() {
     write_inp_file_with(
         &m,
         &dir.path().join("rod.inp"),
-        &InpWriteOptions { frequencies: 4 },
+        &InpWriteOptions {
+            frequencies: 4,
+            ..Default::default()
+        },
     )
     .unwrap();
     let (ccx, _) = run_ccx(dir.path(), "rod");
@@ -289,9 +298,269 @@ fn truss_deck_runs_in_calculix() {
     write_inp_file_with(
         &m,
         &dir.path().join("tet.inp"),
-        &InpWriteOptions { frequencies: 1 },
+        &InpWriteOptions {
+            frequencies: 1,
+            ..Default::default()
+        },
     )
     .unwrap();
     let (ccx, _) = run_ccx(dir.path(), "tet");
     assert!(!ccx.is_empty() && ccx.iter().all(|w| *w > 0.0), "{ccx:?}");
+}
+
+// ---------------------------------------------------------------------
+// Station decks in the CalculiX flavour (`--flavour calculix`): B32R
+// beams with PIPE sections, non-structural mass as a section density,
+// rotary inertia dropped. CalculiX expands each B32R into a quadratic
+// 20-node brick, so its station is a different discretisation of the
+// same structure whose frequencies converge from above as the B32R
+// divisions per frame grow. Measured (2026-12-13): station_small's lowest
+// flexible mode sits above the Hermite frames' by 9 % with one B32R per
+// frame, 2.1 % with two, 1.25 % with four (the default; worst of the 10
+// lowest 1.3 %); the mini station below has a backbone mode at +11 %,
+// +3.4 %, +1.45 % with 2, 4, 8 divisions (so it runs with 8). The gate is
+// 3 % in frequency: a wrong section or a lost non-structural mass moves
+// them by far more (checked on the mini station, so the gate can fail).
+
+/// Relative frequency gate for CalculiX's brick-expanded station against
+/// dashpot's Hermite frames (see above).
+const STATION_TOL: f64 = 0.03;
+
+/// ω² of the flexible modes that `dashpot modes MODEL --count N --json`
+/// reports, ascending.
+fn dashpot_modes(model: &Path, count: usize, dir: &Path) -> Vec<f64> {
+    let json = dir.join(format!(
+        "{}.json",
+        model.file_stem().unwrap().to_string_lossy()
+    ));
+    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+        .arg("modes")
+        .arg(model)
+        .args(["--count", &count.to_string(), "-q", "--json"])
+        .arg(&json)
+        .output()
+        .expect("dashpot runs");
+    assert!(
+        out.status.success(),
+        "dashpot modes {}: {}",
+        model.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&read(&json)).unwrap();
+    let modes = v["modes"].as_array().expect("modes");
+    assert_eq!(modes.len(), count);
+    modes
+        .iter()
+        .filter(|m| !m["rigid_body"].as_bool().unwrap())
+        .map(|m| m["eigenvalue"].as_f64().unwrap())
+        .collect()
+}
+
+/// ccx's eigenvalues without the 6 rigid-body ones of a free-free model
+/// (checked to be rounding-level against the first flexible one).
+fn flexible(ccx: &[f64], rigid: usize) -> Vec<f64> {
+    assert!(ccx.len() > rigid, "{ccx:?}");
+    let first = ccx[rigid];
+    for (k, w) in ccx[..rigid].iter().enumerate() {
+        assert!(
+            w.abs() < 1e-4 * first,
+            "ccx mode {}: ω² = {w:e} is not a rigid-body mode (first flexible {first:e})",
+            k + 1
+        );
+    }
+    ccx[rigid..].to_vec()
+}
+
+/// Worst relative frequency difference of the first `n` sorted modes
+/// (sorted eigenvalues of two nearby problems are compared pairwise: each
+/// moves by at most the perturbation, whatever the mode order).
+fn worst_frequency_difference(ours: &[f64], ccx: &[f64], n: usize, what: &str) -> f64 {
+    assert!(
+        ours.len() >= n && ccx.len() >= n,
+        "{what}: {ours:?} {ccx:?}"
+    );
+    let mut worst = 0.0f64;
+    for k in 0..n {
+        let (a, b) = (ours[k].sqrt(), ccx[k].sqrt());
+        let rel = (b - a) / a;
+        eprintln!(
+            "{what} flexible mode {}: dashpot {:.6} Hz, ccx {:.6} Hz, relative {rel:+.2e}",
+            k + 1,
+            a / (2.0 * std::f64::consts::PI),
+            b / (2.0 * std::f64::consts::PI),
+        );
+        worst = worst.max(rel.abs());
+    }
+    worst
+}
+
+/// Writes `mesh` as a CalculiX deck `dir/job.inp` (`divisions` B32R per
+/// frame) asking for `nev` modes, runs ccx, returns its eigenvalues and
+/// the writer's notes.
+fn ccx_modes(
+    mesh: &Mesh,
+    dir: &Path,
+    job: &str,
+    nev: usize,
+    divisions: usize,
+) -> (Vec<f64>, Vec<String>) {
+    let opts = InpWriteOptions {
+        frequencies: nev,
+        flavour: InpFlavour::Calculix,
+        calculix_beam_divisions: divisions,
+    };
+    let path = dir.join(format!("{job}.inp"));
+    let (text, notes) = write_inp_noted(mesh, &opts, &path.display().to_string()).unwrap();
+    std::fs::write(&path, text).unwrap();
+    let (ev, _) = run_ccx(dir, job);
+    assert_eq!(ev.len(), nev, "{job}: eigenvalues read from {job}.dat");
+    (ev, notes)
+}
+
+/// The same mesh without rotary inertia (what the CalculiX deck carries).
+fn without_rotary_inertia(mesh: &Mesh) -> Mesh {
+    let mut m = mesh.clone();
+    for p in &mut m.point_masses {
+        p.inertia = None;
+    }
+    m
+}
+
+#[test]
+fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let spec = root().join("models/station_small.toml");
+    let mesh = load_spec_file(&spec).unwrap();
+    assert!(mesh.point_masses.iter().any(|p| p.inertia.is_some()));
+    let dir = tempfile::tempdir().unwrap();
+    let n = 10;
+    // CalculiX side: the station as `dashpot generate --flavour calculix`
+    // writes it
+    let (ccx, notes) = ccx_modes(&mesh, dir.path(), "station", 6 + n, 4);
+    assert!(
+        notes.iter().any(|n| n.contains("rotary inertia")),
+        "the dropped rotary inertia is noted: {notes:?}"
+    );
+    let ccx = flexible(&ccx, 6);
+    // dashpot side, same physics: the station without the docked
+    // vehicle's rotary inertia, as an Abaqus deck through `dashpot modes`
+    let deck = dir.path().join("station_no_inertia.inp");
+    write_inp_file_with(
+        &without_rotary_inertia(&mesh),
+        &deck,
+        &InpWriteOptions::default(),
+    )
+    .unwrap();
+    let ours = dashpot_modes(&deck, 6 + n, dir.path());
+    let worst = worst_frequency_difference(&ours, &ccx, n, "station_small");
+    eprintln!(
+        "station_small: worst relative frequency difference to ccx over {n} flexible modes {worst:.2e} (gate {STATION_TOL})"
+    );
+    assert!(
+        worst < STATION_TOL,
+        "station_small: ccx and dashpot modes differ by {worst:.2e} in frequency (gate {STATION_TOL})"
+    );
+    // the consequence of dropping the rotary inertia, in dashpot itself
+    let full = dashpot_modes(&spec, 6 + n, dir.path());
+    let shift = (0..n)
+        .map(|k| (full[k].sqrt() - ours[k].sqrt()).abs() / full[k].sqrt())
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "station_small: dropping the docked vehicle's rotary inertia moves the lowest {n} flexible frequencies by at most {shift:.2e}"
+    );
+}
+
+/// A station small enough for several ccx runs: 8 bays, two 6-panel
+/// wings with blanket mass, a docked mass. (No module: with a module on
+/// 1 m struts one module mode of this station differs by 3.3 % — CalculiX
+/// makes the r = 2.1 m pipe's joints rigid over its expanded section.)
+const MINI_STATION: &str = r#"
+mass = "consistent"
+[station]
+bays = 8
+bay_length = 2.5
+width = 2.5
+refine = 1
+[station.backbone_tube]
+radius = 0.1
+thickness = 0.004
+[[station.wing]]
+name = "wing1"
+end = "a"
+side = "+y"
+length = 15.0
+panels = 6
+blanket_mass = 300.0
+[[station.wing]]
+name = "wing2"
+end = "b"
+side = "-y"
+length = 15.0
+panels = 6
+blanket_mass = 300.0
+[[station.docking]]
+at = "backbone_mid"
+mass = 5000.0
+"#;
+
+#[test]
+fn calculix_station_gate_fails_on_a_wrong_section_or_a_lost_mass() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let mesh = parse_spec(MINI_STATION, "mini_station.toml").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let n = 6;
+    let deck = dir.path().join("mini.inp");
+    write_inp_file_with(&mesh, &deck, &InpWriteOptions::default()).unwrap();
+    let ours = dashpot_modes(&deck, 6 + n, dir.path());
+    let (ccx, notes) = ccx_modes(&mesh, dir.path(), "mini", 6 + n, 8);
+    assert!(notes.is_empty(), "{notes:?}");
+    let right = worst_frequency_difference(&ours, &flexible(&ccx, 6), n, "mini station");
+    assert!(right < STATION_TOL, "correct deck: {right:.2e}");
+    // a wrong section: every pipe wall 30 % thinner in the deck
+    let mut thin = mesh.clone();
+    for s in &mut thin.sections {
+        if let Section::Beam {
+            area,
+            iy,
+            iz,
+            j,
+            shape,
+            ..
+        } = s
+        {
+            if let BeamShape::Pipe { r, t } = *shape {
+                *shape = BeamShape::Pipe { r, t: 0.7 * t };
+                (*area, *iy, *iz, *j) = shape_properties(shape).unwrap();
+            }
+        }
+    }
+    let (ccx, _) = ccx_modes(&thin, dir.path(), "mini_thin", 6 + n, 8);
+    let wrong = worst_frequency_difference(&ours, &flexible(&ccx, 6), n, "thin walls");
+    // a lost non-structural mass: the blanket mass left out
+    let mut light = mesh.clone();
+    for s in &mut light.sections {
+        if let Section::Beam {
+            mass_per_length, ..
+        } = s
+        {
+            *mass_per_length = 0.0;
+        }
+    }
+    let (ccx, _) = ccx_modes(&light, dir.path(), "mini_light", 6 + n, 8);
+    let lost = worst_frequency_difference(&ours, &flexible(&ccx, 6), n, "no blanket mass");
+    eprintln!(
+        "mini station: correct deck {right:.2e}, 30 % thinner walls {wrong:.2e}, non-structural mass lost {lost:.2e} (gate {STATION_TOL})"
+    );
+    assert!(
+        wrong > STATION_TOL,
+        "the gate misses a wrong section: {wrong:.2e}"
+    );
+    assert!(
+        lost > STATION_TOL,
+        "the gate misses a lost mass: {lost:.2e}"
+    );
 }

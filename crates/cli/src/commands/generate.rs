@@ -1,14 +1,19 @@
-//! `dashpot generate MODEL -o OUT [--mass consistent|lumped]`: builds a
+//! `dashpot generate MODEL -o OUT [--mass consistent|lumped]
+//! [--flavour abaqus|calculix]`: builds a
 //! model (a `.toml` generator spec or an `.inp` deck), assembles it (which
 //! validates it) and writes it as an Abaqus/CalculiX deck (`OUT.inp`), a
 //! VTK grid (`OUT.vtu`) or a directory of Matrix Market files (`OUT` with
-//! no extension, or ending in `/`). Every writer is atomic: a failed run
+//! no extension, or ending in `/`). A deck is written for Abaqus (the
+//! default, read back exactly by dashpot) or for CalculiX 2.20
+//! (`--flavour calculix`: B32R beams, DASHPOTA, rotary inertia dropped with
+//! a warning; see `dashpot_io::inp`). Every writer is atomic: a failed run
 //! leaves nothing at OUT.
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use dashpot_fem::MassFormulation;
+use dashpot_io::inp::{InpFlavour, InpWriteOptions};
 
 /// Mass formulation of bars and beams.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -38,6 +43,32 @@ pub struct GenerateArgs {
     /// Override the model's mass formulation.
     #[arg(long, value_enum)]
     pub mass: Option<MassArg>,
+    /// Target tool of an .inp deck: abaqus (read back exactly by dashpot)
+    /// or calculix (what CalculiX 2.20 runs; differences are printed as
+    /// warnings).
+    #[arg(long, value_enum, default_value = "abaqus")]
+    pub flavour: FlavourArg,
+    /// With --flavour calculix: B32R elements per frame element (one
+    /// quadratic B32R is far stiffer than a Hermite frame in double
+    /// curvature).
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    pub beam_divisions: usize,
+}
+
+/// Target tool of an `.inp` deck.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FlavourArg {
+    Abaqus,
+    Calculix,
+}
+
+impl From<FlavourArg> for InpFlavour {
+    fn from(f: FlavourArg) -> Self {
+        match f {
+            FlavourArg::Abaqus => InpFlavour::Abaqus,
+            FlavourArg::Calculix => InpFlavour::Calculix,
+        }
+    }
 }
 
 /// What OUT asks for.
@@ -70,11 +101,22 @@ fn format_of(out: &Path) -> anyhow::Result<Format> {
 /// Runs `dashpot generate`.
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     let format = format_of(&args.output)?;
+    if args.flavour != FlavourArg::Abaqus && format != Format::Inp {
+        bail!(
+            "{}: --flavour applies to an .inp deck only",
+            args.output.display()
+        );
+    }
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     let out = &args.output;
     let what = match format {
         Format::Inp => {
-            dashpot_io::inp::write_inp_file(&mesh, out)
+            let opts = InpWriteOptions {
+                flavour: args.flavour.into(),
+                calculix_beam_divisions: args.beam_divisions,
+                ..Default::default()
+            };
+            dashpot_io::inp::write_inp_file_with(&mesh, out, &opts)
                 .with_context(|| format!("{}: export failed", out.display()))?;
             "deck"
         }

@@ -34,7 +34,35 @@
 //! comment directive `**dashpot: mass=lumped|consistent` (other tools
 //! ignore it) and as `LUMPED=` on beam sections.
 //!
-//! Known differences in other tools: CalculiX *expands* T3D2 and B31 into
+//! ## The CalculiX flavour
+//! [`InpFlavour::Calculix`] (`dashpot generate … --flavour calculix`)
+//! writes what CalculiX 2.20 runs, which the Abaqus deck does not (2.20
+//! rejects `PIPE`/`CIRC` on `B31`, has no `ROTARYI`, `DASHPOT1/2` or general
+//! beam section, and silently ignores `SPRING1/2` in rotations):
+//!
+//! - each frame element becomes [`InpWriteOptions::calculix_beam_divisions`]
+//!   `B32R` elements (new corner and mid-nodes numbered after the mesh's);
+//!   pipes are `SECTION=PIPE`, a solid circle a pipe with no bore, a
+//!   rectangle `RECT`, a general section with `Iy = Iz` the pipe with the
+//!   same `A, I` (otherwise an export error);
+//! - non-structural mass μ is folded into a section material of density
+//!   `ρ + μ/A` (same mass per length; the section's own rotary inertia
+//!   grows with it, where dashpot keeps μ on the axis);
+//! - dashpots are `DASHPOTA` to a fixed helper node one metre along the
+//!   direction (grounded), or between helper nodes tied by `*EQUATION`
+//!   `u_p = u_b − u_a` (two-node, unless `b − a` is along the direction);
+//! - rotary inertia is dropped, and a discrete spring or dashpot in a
+//!   rotation is an export error;
+//! - what is not carried exactly is returned as notes by
+//!   [`write_inp_noted`] (and logged by [`write_inp`]).
+//!
+//! CalculiX expands each `B32R` into a quadratic 20-node brick, so its
+//! frequencies converge to dashpot's Hermite frames from above as the
+//! divisions grow: about +1.3 % on the small station's lowest ten flexible
+//! modes with 4 divisions (tests/io_calculix.rs). A CalculiX-flavour deck is
+//! for CalculiX only: dashpot does not read `B32R` back.
+//!
+//! Known differences in other tools (Abaqus flavour): CalculiX *expands* T3D2 and B31 into
 //! 20-node solids (its trusses then have bending stiffness and its beams
 //! shear), it ignores `*NONSTRUCTURAL MASS` and `*ROTARY INERTIA` with a
 //! warning, it has no DASHPOT1/DASHPOT2 elements (a deck with discrete
@@ -65,7 +93,7 @@ mod read;
 pub mod sections;
 mod write;
 
-pub use write::{write_inp, InpWriteOptions};
+pub use write::{write_inp, write_inp_noted, InpFlavour, InpWriteOptions};
 
 /// Parses deck text; `origin` names it in errors and warnings.
 pub fn parse_inp(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), IoError> {

@@ -8,18 +8,98 @@ use dashpot_fem::{ElementKind, MassFormulation, Mesh, Section};
 use super::sections::shape_properties;
 use crate::error::IoError;
 
+/// Which tool the deck is written for.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub enum InpFlavour {
+    /// Abaqus keywords for every mesh item (`B31` with shaped or general
+    /// sections, `ROTARYI`, `DASHPOT1/2`, `*NONSTRUCTURAL MASS`): the deck
+    /// dashpot reads back exactly.
+    #[default]
+    Abaqus,
+    /// What CalculiX 2.20 runs (see the module docs): `B32R` beams with a
+    /// `PIPE`/`RECT` section, non-structural mass folded into a per-section
+    /// density, dashpots as `DASHPOTA`, rotary inertia dropped (noted). Not
+    /// meant to be read back by dashpot (`B32R` is not in the read subset).
+    Calculix,
+}
+
 /// Options of the deck writer.
 #[derive(Clone, Debug)]
 pub struct InpWriteOptions {
     /// Eigenfrequencies requested in the `*FREQUENCY` step (capped so that
     /// CalculiX's Lanczos basis fits the model: at most `n/4`).
     pub frequencies: usize,
+    /// Target tool.
+    pub flavour: InpFlavour,
+    /// [`InpFlavour::Calculix`] only: `B32R` elements per dashpot frame
+    /// element. CalculiX expands a `B32R` into one quadratic brick along
+    /// its length, whose curvature is constant: a member bent in double
+    /// curvature (a ladder rung, a joint-to-joint truss member) is far too
+    /// stiff as one element; 4 brings the small station's lowest modes
+    /// within ~1 % of the Hermite frames (tests/io_calculix.rs).
+    pub calculix_beam_divisions: usize,
 }
 
 impl Default for InpWriteOptions {
     fn default() -> Self {
-        InpWriteOptions { frequencies: 10 }
+        InpWriteOptions {
+            frequencies: 10,
+            flavour: InpFlavour::Abaqus,
+            calculix_beam_divisions: 4,
+        }
     }
+}
+
+/// CalculiX section data of a beam section: `SECTION=PIPE` with `(r, t)`
+/// or `SECTION=RECT` with `(a, b)`, reproducing `A, Iy, Iz` exactly.
+///
+/// CalculiX 2.20 integrates `PIPE` only on `B32R` and `CIRC` poorly (an
+/// 8-node brick through the circle), so a solid circle is written as a
+/// pipe with no bore, `t = r`. A general section with `Iy = Iz` becomes
+/// the pipe with the same `A` and `I`: `A = π(r² − rᵢ²)`,
+/// `I = A (r² + rᵢ²)/4`, so `r² = (4I/A + A/π)/2`, `rᵢ² = (4I/A − A/π)/2`,
+/// which exists when `I ≥ A²/(4π)` (the solid circle). Its torsion
+/// constant is CalculiX's own (`2I` for the exact pipe): the returned note
+/// says when that differs from `J`.
+fn calculix_beam_section(
+    area: f64,
+    iy: f64,
+    iz: f64,
+    j: f64,
+    shape: &dashpot_fem::BeamShape,
+) -> Result<(&'static str, [f64; 2], Option<String>), String> {
+    use dashpot_fem::BeamShape;
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+    let exact = shape_properties(shape)
+        .ok()
+        .filter(|p| same(p.0, area) && same(p.1, iy) && same(p.2, iz) && same(p.3, j));
+    match (exact, shape) {
+        (Some(_), BeamShape::Pipe { r, t }) => return Ok(("PIPE", [*r, *t], None)),
+        (Some(_), BeamShape::Circ { r }) => return Ok(("PIPE", [*r, *r], None)),
+        (Some(_), BeamShape::Rect { a, b }) => return Ok(("RECT", [*a, *b], None)),
+        _ => {}
+    }
+    if !same(iy, iz) {
+        return Err(format!(
+            "a general beam section with Iy = {iy:e} ≠ Iz = {iz:e} (CalculiX 2.20 has no general section; only a pipe-equivalent Iy = Iz section is written)"
+        ));
+    }
+    let i = iy;
+    let (u, v) = (4.0 * i / area, area / std::f64::consts::PI);
+    if !(area > 0.0 && i > 0.0) || u < v * (1.0 - 1e-12) {
+        return Err(format!(
+            "a general beam section A = {area:e}, I = {i:e}: below the solid circle's I = A²/(4π), no pipe has it"
+        ));
+    }
+    let r = ((u + v) / 2.0).sqrt();
+    let ri = ((u - v).max(0.0) / 2.0).sqrt();
+    let note = (!same(j, 2.0 * i)).then(|| {
+        format!(
+            "torsion constant J = {j:e} written as its equivalent pipe's 2I = {:e}",
+            2.0 * i
+        )
+    });
+    Ok(("PIPE", [r, r - ri], note))
 }
 
 /// A real as CalculiX and Abaqus read it: shortest round-trip digits, and
@@ -88,8 +168,34 @@ fn id_lines(out: &mut String, ids: impl Iterator<Item = u64>) {
     }
 }
 
-/// The deck text of `mesh` (`path` only names the target in errors).
+/// The deck text of `mesh` (`path` only names the target in errors). The
+/// notes of [`write_inp_noted`] are logged with `tracing::warn!`.
 pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<String, IoError> {
+    let (text, notes) = write_inp_noted(mesh, opts, path)?;
+    for n in &notes {
+        tracing::warn!("{path}: {n}");
+    }
+    Ok(text)
+}
+
+/// A unit vector along global axis `c` (0, 1, 2).
+fn axis(c: usize) -> [f64; 3] {
+    let mut e = [0.0; 3];
+    e[c] = 1.0;
+    e
+}
+
+/// The deck text of `mesh` and notes on what the flavour does not carry
+/// over exactly (always empty for [`InpFlavour::Abaqus`]; for
+/// [`InpFlavour::Calculix`]: dropped rotary inertia, a lumped model written
+/// with CalculiX's consistent brick mass, torsion constants replaced).
+pub fn write_inp_noted(
+    mesh: &Mesh,
+    opts: &InpWriteOptions,
+    path: &str,
+) -> Result<(String, Vec<String>), IoError> {
+    let ccx = opts.flavour == InpFlavour::Calculix;
+    let mut notes: Vec<String> = Vec::new();
     let export_err = |what: String| IoError::Export {
         path: path.into(),
         what,
@@ -136,7 +242,22 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
             real(n.x[2])
         );
     }
-    // elements, one set per section
+    // CalculiX flavour: further nodes (beam mid-nodes, dashpot helpers)
+    // numbered after the mesh's, written here once all are known
+    let extra_nodes_at = o.len();
+    let mut extra_nodes = String::new();
+    let mut next_node = mesh.nodes.iter().map(|n| n.id).max().unwrap_or(0) + 1;
+    let mut new_node = |x: [f64; 3], out: &mut String| {
+        let id = next_node;
+        next_node += 1;
+        let _ = writeln!(out, "{id}, {}, {}, {}", real(x[0]), real(x[1]), real(x[2]));
+        id
+    };
+    // elements, one set per section; the CalculiX flavour's extra beam
+    // elements are numbered from `base` on, the lumped items after them
+    let base = mesh.elements.iter().map(|e| e.id).max().unwrap_or(0) + 1;
+    let mut next_element = base;
+    let divisions = opts.calculix_beam_divisions.max(1);
     let mut by_section: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for (k, e) in mesh.elements.iter().enumerate() {
         let s = mesh.sections.get(e.section).ok_or_else(|| {
@@ -156,26 +277,44 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
         by_section.entry(e.section).or_default().push(k);
     }
     for (&s, members) in &by_section {
-        let ty = match mesh.elements[members[0]].kind {
-            ElementKind::Truss3d2 => "T3D2",
-            ElementKind::Frame3d2 => "B31",
+        let kind = mesh.elements[members[0]].kind;
+        let ty = match (kind, ccx) {
+            (ElementKind::Truss3d2, _) => "T3D2",
+            (ElementKind::Frame3d2, false) => "B31",
+            (ElementKind::Frame3d2, true) => "B32R",
         };
         let _ = writeln!(o, "*ELEMENT, TYPE={ty}, ELSET=DP_SEC{s}");
         for &k in members {
             let e = &mesh.elements[k];
-            let _ = writeln!(
-                o,
-                "{}, {}, {}",
-                e.id, mesh.nodes[e.nodes[0]].id, mesh.nodes[e.nodes[1]].id
-            );
+            let (a, b) = (&mesh.nodes[e.nodes[0]], &mesh.nodes[e.nodes[1]]);
+            if ccx && kind == ElementKind::Frame3d2 {
+                // corner and mid-nodes at s = i / (2 divisions) along a→b
+                let mut chain = vec![a.id];
+                for i in 1..2 * divisions {
+                    let s = i as f64 / (2 * divisions) as f64;
+                    let x = std::array::from_fn(|c| a.x[c] + s * (b.x[c] - a.x[c]));
+                    chain.push(new_node(x, &mut extra_nodes));
+                }
+                chain.push(b.id);
+                for (d, w) in chain.windows(3).step_by(2).enumerate() {
+                    let id = if d == 0 {
+                        e.id
+                    } else {
+                        next_element += 1;
+                        next_element - 1
+                    };
+                    let _ = writeln!(o, "{id}, {}, {}, {}", w[0], w[1], w[2]);
+                }
+            } else {
+                let _ = writeln!(o, "{}, {}, {}", e.id, a.id, b.id);
+            }
         }
     }
     // element numbers of the lumped items, consecutive after the last
     // element (CalculiX sizes its arrays by the element count) and in mesh
     // order, from which the reader restores the order: masses, rotary
     // inertias, then per discrete its spring and its dashpot
-    let base = mesh.elements.iter().map(|e| e.id).max().unwrap_or(0) + 1;
-    let mut next = base;
+    let mut next = next_element;
     let mut take = || {
         next += 1;
         next - 1
@@ -194,7 +333,13 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
     let rot_ids: Vec<u64> = mesh
         .point_masses
         .iter()
-        .map(|p| if p.inertia.is_some() { take() } else { 0 })
+        .map(|p| {
+            if p.inertia.is_some() && !ccx {
+                take()
+            } else {
+                0
+            }
+        })
         .collect();
     let mut spring_ids = Vec::with_capacity(mesh.discretes.len());
     let mut dashpot_ids = Vec::with_capacity(mesh.discretes.len());
@@ -224,7 +369,24 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
             mass_groups.entry(p.mass.to_bits()).or_default().push(k);
         }
         if let Some(j) = p.inertia {
-            rot_groups.entry(j.map(f64::to_bits)).or_default().push(k);
+            if !ccx {
+                rot_groups.entry(j.map(f64::to_bits)).or_default().push(k);
+            }
+        }
+    }
+    if ccx {
+        let (count, sum) = mesh
+            .point_masses
+            .iter()
+            .filter_map(|p| p.inertia)
+            .fold((0usize, [0.0f64; 3]), |(c, s), j| {
+                (c + 1, [s[0] + j[0], s[1] + j[1], s[2] + j[2]])
+            });
+        if count > 0 {
+            notes.push(format!(
+                "rotary inertia of {count} point mass(es) (sum Jx, Jy, Jz = {:e}, {:e}, {:e} kg m²) dropped: CalculiX 2.20 has no ROTARYI element",
+                sum[0], sum[1], sum[2]
+            ));
         }
     }
     let mut props = String::new();
@@ -271,6 +433,12 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
     let mut dashpots: BTreeMap<Key, Vec<usize>> = BTreeMap::new();
     for (k, d) in mesh.discretes.iter().enumerate() {
         let dof = d.dir.component() + 1;
+        if ccx && dof > 3 {
+            return Err(export_err(format!(
+                "discrete {k} (node {}) in rotation {dof}: CalculiX 2.20 ignores SPRING1/2 in rotations and its DASHPOTA is translational",
+                mesh.nodes[d.a].id
+            )));
+        }
         if d.stiffness != 0.0 || d.damping == 0.0 {
             springs
                 .entry((d.b.is_none(), dof, d.stiffness.to_bits()))
@@ -284,9 +452,14 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
                 .push(k);
         }
     }
+    let no_dashpots = BTreeMap::new();
     for (word, prefix, groups) in [
         ("SPRING", "DP_SPR", &springs),
-        ("DASHPOT", "DP_DSH", &dashpots),
+        (
+            "DASHPOT",
+            "DP_DSH",
+            if ccx { &no_dashpots } else { &dashpots },
+        ),
     ] {
         for (g, ((grounded, dof, bits), members)) in groups.iter().enumerate() {
             let ty = if *grounded {
@@ -328,6 +501,66 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
             let _ = writeln!(props, "{}", real(f64::from_bits(*bits)));
         }
     }
+    // CalculiX flavour: DASHPOTA acts along the line between its nodes.
+    // Grounded, direction e: from node a to a fixed helper at x_a + e.
+    // Between a and b along e: directly when b − a is parallel to e;
+    // otherwise on a helper p at x_a + e whose e-translation is tied by
+    // `*EQUATION` u_p = u_b − u_a (its other translations fixed), to a
+    // fixed helper q at x_a + 2e. Helper translations are fixed in the
+    // `*BOUNDARY` below; the equations follow the properties.
+    let mut helper_fixed: Vec<(u64, [bool; 3])> = Vec::new();
+    let mut equations = String::new();
+    if ccx {
+        for (g, ((_, dof, bits), members)) in dashpots.iter().enumerate() {
+            let c = dof - 1;
+            let e = axis(c);
+            let _ = writeln!(o, "*ELEMENT, TYPE=DASHPOTA, ELSET=DP_DSH{g}");
+            for &k in members {
+                let d = &mesh.discretes[k];
+                let xa = mesh.nodes[d.a].x;
+                let at = |s: f64| std::array::from_fn(|i| xa[i] + s * e[i]);
+                let (n1, n2) = match d.b {
+                    None => {
+                        let q = new_node(at(1.0), &mut extra_nodes);
+                        helper_fixed.push((q, [true; 3]));
+                        (mesh.nodes[d.a].id, q)
+                    }
+                    Some(b) => {
+                        let xb = mesh.nodes[b].x;
+                        let r: [f64; 3] = std::array::from_fn(|i| xb[i] - xa[i]);
+                        let len = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        let off = r
+                            .iter()
+                            .enumerate()
+                            .filter(|&(i, _)| i != c)
+                            .map(|(_, v)| v.abs())
+                            .fold(0.0f64, f64::max);
+                        if len > 0.0 && off <= 1e-12 * len {
+                            (mesh.nodes[d.a].id, mesh.nodes[b].id)
+                        } else {
+                            let p = new_node(at(1.0), &mut extra_nodes);
+                            let q = new_node(at(2.0), &mut extra_nodes);
+                            let mut fixed = [true; 3];
+                            fixed[c] = false;
+                            helper_fixed.push((p, fixed));
+                            helper_fixed.push((q, [true; 3]));
+                            let _ = writeln!(equations, "*EQUATION\n3");
+                            let _ = writeln!(
+                                equations,
+                                "{p}, {dof}, 1., {}, {dof}, -1., {}, {dof}, 1.",
+                                mesh.nodes[b].id, mesh.nodes[d.a].id
+                            );
+                            (p, q)
+                        }
+                    }
+                };
+                let _ = writeln!(o, "{}, {n1}, {n2}", discrete_id(k, true));
+            }
+            // first data line: unused for DASHPOTA (left blank)
+            let _ = writeln!(props, "*DASHPOT, ELSET=DP_DSH{g}\n");
+            let _ = writeln!(props, "{}", real(f64::from_bits(*bits)));
+        }
+    }
     // user sets
     for (name, members) in &mesh.node_sets {
         let _ = writeln!(o, "*NSET, NSET={name}");
@@ -360,11 +593,8 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
         }
         used[m] = true;
     }
-    for (m, mat) in mesh.materials.iter().enumerate() {
-        if !used[m] {
-            continue;
-        }
-        let _ = writeln!(o, "*MATERIAL, NAME={}", mat.name);
+    let material = |o: &mut String, name: &str, mat: &dashpot_fem::Material, density: f64| {
+        let _ = writeln!(o, "*MATERIAL, NAME={name}");
         let _ = writeln!(o, "*ELASTIC");
         let _ = writeln!(
             o,
@@ -373,7 +603,7 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
             real(mat.poisson_ratio)
         );
         let _ = writeln!(o, "*DENSITY");
-        let _ = writeln!(o, "{}", real(mat.density));
+        let _ = writeln!(o, "{}", real(density));
         if let Some(r) = mesh.rayleigh {
             let _ = writeln!(
                 o,
@@ -382,6 +612,16 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
                 real(r.beta)
             );
         }
+    };
+    for (m, mat) in mesh.materials.iter().enumerate() {
+        if used[m] {
+            material(o, &mat.name, mat, mat.density);
+        }
+    }
+    if ccx && mesh.mass == MassFormulation::Lumped && !by_section.is_empty() {
+        notes.push(
+            "the model's lumped bar and beam mass is written as CalculiX's consistent brick mass (CalculiX expands bars and beams into 20-node solids)".into(),
+        );
     }
     if mesh.rayleigh.is_some_and(|r| r.beta != 0.0) && !mesh.discretes.is_empty() {
         tracing::warn!(
@@ -392,6 +632,59 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
     for &s in by_section.keys() {
         let sec = &mesh.sections[s];
         let mat = &mesh.materials[sec.material()];
+        if ccx {
+            // non-structural mass μ folded into the density of a section
+            // material, ρ' = ρ + μ/A: the same mass per length (exact for
+            // the translations); the section's rotary inertia grows by
+            // the same factor (dashpot puts μ on the axis)
+            let (area, mu) = match sec {
+                Section::Truss {
+                    area,
+                    mass_per_length,
+                    ..
+                }
+                | Section::Beam {
+                    area,
+                    mass_per_length,
+                    ..
+                } => (*area, *mass_per_length),
+            };
+            let name = if mu != 0.0 {
+                let name = format!("DP_SEC{s}_MAT");
+                material(o, &name, mat, mat.density + mu / area);
+                name
+            } else {
+                mat.name.clone()
+            };
+            match sec {
+                Section::Truss { area, .. } => {
+                    let _ = writeln!(o, "*SOLID SECTION, ELSET=DP_SEC{s}, MATERIAL={name}");
+                    let _ = writeln!(o, "{}", real(*area));
+                }
+                Section::Beam {
+                    area,
+                    iy,
+                    iz,
+                    j,
+                    orientation: n1,
+                    shape,
+                    ..
+                } => {
+                    let (kind, dims, note) = calculix_beam_section(*area, *iy, *iz, *j, shape)
+                        .map_err(|w| export_err(format!("section {s} to CalculiX: {w}")))?;
+                    if let Some(note) = note {
+                        notes.push(format!("section {s}: {note}"));
+                    }
+                    let _ = writeln!(
+                        o,
+                        "*BEAM SECTION, ELSET=DP_SEC{s}, MATERIAL={name}, SECTION={kind}"
+                    );
+                    let _ = writeln!(o, "{}, {}", real(dims[0]), real(dims[1]));
+                    let _ = writeln!(o, "{}, {}, {}", real(n1[0]), real(n1[1]), real(n1[2]));
+                }
+            }
+            continue;
+        }
         let mu = match sec {
             Section::Truss {
                 area,
@@ -472,6 +765,7 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
         }
     }
     o.push_str(&props);
+    o.push_str(&equations);
     // supports
     if !mesh.supports.is_empty() {
         let _ = writeln!(o, "*BOUNDARY");
@@ -528,6 +822,15 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
         let _ = writeln!(o, "*BOUNDARY");
         o.push_str(&extra);
     }
+    if !helper_fixed.is_empty() {
+        let _ = writeln!(o, "** fixed translations of the dashpot helper nodes");
+        let _ = writeln!(o, "*BOUNDARY");
+        for (id, fixed) in &helper_fixed {
+            for (c, _) in fixed.iter().enumerate().filter(|(_, f)| **f) {
+                let _ = writeln!(o, "{id}, {}, {}", c + 1, c + 1);
+            }
+        }
+    }
     let nev = opts.frequencies.min(num.n / 4).max(1);
     let _ = writeln!(o, "*STEP");
     let _ = writeln!(o, "*FREQUENCY");
@@ -535,5 +838,12 @@ pub fn write_inp(mesh: &Mesh, opts: &InpWriteOptions, path: &str) -> Result<Stri
     let _ = writeln!(o, "*NODE FILE");
     let _ = writeln!(o, "U");
     let _ = writeln!(o, "*END STEP");
-    Ok(out)
+    if !extra_nodes.is_empty() {
+        extra_nodes.insert_str(
+            0,
+            "** nodes CalculiX needs: beam mid-nodes, dashpot helpers\n*NODE\n",
+        );
+        out.insert_str(extra_nodes_at, &extra_nodes);
+    }
+    Ok((out, notes))
 }
