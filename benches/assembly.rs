@@ -4,22 +4,17 @@
 //! large stations are the last two).
 //!
 //! `cargo bench --bench assembly -- --sample-size 10`
+mod common;
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dashpot_fem::{assembly::assemble, spec::parse_spec};
 
 fn spec(refine: usize) -> String {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_medium.toml");
-    let text = std::fs::read_to_string(path).expect("bundled spec");
-    text.lines()
-        .map(|l| {
-            if l.starts_with("refine = ") {
-                format!("refine = {refine}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
+    common::bundled_spec_with(
+        "station_medium.toml",
+        "refine",
+        &format!("refine = {refine}"),
+    )
 }
 
 fn bench_assembly(c: &mut Criterion) {
