@@ -11,6 +11,12 @@
 //!   theory holds, and the expanded beam's first bending frequency must
 //!   agree with ours to 1 %. A truss deck must run without an error.
 //!
+//! * The CalculiX flavour of a station (B32R, PIPE, section densities):
+//!   its lowest flexible frequencies against `dashpot modes` within 3 %,
+//!   a gate that fails on a wrong section or a lost mass (see the station
+//!   section below); its DASHPOTA dashpots through a ccx free decay
+//!   against our damped system.
+//!
 //! Skipped (with a note) only when `ccx` is missing and
 //! `DASHPOT_REQUIRE_EXTERNAL` is unset; with `DASHPOT_REQUIRE_EXTERNAL=1`
 //! a missing `ccx` fails.
@@ -28,7 +34,7 @@ use dashpot_fem::{
 use dashpot_io::inp::{
     sections::shape_properties, write_inp_file_with, write_inp_noted, InpFlavour, InpWriteOptions,
 };
-use io_common::{generalized_eigenvalues, have, read, root};
+use io_common::{dense, generalized_eigenvalues, have, read, root};
 
 /// Runs `ccx -i job` in `dir`; returns the eigenvalues ω² from job.dat
 /// and the log. Panics with the log when ccx reports an error.
@@ -562,5 +568,188 @@ fn calculix_station_gate_fails_on_a_wrong_section_or_a_lost_mass() {
     assert!(
         lost > STATION_TOL,
         "the gate misses a lost mass: {lost:.2e}"
+    );
+}
+
+// ---------------------------------------------------------------------
+// Dashpots in the CalculiX flavour: DASHPOTA to a fixed helper node
+// (grounded), directly between two nodes lying along the direction, and
+// on a helper tied by *EQUATION when they do not. *FREQUENCY ignores
+// damping, so the check is a free decay: ccx's direct *DYNAMIC
+// integration of the written deck against our M x'' + D x' + K x = 0
+// (dense RK4 with a 100× smaller step). With the dashpots lost the
+// response would differ by far more than the gate (checked).
+
+/// Three masses in x, on springs and dashpots to ground and to each
+/// other; node 2 sits off the x line of node 1 (the *EQUATION path), node
+/// 3 on the x line of node 2 (the direct path).
+fn dashpot_chain() -> Mesh {
+    let mut m = Mesh::default();
+    for (i, x) in [[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]]
+        .into_iter()
+        .enumerate()
+    {
+        m.nodes.push(Node {
+            id: i as u64 + 1,
+            x,
+        });
+    }
+    for (node, mass) in [(0, 2.0), (1, 1.5), (2, 1.0)] {
+        m.point_masses.push(PointMass {
+            node,
+            mass,
+            inertia: None,
+        });
+    }
+    for (a, b, k, c) in [
+        (0, None, 800.0, 4.0),
+        (0, Some(1), 500.0, 3.0),
+        (1, Some(2), 300.0, 2.0),
+    ] {
+        m.discretes.push(Discrete {
+            a,
+            b,
+            dir: Direction::Ux,
+            stiffness: k,
+            damping: c,
+        });
+    }
+    m
+}
+
+/// `x(t)` at `times` of `M x'' + D x' + K x = 0`, `x(0) = 0`,
+/// `x'(0) = v0`, by classical RK4 with step `h`.
+fn free_decay(
+    m: &nalgebra::DMatrix<f64>,
+    d: &nalgebra::DMatrix<f64>,
+    k: &nalgebra::DMatrix<f64>,
+    v0: &nalgebra::DVector<f64>,
+    times: &[f64],
+    h: f64,
+) -> Vec<nalgebra::DVector<f64>> {
+    let minv = m.clone().try_inverse().unwrap();
+    let f = |x: &nalgebra::DVector<f64>, v: &nalgebra::DVector<f64>| -(&minv * (d * v + k * x));
+    let (mut x, mut v, mut t) = (v0 * 0.0, v0.clone(), 0.0);
+    let mut out = Vec::new();
+    for &target in times {
+        while t < target - 1e-12 {
+            let s = h.min(target - t);
+            let (k1x, k1v) = (v.clone(), f(&x, &v));
+            let (x2, v2) = (&x + &k1x * (s / 2.0), &v + &k1v * (s / 2.0));
+            let (k2x, k2v) = (v2.clone(), f(&x2, &v2));
+            let (x3, v3) = (&x + &k2x * (s / 2.0), &v + &k2v * (s / 2.0));
+            let (k3x, k3v) = (v3.clone(), f(&x3, &v3));
+            let (x4, v4) = (&x + &k3x * s, &v + &k3v * s);
+            let (k4x, k4v) = (v4.clone(), f(&x4, &v4));
+            x += (k1x + &k2x * 2.0 + &k3x * 2.0 + k4x) * (s / 6.0);
+            v += (k1v + &k2v * 2.0 + &k3v * 2.0 + k4v) * (s / 6.0);
+            t += s;
+        }
+        out.push(x.clone());
+    }
+    out
+}
+
+#[test]
+fn calculix_dashpota_free_decay_matches_our_damped_system() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let mesh = dashpot_chain();
+    let sys = assemble(&mesh).unwrap();
+    assert_eq!(sys.n(), 3);
+    let dir = tempfile::tempdir().unwrap();
+    let opts = InpWriteOptions {
+        flavour: InpFlavour::Calculix,
+        ..Default::default()
+    };
+    let (text, notes) = write_inp_noted(&mesh, &opts, "decay.inp").unwrap();
+    assert!(notes.is_empty(), "{notes:?}");
+    assert!(text.contains("TYPE=DASHPOTA") && text.contains("*EQUATION"));
+    // the writer's *FREQUENCY step replaced by a free decay from a kick
+    // on node 3: x'(0) = 1 m/s
+    let model = &text[..text.find("*STEP").unwrap()];
+    let (dt, t_end, every) = (1e-3, 1.0, 50usize);
+    let deck = format!(
+        "{model}*NSET, NSET=DECAY\n1, 2, 3\n*INITIAL CONDITIONS, TYPE=VELOCITY\n3, 1, 1.0\n\
+         *STEP, INC=100000\n*DYNAMIC, DIRECT\n{dt:e}, {t_end:e}\n\
+         *NODE PRINT, NSET=DECAY, FREQUENCY={every}\nU\n*END STEP\n"
+    );
+    std::fs::write(dir.path().join("decay.inp"), deck).unwrap();
+    let out = Command::new("ccx")
+        .args(["-i", "decay"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && !log.contains("*ERROR"), "{log}");
+    // ccx's table: "displacements (vx,vy,vz) for set DECAY and time t",
+    // a blank line, then "node ux uy uz" lines
+    let dat = read(&dir.path().join("decay.dat"));
+    let mut times = Vec::new();
+    let mut ccx: Vec<[f64; 3]> = Vec::new();
+    let mut lines = dat.lines().peekable();
+    while let Some(line) = lines.next() {
+        if let Some(rest) = line
+            .trim()
+            .strip_prefix("displacements (vx,vy,vz) for set DECAY and time")
+        {
+            times.push(rest.trim().parse::<f64>().unwrap());
+            let mut x = [f64::NAN; 3];
+            while let Some(l) = lines.peek() {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                if l.trim().is_empty() {
+                    lines.next();
+                    continue;
+                }
+                match f[0].parse::<usize>() {
+                    Ok(node) if (1..=3).contains(&node) && f.len() == 4 => {
+                        x[node - 1] = f[1].parse().unwrap();
+                        lines.next();
+                    }
+                    _ => break,
+                }
+            }
+            ccx.push(x);
+        }
+    }
+    assert_eq!(
+        times.len(),
+        (t_end / dt) as usize / every,
+        "{} prints",
+        times.len()
+    );
+    let (m, d, k) = (dense(&sys.M), dense(&sys.D), dense(&sys.K));
+    // dashpot's DOF order → node order
+    let idx: Vec<usize> = (0..3)
+        .map(|node| sys.dofs.index_of(node as u64 + 1, Direction::Ux).unwrap())
+        .collect();
+    let mut v0 = nalgebra::DVector::zeros(3);
+    v0[idx[2]] = 1.0;
+    let exact = free_decay(&m, &d, &k, &v0, &times, dt / 100.0);
+    let undamped = free_decay(&m, &(&d * 0.0), &k, &v0, &times, dt / 100.0);
+    let scale = exact
+        .iter()
+        .flat_map(|x| x.iter().map(|v| v.abs()))
+        .fold(0.0f64, f64::max);
+    let mut worst = 0.0f64;
+    let mut lost = 0.0f64;
+    for (s, x) in ccx.iter().enumerate() {
+        for node in 0..3 {
+            worst = worst.max((x[node] - exact[s][idx[node]]).abs() / scale);
+            lost = lost.max((undamped[s][idx[node]] - exact[s][idx[node]]).abs() / scale);
+        }
+    }
+    eprintln!(
+        "free decay, {} prints to t = {t_end} s: ccx vs our damped system {worst:.2e} of the peak, undamped vs damped {lost:.2e}",
+        times.len()
+    );
+    assert!(
+        lost > 0.2,
+        "the dashpots must matter in this check: {lost:.2e}"
+    );
+    assert!(
+        worst < 1e-2,
+        "ccx free decay differs by {worst:.2e} of the peak"
     );
 }
