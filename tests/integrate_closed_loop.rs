@@ -222,6 +222,7 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
     let dc = digital(&c);
     let horizon: f64 = 1.0;
     let mut errors = Vec::new();
+    let mut u_errors = Vec::new();
     for dt in [1e-3, 5e-4, 2.5e-4] {
         let steps = (horizon / dt).round() as usize;
         let params = Params {
@@ -249,6 +250,7 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
         .unwrap();
         let mut err = 0.0f64;
         let mut scale = 0.0f64;
+        let (mut uerr, mut uscale) = (0.0f64, 0.0f64);
         for _ in 0..steps {
             assembled.step().unwrap();
             dig.step().unwrap();
@@ -256,13 +258,31 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
                 err = err.max((assembled.x(0)[i] - dig.x(0)[i]).abs());
                 scale = scale.max(assembled.x(0)[i].abs());
             }
-            // controller states too
+            // controller states too, as recorded (State::controller_states)
+            let xc = dig.controller_states(0).unwrap();
             for i in 0..2 {
-                err = err.max((assembled.x(0)[2 + i] - dig.controller().x(0)[i]).abs());
+                err = err.max((assembled.x(0)[2 + i] - xc[i]).abs());
+            }
+            // and the actuator forces: assembled u = Hdc xc − G Hd x
+            // (Eq. 21; here kc_i (xc_i − x_i)) against the digital u_n
+            let u = dig.actuator_forces(0).unwrap();
+            for (i, kc) in [300.0, 150.0].iter().enumerate() {
+                let ua = kc * (assembled.x(0)[2 + i] - assembled.x(0)[i]);
+                uerr = uerr.max((ua - u[i]).abs());
+                uscale = uscale.max(ua.abs());
             }
         }
         errors.push(err / scale);
+        u_errors.push(uerr / uscale);
     }
+    for w in u_errors.windows(2) {
+        let rate = (w[0] / w[1]).log2();
+        assert!(
+            (rate - 1.0).abs() < 0.25,
+            "actuator forces: first-order agreement expected, rate {rate} ({u_errors:?})"
+        );
+    }
+    assert!(u_errors[2] < 1e-2, "actuator forces differ by {u_errors:?}");
     assert!(
         errors[2] < 5e-3,
         "relative difference at dt = 2.5e-4: {}",
