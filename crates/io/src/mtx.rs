@@ -42,24 +42,16 @@ use crate::error::IoError;
 /// Writes `K, M, D, B` (and `Ha, Hv, Hd` when there are sensors), the DOF
 /// map and the channel labels of `sys` into `dir` (see the module docs).
 pub fn write_system_dir(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            return Err(IoError::Export {
-                path: dir.display().to_string(),
-                what: "Matrix Market files into it: it exists and is not a directory".into(),
-            });
-        }
-        return write_files(sys, dir);
+    if dir.exists() && !dir.is_dir() {
+        return Err(IoError::Export {
+            path: dir.display().to_string(),
+            what: "Matrix Market files into it: it exists and is not a directory".into(),
+        });
     }
-    // build the whole export beside the target, then rename it into place
-    let staging = temp_path(dir);
-    std::fs::create_dir_all(&staging).map_err(|e| IoError::io(&staging, e))?;
-    let result = write_files(sys, &staging)
-        .and_then(|()| std::fs::rename(&staging, dir).map_err(|e| IoError::io(dir, e)));
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&staging);
-    }
-    result
+    // build the whole export beside the target, then move it into place
+    // (into an existing directory too: a failure never leaves a mix of
+    // new and old files)
+    crate::stage::write_dir(dir, IoError::io, |staging| write_files(sys, staging))
 }
 
 fn write_files(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {

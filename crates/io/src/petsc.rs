@@ -258,19 +258,30 @@ pub fn write_system_dir(
     dir: &Path,
     opts: PetscOptions,
 ) -> Result<Vec<PathBuf>, PetscError> {
-    std::fs::create_dir_all(dir).map_err(|e| PetscError::Io {
-        path: dir.to_path_buf(),
-        source: e,
-    })?;
-    let mut written = Vec::new();
+    if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| PetscError::Io {
+            path: parent.to_path_buf(),
+            source: e,
+        })?;
+    }
     let mut mats: Vec<(&str, &SparseMat)> = vec![("K", &sys.K), ("M", &sys.M), ("D", &sys.D)];
     if sys.p() > 0 {
         mats.push(("B", &sys.B));
     }
-    for (name, a) in mats {
-        let path = dir.join(format!("{name}.petsc"));
-        write_petsc_mat(a, &path, opts)?;
-        written.push(path);
-    }
-    Ok(written)
+    // all files into a staging directory, moved into place only when every
+    // one is complete (a too-large index or a full disk leaves nothing)
+    let io_err = |p: &Path, e| PetscError::Io {
+        path: p.to_path_buf(),
+        source: e,
+    };
+    crate::stage::write_dir(dir, io_err, |staging| {
+        for (name, a) in &mats {
+            write_petsc_mat(a, &staging.join(format!("{name}.petsc")), opts)?;
+        }
+        Ok(())
+    })?;
+    Ok(mats
+        .iter()
+        .map(|(name, _)| dir.join(format!("{name}.petsc")))
+        .collect())
 }

@@ -168,6 +168,28 @@ impl<'a> Reader<'a> {
         parse_float(s).ok_or_else(|| self.err(d.line, format!("malformed number '{s}' for {what}")))
     }
 
+    /// Field `k` as a real that must be positive and finite (an area, a
+    /// modulus …): an error at the data line otherwise.
+    fn positive(&self, d: &DataLine, k: usize, what: &str) -> Result<f64, IoError> {
+        let v = self.float(d, k, what)?;
+        if v > 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(d.line, format!("{what} = {v} must be positive")))
+        }
+    }
+
+    /// Field `k` as a real that must be non-negative and finite (a mass,
+    /// a stiffness …).
+    fn non_negative(&self, d: &DataLine, k: usize, what: &str) -> Result<f64, IoError> {
+        let v = self.float(d, k, what)?;
+        if v >= 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(d.line, format!("{what} = {v} must be non-negative")))
+        }
+    }
+
     fn float_or(&self, d: &DataLine, k: usize, what: &str, default: f64) -> Result<f64, IoError> {
         match d.fields.get(k).filter(|s| !s.is_empty()) {
             None => Ok(default),
@@ -426,7 +448,7 @@ impl<'a> Reader<'a> {
     fn solid_section(&mut self, card: &Card) -> Result<(), IoError> {
         let material = self.material_of(card)?;
         let d = self.first_data(card, "cross-section area")?;
-        let area = self.float(d, 0, "cross-section area")?;
+        let area = self.positive(d, 0, "cross-section area")?;
         self.sections.push(Section::Truss {
             material,
             area,
@@ -512,11 +534,11 @@ impl<'a> Reader<'a> {
             .to_ascii_uppercase();
         let d = self.first_data(card, "section properties")?;
         let (shape, area, iy, iz, j) = if kind == "GENERAL" {
-            let area = self.float(d, 0, "A")?;
-            let i11 = self.float(d, 1, "I11")?;
+            let area = self.positive(d, 0, "A")?;
+            let i11 = self.positive(d, 1, "I11")?;
             let i12 = self.float_or(d, 2, "I12", 0.0)?;
-            let i22 = self.float(d, 3, "I22")?;
-            let j = self.float(d, 4, "J")?;
+            let i22 = self.positive(d, 3, "I22")?;
+            let j = self.positive(d, 4, "J")?;
             if i12 != 0.0 {
                 return Err(self.unsupported(
                     card,
@@ -541,7 +563,7 @@ impl<'a> Reader<'a> {
                         "*BEAM GENERAL SECTION without MATERIAL= needs E, G on the third data line",
                     )
                 })?;
-                let e = self.float(d3, 0, "E")?;
+                let e = self.positive(d3, 0, "E")?;
                 let g = self.float(d3, 1, "G")?;
                 let density = match card.param("DENSITY") {
                     Some(v) => parse_float(v).ok_or_else(|| {
@@ -623,7 +645,7 @@ impl<'a> Reader<'a> {
                 .ok_or_else(|| self.err(d.line, "missing constant line"))?;
             (Some(dof), v)
         };
-        let value = self.float(
+        let value = self.non_negative(
             value_line,
             0,
             if spring {
@@ -659,7 +681,7 @@ impl<'a> Reader<'a> {
     fn mass_card(&mut self, card: &Card) -> Result<(), IoError> {
         let name = self.required(card, "ELSET")?.to_string();
         let d = self.first_data(card, "mass")?;
-        let m = self.float(d, 0, "mass")?;
+        let m = self.non_negative(d, 0, "mass")?;
         if let Some(a) = card.param("ALPHA") {
             let a = parse_float(a)
                 .ok_or_else(|| self.err(card.line, format!("malformed number '{a}' for ALPHA")))?;
@@ -685,9 +707,9 @@ impl<'a> Reader<'a> {
         let name = self.required(card, "ELSET")?.to_string();
         let d = self.first_data(card, "I11, I22, I33")?;
         let j = [
-            self.float(d, 0, "I11")?,
-            self.float(d, 1, "I22")?,
-            self.float(d, 2, "I33")?,
+            self.non_negative(d, 0, "I11")?,
+            self.non_negative(d, 1, "I22")?,
+            self.non_negative(d, 2, "I33")?,
         ];
         for k in 3..6 {
             if self.float_or(d, k, "product of inertia", 0.0)? != 0.0 {
@@ -717,7 +739,7 @@ impl<'a> Reader<'a> {
         }
         let name = self.required(card, "ELSET")?.to_string();
         let d = self.first_data(card, "mass per length")?;
-        let mu = self.float(d, 0, "mass per length")?;
+        let mu = self.non_negative(d, 0, "mass per length")?;
         for id in self.elset(card, &name)? {
             self.element(card.line, id, &format!("*NONSTRUCTURAL MASS ELSET={name}"))?;
             *self.nsm.entry(id).or_insert(0.0) += mu;
@@ -1032,6 +1054,30 @@ impl<'a> Reader<'a> {
                 }
             }
         }
+        // a beam's n1 must not lie along its axis (the element's line)
+        for e in &mesh.elements {
+            if let Section::Beam { orientation, .. } = &self.sections[e.section] {
+                let (xa, xb) = (self.nodes[e.nodes[0]].x, self.nodes[e.nodes[1]].x);
+                let t: [f64; 3] = std::array::from_fn(|c| xb[c] - xa[c]);
+                let n = orientation;
+                let cross = [
+                    t[1] * n[2] - t[2] * n[1],
+                    t[2] * n[0] - t[0] * n[2],
+                    t[0] * n[1] - t[1] * n[0],
+                ];
+                let norm = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if norm(&cross) <= 1e-9 * norm(&t) * norm(n) {
+                    let line = self.elements[self.element_index[&e.id]].line;
+                    return Err(self.err(
+                        line,
+                        format!(
+                            "element {}: the beam section's n1 = {n:?} is parallel to the element axis (or zero)",
+                            e.id
+                        ),
+                    ));
+                }
+            }
+        }
         for (m, mat) in self.materials.iter().enumerate() {
             if used_materials[m] && !mat.youngs_modulus.is_finite() {
                 return Err(self.err(
@@ -1215,8 +1261,14 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                     ));
                 }
                 let d = r.first_data(card, "E, ν")?;
-                let e = r.float(d, 0, "Young's modulus")?;
+                let e = r.positive(d, 0, "Young's modulus")?;
                 let nu = r.float_or(d, 1, "Poisson's ratio", 0.0)?;
+                if !(nu > -1.0 && nu < 0.5) {
+                    return Err(r.err(
+                        d.line,
+                        format!("Poisson's ratio ν = {nu} must lie in (−1, 0.5)"),
+                    ));
+                }
                 r.materials[m].youngs_modulus = e;
                 r.materials[m].poisson_ratio = nu;
             }
@@ -1229,7 +1281,7 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                     ));
                 }
                 let d = r.first_data(card, "ρ")?;
-                r.materials[m].density = r.float(d, 0, "density")?;
+                r.materials[m].density = r.non_negative(d, 0, "density")?;
             }
             "DAMPING" => r.damping_card(card, material)?,
             "PLASTIC" => {

@@ -502,3 +502,106 @@ fn bad_decks_name_file_and_line() {
     );
     bad("*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n*MATERIAL, NAME=M\n*DENSITY\n1\n*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n", 4, "no *ELASTIC");
 }
+
+/// More cards, each bad value at the line that carries it (these used to
+/// surface only from assembly, without a line, or not at all).
+#[test]
+fn bad_values_name_the_data_line() {
+    let truss = "*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n";
+    let beam = "*ELEMENT, TYPE=B31, ELSET=E\n1, 1, 2\n";
+    let material = |e: &str, nu: &str, rho: &str| {
+        format!("*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n*MATERIAL, NAME=M\n*ELASTIC\n{e}, {nu}\n*DENSITY\n{rho}\n{truss}*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n")
+    };
+    bad(
+        &material("-1e9", "0.3", "1000"),
+        6,
+        "Young's modulus = -1000000000 must be positive",
+    );
+    bad(
+        &material("1e9", "0.6", "1000"),
+        6,
+        "Poisson's ratio ν = 0.6",
+    );
+    bad(
+        &material("1e9", "0.3", "-5"),
+        8,
+        "density = -5 must be non-negative",
+    );
+    bad(
+        &format!("{HEAD}{truss}*SOLID SECTION, ELSET=E, MATERIAL=M\n-1e-4\n"),
+        12,
+        "cross-section area = -0.0001 must be positive",
+    );
+    bad(
+        &format!("{HEAD}{truss}*SOLID SECTION, ELSET=E, MATERIAL=M\n1e400\n"),
+        12,
+        "malformed number '1e400'",
+    );
+    bad(&format!("{HEAD}{beam}*BEAM GENERAL SECTION, ELSET=E, SECTION=GENERAL, DENSITY=1\n1e-3, 1e-6, 0., -1e-6, 2e-6\n0, 0, 1\n1e9, 4e8\n"), 12, "I22 = -0.000001 must be positive");
+    bad(&format!("{HEAD}{beam}*BEAM GENERAL SECTION, ELSET=E, SECTION=GENERAL, DENSITY=1\n1e-3, 1e-6, 0., 1e-6, 2e-6\n0, 0, 1\n0, 4e8\n"), 14, "E = 0 must be positive");
+    // n1 along the beam: the element's line
+    bad(
+        &format!(
+            "{HEAD}{beam}*BEAM SECTION, ELSET=E, MATERIAL=M, SECTION=RECT\n0.1, 0.1\n2, 0, 0\n"
+        ),
+        10,
+        "parallel to the element axis",
+    );
+    // lumped items
+    let mass = |v: &str| format!("{HEAD}*ELEMENT, TYPE=MASS, ELSET=P\n5, 1\n*MASS, ELSET=P\n{v}\n");
+    bad(&mass("-2."), 12, "mass = -2 must be non-negative");
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=MASS, ELSET=P\n5, 1\n*MASS, ELSET=Q\n2.\n"),
+        11,
+        "undefined element set 'Q'",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=MASS, ELSET=P\n5, 1\n"),
+        10,
+        "has no *MASS",
+    );
+    bad(
+        &format!(
+            "{HEAD}*ELEMENT, TYPE=ROTARYI, ELSET=R\n5, 1\n*ROTARY INERTIA, ELSET=R\n1., -1., 1.\n"
+        ),
+        12,
+        "I22 = -1 must be non-negative",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=DASHPOT1, ELSET=D\n5, 1\n*DASHPOT, ELSET=D\n1\n-3.\n"),
+        13,
+        "damping coefficient = -3 must be non-negative",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=SPRING1, ELSET=S\n5, 1\n*SPRING, ELSET=S\n7\n1e3\n"),
+        12,
+        "degree of freedom 7 is not 1..6",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=SPRING1, ELSET=S\n5, 1\n*SPRING, ELSET=S\n1\n"),
+        12,
+        "missing constant line",
+    );
+    bad(&format!("{HEAD}{truss}*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n*NONSTRUCTURAL MASS, ELSET=E, UNITS=MASS PER LENGTH\n-1\n"), 14, "mass per length = -1 must be non-negative");
+    // topology and sets
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=B31, ELSET=E\n1, 1, 2, 1\n"),
+        10,
+        "needs 2 node(s), found 3",
+    );
+    bad(
+        &format!("{HEAD}{truss}2, 1, 2\n1, 2, 1\n"),
+        12,
+        "element 1 is defined twice (first on line 10)",
+    );
+    bad(
+        &format!("{HEAD}*ELSET, ELSET=G, GENERATE\n1, 10, 0\n"),
+        10,
+        "bad GENERATE range",
+    );
+    bad(
+        &format!("{HEAD}{truss}*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n*BOUNDARY\n1, 1, 7\n"),
+        14,
+        "1..7 are not within 1..6",
+    );
+}

@@ -1,0 +1,104 @@
+//! Directory exports that leave nothing half-written: every file goes into
+//! a staging directory beside the target, and only when all of them are
+//! complete are they moved into place (the staging directory renamed to a
+//! new target, or its files renamed into an existing one). On failure the
+//! staging directory is removed and the target is untouched.
+use std::path::Path;
+
+use dashpot_core::atomic::temp_path;
+
+/// Runs `write` on a fresh staging directory for `dir`, then moves its
+/// files into `dir`. `io_err` turns an OS error on a path into `E`.
+pub(crate) fn write_dir<E>(
+    dir: &Path,
+    io_err: impl Fn(&Path, std::io::Error) -> E,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    let staging = temp_path(dir);
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::create_dir_all(&staging).map_err(|e| io_err(&staging, e))?;
+    let result = write(&staging).and_then(|()| {
+        if dir.is_dir() {
+            let entries = std::fs::read_dir(&staging).map_err(|e| io_err(&staging, e))?;
+            for entry in entries {
+                let entry = entry.map_err(|e| io_err(&staging, e))?;
+                let to = dir.join(entry.file_name());
+                std::fs::rename(entry.path(), &to).map_err(|e| io_err(&to, e))?;
+            }
+            std::fs::remove_dir(&staging).map_err(|e| io_err(&staging, e))
+        } else {
+            std::fs::rename(&staging, dir).map_err(|e| io_err(dir, e))
+        }
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&staging);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fail_after_one_file(staging: &Path) -> Result<(), std::io::Error> {
+        std::fs::write(staging.join("K.mtx"), "new")?;
+        Err(std::io::Error::other("disk full"))
+    }
+
+    fn leftovers(parent: &Path) -> Vec<String> {
+        std::fs::read_dir(parent)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect()
+    }
+
+    #[test]
+    fn a_failure_leaves_no_new_directory_and_no_staging() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        let r = write_dir(&dir, |_, e| e, fail_after_one_file);
+        assert!(r.is_err());
+        assert!(!dir.exists(), "no half-written export");
+        assert!(leftovers(tmp.path()).is_empty());
+    }
+
+    #[test]
+    fn a_failure_leaves_an_existing_directory_as_it_was() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::write(dir.join("K.mtx"), "old").unwrap();
+        std::fs::write(dir.join("M.mtx"), "old").unwrap();
+        assert!(write_dir(&dir, |_, e| e, fail_after_one_file).is_err());
+        for f in ["K.mtx", "M.mtx"] {
+            assert_eq!(std::fs::read_to_string(dir.join(f)).unwrap(), "old", "{f}");
+        }
+        assert!(leftovers(tmp.path()).is_empty());
+    }
+
+    #[test]
+    fn success_moves_every_file_into_an_existing_directory() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::write(dir.join("K.mtx"), "old").unwrap();
+        std::fs::write(dir.join("notes.txt"), "user").unwrap();
+        write_dir(
+            &dir,
+            |_, e| e,
+            |s| {
+                std::fs::write(s.join("K.mtx"), "new")?;
+                std::fs::write(s.join("M.mtx"), "new")
+            },
+        )
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("K.mtx")).unwrap(), "new");
+        assert_eq!(std::fs::read_to_string(dir.join("M.mtx")).unwrap(), "new");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+            "user"
+        );
+        assert!(leftovers(tmp.path()).is_empty());
+    }
+}
