@@ -3,6 +3,7 @@
 //! message with the file name and the right line, and through the CLI
 //! (`dashpot generate bad.inp -o OUT`) a non-zero exit, no panic, and no
 //! output file left behind.
+use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::Command;
 
@@ -111,4 +112,64 @@ fn cli_generate_writes_every_format_from_a_spec_and_a_deck() {
     let (ok, _, stderr) = run_cli(dir.path(), &["generate", "s.inp", "-o", "s.xyz"]);
     assert!(!ok && stderr.contains("unknown output format"), "{stderr}");
     assert!(!dir.path().join("s.xyz").exists());
+}
+
+/// The CalculiX flavour refuses what CalculiX 2.20 would silently get
+/// wrong or reject (a spring in a rotation, a general section with
+/// Iy ≠ Iz), and `--flavour` on a non-deck output: non-zero exit, a
+/// message naming the item, nothing written.
+#[test]
+fn cli_calculix_flavour_refuses_what_calculix_cannot_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let beam = "*ELEMENT, TYPE=B31, ELSET=E\n1, 1, 2\n";
+    let decks = [
+        (
+            "rotational spring",
+            format!("{HEAD}{beam}*BEAM SECTION, ELSET=E, MATERIAL=AL, SECTION=RECT\n0.1, 0.1\n0, 0, 1\n*ELEMENT, TYPE=SPRING1, ELSET=S\n9, 2\n*SPRING, ELSET=S\n4\n1e3\n"),
+            "discrete 0 (node 2) in rotation 4",
+        ),
+        (
+            "general section Iy ≠ Iz",
+            format!("{HEAD}{beam}*BEAM GENERAL SECTION, ELSET=E, SECTION=GENERAL, DENSITY=2700\n1e-3, 1e-6, 0., 2e-6, 2e-6\n0, 0, 1\n70e9, 26e9\n"),
+            "Iy = 1e-6 ≠ Iz = 2e-6",
+        ),
+    ];
+    for (what, deck, text) in decks {
+        std::fs::write(dir.path().join("m.inp"), deck).unwrap();
+        // the Abaqus flavour writes it
+        let (ok, _, stderr) = run_cli(dir.path(), &["generate", "m.inp", "-o", "a.inp"]);
+        assert!(ok, "{what}: {stderr}");
+        std::fs::remove_file(dir.path().join("a.inp")).unwrap();
+        let (ok, _, stderr) = run_cli(
+            dir.path(),
+            &["generate", "m.inp", "-o", "c.inp", "--flavour", "calculix"],
+        );
+        assert!(!ok, "{what}: exit status 0");
+        assert!(!stderr.contains("panicked"), "{what}: {stderr}");
+        assert!(
+            stderr.contains("c.inp") && stderr.contains(text),
+            "{what}: {stderr}"
+        );
+        assert!(
+            !dir.path().join("c.inp").exists(),
+            "{what}: c.inp left behind"
+        );
+    }
+    let (ok, _, stderr) = run_cli(
+        dir.path(),
+        &["generate", "m.inp", "-o", "c.vtu", "--flavour", "calculix"],
+    );
+    assert!(
+        !ok && stderr.contains("applies to an .inp deck only"),
+        "{stderr}"
+    );
+    let names: BTreeSet<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        BTreeSet::from(["m.inp".to_string()]),
+        "nothing else written"
+    );
 }

@@ -442,13 +442,30 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
     assert!(mesh.point_masses.iter().any(|p| p.inertia.is_some()));
     let dir = tempfile::tempdir().unwrap();
     let n = 10;
-    // CalculiX side: the station as `dashpot generate --flavour calculix`
-    // writes it
-    let (ccx, notes) = ccx_modes(&mesh, dir.path(), "station", 6 + n, 4);
+    // CalculiX side: the deck `dashpot generate --flavour calculix` writes
+    // (default 4 B32R per frame), asking ccx for 6 + n modes instead of
+    // the default 10
+    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+        .arg("generate")
+        .arg(&spec)
+        .arg("-o")
+        .arg(dir.path().join("station.inp"))
+        .args(["--flavour", "calculix"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "dashpot generate: {stderr}");
     assert!(
-        notes.iter().any(|n| n.contains("rotary inertia")),
-        "the dropped rotary inertia is noted: {notes:?}"
+        stderr.contains("rotary inertia") && stderr.contains("dropped"),
+        "the dropped rotary inertia is reported: {stderr}"
     );
+    let deck = read(&dir.path().join("station.inp"));
+    assert!(deck.contains("TYPE=B32R") && deck.contains("SECTION=PIPE"));
+    assert!(!deck.contains("ROTARYI") && !deck.contains("NONSTRUCTURAL"));
+    let deck = deck.replacen("*FREQUENCY\n10\n", &format!("*FREQUENCY\n{}\n", 6 + n), 1);
+    std::fs::write(dir.path().join("station.inp"), deck).unwrap();
+    let (ccx, _) = run_ccx(dir.path(), "station");
+    assert_eq!(ccx.len(), 6 + n, "eigenvalues read from station.dat");
     let ccx = flexible(&ccx, 6);
     // dashpot side, same physics: the station without the docked
     // vehicle's rotary inertia, as an Abaqus deck through `dashpot modes`
