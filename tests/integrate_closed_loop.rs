@@ -260,8 +260,9 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
             }
             // controller states too, as recorded (State::controller_states)
             let xc = dig.controller_states(0).unwrap();
-            for i in 0..2 {
-                err = err.max((assembled.x(0)[2 + i] - xc[i]).abs());
+            assert_eq!(xc.len(), 2);
+            for (a, d) in assembled.x(0)[2..].iter().zip(xc) {
+                err = err.max((a - d).abs());
             }
             // and the actuator forces: assembled u = Hdc xc − G Hd x
             // (Eq. 21; here kc_i (xc_i − x_i)) against the digital u_n
