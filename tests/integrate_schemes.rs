@@ -640,3 +640,38 @@ fn start_in_mode_k_is_the_analytic_chain_mode_and_stays_in_it() {
     }
     assert!(lam3 > 0.0);
 }
+
+#[test]
+fn singular_mass_start_is_accounted_on_the_first_step() {
+    // a massless middle DOF: M is singular, a_0 comes from S, so the first
+    // step starts off-equilibrium (r_0 ≠ 0) and carries a W_num term; the
+    // balance closes to round-off and W_num stops changing after step 1
+    let sys = chain(3, 1.0, 1e4, 0.0, 0.0);
+    let p = Pattern::from_blocks(3, [[0usize, 1], [1, 2]].iter().map(|b| &b[..]));
+    let sys = SecondOrderSystem::new(
+        DofMap::scalar_chain(3),
+        p.assemble([(0, 0, 1.0), (2, 2, 1.0)]),
+        p.zeros(),
+        sys.K.clone(),
+    );
+    let params = Params {
+        dt: 1e-3,
+        ..Default::default()
+    };
+    let mut integ = Integrator::new(&sys, &params, &[start(vec![1e-3, 0.0, -1e-3])]).unwrap();
+    assert!(integ.info().singular_mass_start);
+    let e0 = integ.energy(0).initial;
+    integ.step().unwrap();
+    let w1 = integ.energy(0).numerical;
+    assert!(w1 != 0.0);
+    for _ in 0..500 {
+        integ.step().unwrap();
+        let e = integ.energy(0);
+        assert!(
+            e.balance_error.abs() < 1e-12 * e0,
+            "balance {:e} of {e0:e}",
+            e.balance_error
+        );
+        assert_eq!(e.numerical, w1);
+    }
+}
