@@ -201,7 +201,7 @@ fn shards_cover_every_case_exactly_once() {
     }
     assert_eq!(total, 21);
     let merged = out.join("merged");
-    let m = summary::merge(&[out.clone()], &merged).unwrap();
+    let m = summary::merge(std::slice::from_ref(&out), &merged).unwrap();
     assert_eq!(m.merged, 21);
     assert!(m.missing.is_empty());
     assert_eq!(m.duplicates, 0);
@@ -225,7 +225,7 @@ fn shards_cover_every_case_exactly_once() {
         fake.clone(),
         options(&out2, 1, Shard::new(0, 3).unwrap(), false),
     );
-    let m = summary::merge(&[out2.clone()], &out2.join("merged")).unwrap();
+    let m = summary::merge(std::slice::from_ref(&out2), &out2.join("merged")).unwrap();
     assert_eq!(m.merged, 7);
     assert_eq!(m.missing.len(), 14);
 }

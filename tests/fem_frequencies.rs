@@ -124,12 +124,12 @@ fn full_3d_cantilever_has_both_bending_planes_at_the_same_frequency() {
     let exact = 1.875_104_068_711_961f64.powi(2) * (E * I / (RHO * A * l.powi(4))).sqrt();
     let mesh = line(12, l, ElementKind::Frame3d2, MassFormulation::Consistent);
     let ev = generalized_eigenvalues(&assemble(&mesh).unwrap());
-    for k in 0..2 {
+    for (k, lambda) in ev.iter().take(2).enumerate() {
         assert!(
-            (ev[k].sqrt() - exact).abs() < 1e-4 * exact,
+            (lambda.sqrt() - exact).abs() < 1e-4 * exact,
             "mode {}: {} vs {exact}",
             k + 1,
-            ev[k].sqrt()
+            lambda.sqrt()
         );
     }
 }
