@@ -1,15 +1,19 @@
 //! Criterion group `control`: instrument a free-free space station with 50
 //! collocated actuators, close the loop with 50 virtual absorbers plus
-//! direct velocity feedback (physical form), and certify it — on the
-//! bundled `station_medium` (~1e5 DOF) and `station_large` (~1e6 DOF)
-//! specs. `DASHPOT_BENCH_STATIONS=models/a.toml,models/b.toml` overrides
-//! the list.
+//! direct velocity feedback (physical form), and certify it with the
+//! geometry's rigid-body motions deflated exactly — on the bundled
+//! `station_medium` (~1e5 DOF) and `station_large` (~1e6 DOF) specs.
+//! `DASHPOT_BENCH_STATIONS=models/a.toml,models/b.toml` overrides the
+//! list. Each certificate's verdict and time split (numeric
+//! factorizations + bordered solves vs the rest: rigid-body null test,
+//! shifted sums, traces) are printed to stderr.
+//! Run the 1e6 case alone under `flock /tmp/dashpot-big.lock`.
 #![allow(non_snake_case)]
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use dashpot_control::certify::{certify, CertifyParams};
+use dashpot_control::certify::{certify, certify_with_rigid_body, CertifyParams};
 use dashpot_control::close_loop;
 use dashpot_control::instrument::{instrument, DofRef};
 use dashpot_control::network::{Element, ElementKind, Network, Port, VirtualMass, GROUND};
@@ -66,6 +70,8 @@ fn bench_control(c: &mut Criterion) {
         let mesh = dashpot_fem::spec::load_spec_file(Path::new(path)).expect("station spec");
         let plant = dashpot_fem::assembly::assemble(&mesh).expect("assembly");
         let n = plant.n();
+        let rigid: Vec<Vec<f64>> =
+            dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into();
         let r = network(&mesh).realize().expect("network");
         assert_eq!(r.actuators.len(), 50, "50 actuators");
         drop(mesh);
@@ -80,18 +86,34 @@ fn bench_control(c: &mut Criterion) {
         });
         let closed = close_loop(&inst, &r.controller).unwrap();
         let params = CertifyParams::default();
-        let cert = certify(&closed, Some(&r.controller), &params).unwrap();
+        let run = || {
+            certify_with_rigid_body(&closed, Some(&r.controller), Some(&rigid), &params).unwrap()
+        };
+        let cert = run();
         eprintln!(
-            "{path}: n = {n}, nt = {}, verdict {} ({}), {} factorizations, {:.2} s",
+            "{path}: n = {n}, nt = {}, verdict {} ({}); Kt {:?}, Dt {:?}; {} factorizations {:.2} s of {:.2} s; Kt floor {:.2e}, deflation {:?}",
             closed.n(),
             cert.verdict,
             cert.reason,
+            cert.stiffness,
+            cert.damping,
             cert.info.factorizations,
-            cert.info.seconds
+            cert.info.factor_seconds,
+            cert.info.seconds,
+            cert.info.stiffness_floor,
+            cert.info.stiffness_deflation
         );
-        group.bench_with_input(BenchmarkId::new("certify", n), &n, |b, _| {
-            b.iter(|| certify(&closed, Some(&r.controller), &params).unwrap())
-        });
+        // for comparison, once: the two-shift count without the geometry
+        let t = std::time::Instant::now();
+        let plain = certify(&closed, Some(&r.controller), &params).unwrap();
+        eprintln!(
+            "{path}: without rigid-body vectors: verdict {} ({}); Kt {:?}; {:.2} s",
+            plain.verdict,
+            plain.reason,
+            plain.stiffness,
+            t.elapsed().as_secs_f64()
+        );
+        group.bench_with_input(BenchmarkId::new("certify", n), &n, |b, _| b.iter(run));
     }
     group.finish();
 }

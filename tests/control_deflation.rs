@@ -147,7 +147,14 @@ fn free_free_station_deflates_its_six_rigid_body_modes_with_the_absorbers_follow
     );
     // the deflated vectors are null vectors of Kt to rounding, and each
     // absorber mass moves with its port (v_c = −Kc⁻¹ Kcp v_p)
-    let ns = null_subspace(&cl.K, &rigid, params.rigid_tol).unwrap();
+    let ns = null_subspace(
+        &cl.K,
+        &cl.M,
+        &rigid,
+        params.rigid_tol,
+        sigma(&params) / params.floor_margin,
+    )
+    .unwrap();
     for res in relative_residuals(&cl.K, &ns.vectors) {
         assert!(res < 1e-13, "‖Kt n‖ = {res:e}");
     }
@@ -342,4 +349,138 @@ fn wrong_length_rigid_vectors_are_a_dimension_error() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("rigid-body vector"), "{err}");
+}
+
+/// A chain from the fem spec: unit masses (`n`), `links` (1-based node
+/// ids, `None` = ground).
+fn chain_links(
+    n: usize,
+    links: &[(usize, Option<usize>, f64)],
+) -> (dashpot_fem::Mesh, SecondOrderSystem) {
+    let mut spec = format!("[chain]\nmasses = [{}]\n", vec!["1.0"; n].join(", "));
+    for (a, b, k) in links {
+        spec.push_str(&format!("[[chain.link]]\na = {a}\nk = {k:e}\n"));
+        if let Some(b) = b {
+            spec.push_str(&format!("b = {b}\n"));
+        }
+    }
+    let mesh = dashpot_fem::spec::parse_spec(&spec, "chain.toml").unwrap();
+    let sys = dashpot_fem::assembly::assemble(&mesh).unwrap();
+    (mesh, sys)
+}
+
+fn stiff_links(n: usize, k: f64) -> Vec<(usize, Option<usize>, f64)> {
+    (1..n).map(|i| (i, Some(i + 1), k)).collect()
+}
+
+#[test]
+fn every_rounding_limited_not_certified_reason() {
+    let params = CertifyParams::default();
+    // (a) a genuine negative spring to ground on a stiff chain whose
+    // rounding floor (4.4e-4) is not 100x below σ_K (3.9e-3), no rigid
+    // vector survives: the count cannot tell rounding from divergence
+    let (mesh, mut sys) = chain(200, 1e12);
+    let rigid: Vec<Vec<f64>> = rigid_body_vectors(&mesh, &sys.dofs).into();
+    add_spring(&mut sys, 0, None, -1e3);
+    let cert = certify_with_rigid_body(&sys, None, Some(&rigid), &params).unwrap();
+    assert_eq!(cert.stiffness.negative, 1, "{:?}", cert.stiffness);
+    assert_eq!(cert.verdict, Verdict::NotCertified);
+    assert!(
+        cert.reason.contains("may be rounding of rigid-body modes"),
+        "{}",
+        cert.reason
+    );
+    // (b) the same for Dt: a stiff dashpot chain (floor 4.4e-7 vs σ_D =
+    // 1e-7) with a negative dashpot to ground, on a grounded Kt > 0
+    let mut grounded = stiff_links(200, 1.0);
+    grounded.push((1, None, 1.0));
+    let (_, mut sys) = chain_links(200, &grounded);
+    let (_, dsys) = chain(200, 1e9);
+    sys.D = dsys.K;
+    let mut tmp = SecondOrderSystem::new(
+        sys.dofs.clone(),
+        sys.M.clone(),
+        sys.D.clone(),
+        sys.D.clone(),
+    );
+    add_spring(&mut tmp, 0, None, -100.0);
+    sys.D = tmp.K;
+    let cert = certify(&sys, None, &params).unwrap();
+    assert_eq!(cert.damping.negative, 1, "{:?}", cert.damping);
+    assert_eq!(cert.verdict, Verdict::NotCertified);
+    assert!(
+        cert.reason.contains("Dt has 1 negative pivot") && cert.reason.contains("may be rounding"),
+        "{}",
+        cert.reason
+    );
+}
+
+#[test]
+fn controller_blocks_and_mass_that_are_not_definite_are_not_certified() {
+    use dashpot_control::instrument::{Actuator, Quantity, Sensor};
+    // Example 1's plant and controller with one block made indefinite
+    let p = sparse::Pattern::from_entries(1, std::iter::empty());
+    let plant = SecondOrderSystem::new(
+        dashpot_core::DofMap::scalar_chain(1),
+        p.assemble([(0, 0, 1.0)]),
+        p.zeros(),
+        p.assemble([(0, 0, 4.0)]),
+    );
+    let plant = instrument(
+        &plant,
+        &[Sensor::at("x", Quantity::Displacement, DofRef::label("x1"))],
+        &[Actuator::at("f", DofRef::label("x1"))],
+    )
+    .unwrap();
+    let one = |v: f64| sparse::from_triplets(1, 1, &[(0, 0, v)]);
+    let base = Controller {
+        dofs: Controller::labels(1),
+        Mc: one(0.5),
+        Dc: one(0.3),
+        Kc: one(10.0),
+        Bc: one(10.0),
+        Hac: one(0.0),
+        Hvc: one(0.0),
+        Hdc: one(10.0),
+        G: one(10.0),
+    };
+    let params = CertifyParams::default();
+    let ok = certify(&close_loop(&plant, &base).unwrap(), Some(&base), &params).unwrap();
+    assert_eq!(ok.verdict, Verdict::AsymptoticallyStable, "{}", ok.reason);
+    for (c, expect) in [
+        (
+            Controller {
+                Mc: one(-0.5),
+                ..base.clone()
+            },
+            "Mc is not positive definite",
+        ),
+        (
+            Controller {
+                Dc: one(-0.3),
+                ..base.clone()
+            },
+            "Dc is not positive semidefinite",
+        ),
+    ] {
+        let cert = certify(&close_loop(&plant, &c).unwrap(), Some(&c), &params).unwrap();
+        assert_eq!(cert.verdict, Verdict::NotCertified);
+        assert!(cert.reason.starts_with(expect), "{}", cert.reason);
+    }
+    // a closed loop whose Mt is indefinite (no controller given)
+    let p2 = sparse::Pattern::from_entries(2, std::iter::empty());
+    let bad = SecondOrderSystem::new(
+        dashpot_core::DofMap::scalar_chain(2),
+        p2.assemble([(0, 0, 1.0), (1, 1, -1.0)]),
+        p2.zeros(),
+        p2.assemble([(0, 0, 1.0), (1, 1, 1.0)]),
+    );
+    let cert = certify(&bad, None, &params).unwrap();
+    assert_eq!(cert.verdict, Verdict::NotCertified);
+    assert!(
+        cert.reason
+            .starts_with("Mt is not positive definite (1 negative"),
+        "{}",
+        cert.reason
+    );
 }

@@ -32,6 +32,22 @@
 //! `(−σ, σ)`, with `σ_K = (2π f₀)²` for `Kt` and `σ_D` for `Dt`
 //! ([`CertifyParams`]). For `Mt` the reference is `max_i Mt_ii · I` and
 //! `σ = 1e-12`.
+//!
+//! **Rigid-body modes.** Computed rigid-body eigenvalues are zero only to
+//! the rounding floor `ε·tr(Kt)/tr(Mt)`, which is not always well below
+//! `σ_K`. When the plant's rigid-body motions are known (the geometry,
+//! [`certify_with_rigid_body`]), those that are null vectors of `Kt` are
+//! deflated exactly with the bordered inertia of [`crate::deflate`]:
+//! `uncontrolled_rigid_body_modes` is their number, and the rest of `Kt`
+//! is counted on their `Mt`-orthogonal complement, where no
+//! rounding-level eigenvalue sits near the shift. Without them the
+//! two-shift count is used, and when the floor is not
+//! [`CertifyParams::floor_margin`] times below `σ_K` the reason says so;
+//! negative pivots that may be rounding then give `not certified`
+//! ("not decided"), never a guess. A shifted matrix that equals the
+//! unshifted one in floating point (σ below the rounding of the
+//! diagonal) is also `not certified`, or, with deflation, counted at the
+//! raised shift `floor_margin · floor` when that leaves nothing undecided.
 use std::time::Instant;
 
 use dashpot_core::factor::{Inertia, SymbolicFactor, SymmetricFactor};
@@ -70,8 +86,10 @@ pub struct CertifyParams {
     /// Row-relative residual below which a candidate rigid-body motion
     /// counts as a null vector of `Kt` (or `Dt`): the threshold on the
     /// row-scaled residual norm is `rigid_tol·√nt` ([`crate::deflate`]).
-    /// Rounding gives ~1e-14 per row; a controller spring `k` to ground
-    /// on a node whose structural row stiffness is `s` gives `k/s`.
+    /// Rounding gives at most ~1e-14 per row; a controller spring `k` to
+    /// ground on a node whose structural row stiffness is `s` gives `k/s`.
+    /// Directions that pass must also have Ritz values of `(Kt, Mt)`
+    /// below `σ_K / floor_margin` ([`crate::deflate::null_subspace`]).
     pub rigid_tol: f64,
     /// The rounding floor `ε·tr(A)/tr(Mt)` of a matrix's zero eigenvalues
     /// counts as "well below" the zero threshold σ when
@@ -86,7 +104,7 @@ impl Default for CertifyParams {
             zero_decay_rate: 1e-7,
             pivot_rel: 1e-12,
             dense_limit: 400,
-            rigid_tol: 1e-10,
+            rigid_tol: 1e-12,
             floor_margin: 100.0,
         }
     }
@@ -197,6 +215,9 @@ pub struct DeflationInfo {
     pub residuals: Vec<f64>,
     /// The residual accepted as a null vector.
     pub threshold: f64,
+    /// Ritz values of `(A, Mt)` on the directions that passed the residual
+    /// test (deflated when `|θ| <= σ / floor_margin`).
+    pub rayleigh: Vec<f64>,
     /// False when the bordered counts were inconsistent and the two-shift
     /// count was used.
     pub consistent: bool,
@@ -497,12 +518,19 @@ pub fn certify_with_rigid_body(
         let nonzero = a.val().iter().any(|v| *v != 0.0);
         let mut info = None;
         if let Some(cands) = candidates.filter(|_| nonzero) {
-            let ns = deflate::null_subspace(a, cands, params.rigid_tol)?;
+            let ns = deflate::null_subspace(
+                a,
+                &closed.M,
+                cands,
+                params.rigid_tol,
+                sigma / params.floor_margin,
+            )?;
             let mut d = DeflationInfo {
                 candidates: ns.candidates,
                 deflated: ns.vectors.len(),
                 residuals: ns.residuals.clone(),
                 threshold: ns.threshold,
+                rayleigh: ns.rayleigh.clone(),
                 consistent: true,
             };
             if !ns.vectors.is_empty() {
@@ -624,7 +652,7 @@ pub fn certify_with_rigid_body(
         (
             Verdict::NotCertified,
             Argument::None,
-            "Mt is singular to working precision: not positive definite".into(),
+            "Mt is not positive definite (singular to working precision)".into(),
         )
     } else if !mass_pd {
         (

@@ -16,7 +16,12 @@
 //!    cancels to rounding, `|(A v)_i| ≲ γ ε s_i`, so `‖W c‖ ≲ γ ε √nt`; a
 //!    spring that holds the motion leaves an O(k / s_i) residual in the
 //!    rows it touches. The null subspace is spanned by the eigenvectors of
-//!    `WᵀW` with `√μ ≤ tol·√nt`; the result `N` has orthonormal columns.
+//!    `WᵀW` with `√μ ≤ tol·√nt`. On that subspace the Ritz values θ of
+//!    `(A, Mt)` must also be negligible, `|θ| ≤ rayleigh_bound` (the
+//!    certificate uses `σ / floor_margin`): deflating a direction with
+//!    residual `e = A v` is exact for `A − E` with `‖E‖ ~ |θ|`, so no
+//!    eigenvalue moves across the threshold. The result `N` has
+//!    orthonormal columns.
 //!    Candidates shorter than `nt` are plant vectors: the trailing
 //!    controller DOFs are filled with the motion the controller follows,
 //!    `v_c = −A_cc⁺ A_cp v_p` (the absorber mass on a spring moves with the
@@ -56,6 +61,30 @@ pub struct NullSubspace {
     pub residuals: Vec<f64>,
     /// The acceptance threshold `tol·√nt` the residuals were compared with.
     pub threshold: f64,
+    /// Ritz values `θ` of `(A, Mt)` on the directions that passed the
+    /// residual test, ascending; only those with `|θ| <= rayleigh_bound`
+    /// are deflated (a weak spring that escapes the row test still moves
+    /// θ by its energy `k v_p² / vᵀMt v`).
+    pub rayleigh: Vec<f64>,
+    pub rayleigh_bound: f64,
+}
+
+/// Modified Gram–Schmidt, twice.
+fn orthonormalize(mut v: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+    for _ in 0..2 {
+        for i in 0..v.len() {
+            let (done, rest) = v.split_at_mut(i);
+            let vi = &mut rest[0];
+            for u in done.iter() {
+                let c = dot(u, vi);
+                vi.iter_mut().zip(u).for_each(|(x, y)| *x -= c * y);
+            }
+            let n = dot(vi, vi).sqrt();
+            vi.iter_mut().for_each(|x| *x /= n);
+        }
+    }
+    v
 }
 
 /// `y = A x` (both triangles stored).
@@ -155,7 +184,13 @@ fn extend(a: &SparseMat, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
 /// The null directions of `a` within the span of `candidates` (see the
 /// module docs; `tol` is the per-row relative residual accepted, the
 /// threshold is `tol·√nt`).
-pub fn null_subspace(a: &SparseMat, candidates: &[Vec<f64>], tol: f64) -> Result<NullSubspace> {
+pub fn null_subspace(
+    a: &SparseMat,
+    mt: &SparseMat,
+    candidates: &[Vec<f64>],
+    tol: f64,
+    rayleigh_bound: f64,
+) -> Result<NullSubspace> {
     let nt = a.nrows();
     let v = extend(a, candidates)?;
     let q = v.len();
@@ -163,6 +198,7 @@ pub fn null_subspace(a: &SparseMat, candidates: &[Vec<f64>], tol: f64) -> Result
     if q == 0 {
         return Ok(NullSubspace {
             threshold,
+            rayleigh_bound,
             ..Default::default()
         });
     }
@@ -223,22 +259,75 @@ pub fn null_subspace(a: &SparseMat, candidates: &[Vec<f64>], tol: f64) -> Result
         .map_err(|e| ControlError::Design(format!("residual eigen solve failed: {e:?}")))?;
     let (mu, p) = (evd.S().column_vector(), evd.U());
     let residuals: Vec<f64> = (0..k).map(|i| mu[i].max(0.0).sqrt()).collect();
-    let vectors = (0..k)
-        .filter(|&i| residuals[i] <= threshold)
-        .map(|i| {
-            let mut n = vec![0.0; nt];
-            for (c, qc) in qcols.iter().enumerate() {
-                let pc = p[(c, i)];
-                n.iter_mut().zip(qc).for_each(|(ni, x)| *ni += pc * x);
+    let combine = |basis: &[Vec<f64>], coef: &dyn Fn(usize) -> f64| {
+        let mut n = vec![0.0; nt];
+        for (c, b) in basis.iter().enumerate() {
+            let pc = coef(c);
+            if pc != 0.0 {
+                n.iter_mut().zip(b).for_each(|(ni, x)| *ni += pc * x);
             }
-            n
-        })
+        }
+        n
+    };
+    let accepted: Vec<Vec<f64>> = (0..k)
+        .filter(|&i| residuals[i] <= threshold)
+        .map(|i| combine(&qcols, &|c| p[(c, i)]))
         .collect();
+    drop(qcols);
+    // energy test: Ritz values θ of (A, Mt) on the accepted subspace; keep
+    // the directions with |θ| <= rayleigh_bound
+    let r = accepted.len();
+    let an: Vec<Vec<f64>> = accepted.iter().map(|v| matvec(a, v)).collect();
+    let mn: Vec<Vec<f64>> = accepted.iter().map(|v| matvec(mt, v)).collect();
+    let ra = Mat::from_fn(r, r, |i, j| {
+        0.5 * (dot(&accepted[i], &an[j]) + dot(&accepted[j], &an[i]))
+    });
+    let rm = Mat::from_fn(r, r, |i, j| {
+        0.5 * (dot(&accepted[i], &mn[j]) + dot(&accepted[j], &mn[i]))
+    });
+    drop((an, mn));
+    let mut rayleigh = Vec::new();
+    let mut vectors = Vec::new();
+    if r > 0 {
+        let l = rm
+            .llt(Side::Lower)
+            .map_err(|_| {
+                ControlError::Design("Mt is not positive definite on the rigid-body motions".into())
+            })?
+            .L()
+            .to_owned();
+        let mut li = Mat::<f64>::identity(r, r);
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            l.as_ref(),
+            li.as_mut(),
+            faer::Par::Seq,
+        );
+        let c = dense::sym_part(&(&li * &ra * li.transpose()));
+        let evd = c
+            .self_adjoint_eigen(Side::Lower)
+            .map_err(|e| ControlError::Design(format!("Ritz eigen solve failed: {e:?}")))?;
+        let (theta, y) = (evd.S().column_vector(), evd.U());
+        // coefficients of the Ritz vectors in `accepted`: L⁻ᵀ y
+        let coef = li.transpose() * y;
+        for i in 0..r {
+            rayleigh.push(theta[i]);
+            if theta[i].abs() <= rayleigh_bound {
+                let mut v = combine(&accepted, &|c| coef[(c, i)]);
+                let norm = dot(&v, &v).sqrt();
+                v.iter_mut().for_each(|x| *x /= norm);
+                vectors.push(v);
+            }
+        }
+    }
+    // re-orthonormalise (Ritz vectors are Mt-orthogonal, not orthonormal)
+    let vectors = orthonormalize(vectors);
     Ok(NullSubspace {
         vectors,
         candidates: k,
         residuals,
         threshold,
+        rayleigh,
+        rayleigh_bound,
     })
 }
 

@@ -6,8 +6,11 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use dashpot_control::certify::{certify_design_with_rigid_body, CertifyParams, Verdict};
+use dashpot_control::certify::{
+    certify_design_with_rigid_body, not_certified, CertifyParams, Verdict,
+};
 use dashpot_control::spec::{load_controller_file, NodeSets};
+use dashpot_control::ControlError;
 
 /// Arguments of `dashpot certify`.
 #[derive(Debug, Args)]
@@ -35,13 +38,6 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     let rigid: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into();
     drop(mesh);
     let spec = load_controller_file(&args.controller, &sets)?;
-    let (plant, controller) = spec.build(plant).with_context(|| {
-        format!(
-            "{}: controller does not fit {}",
-            args.controller.display(),
-            args.model.display()
-        )
-    })?;
     if !(args.zero_frequency.is_finite() && args.zero_frequency > 0.0) {
         bail!("--zero-frequency {} must be positive", args.zero_frequency);
     }
@@ -49,16 +45,46 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
         zero_frequency_hz: args.zero_frequency,
         ..CertifyParams::default()
     };
-    let (cert, _) = certify_design_with_rigid_body(&plant, &controller, Some(&rigid), &params)?;
+    let n_plant = plant.n();
+    // a design that is not passive (violated placement, Eq. 5/15; a
+    // controller block that is not positive definite; a non-reciprocal
+    // coupling) is a verdict, not a usage error
+    let (cert, plant) = match spec.build(plant) {
+        Ok((plant, controller)) => (
+            certify_design_with_rigid_body(&plant, &controller, Some(&rigid), &params)?.0,
+            Some(plant),
+        ),
+        Err(
+            e @ (ControlError::Placement { .. }
+            | ControlError::NotPositive { .. }
+            | ControlError::Asymmetric { .. }),
+        ) => (
+            not_certified(
+                format!("not passive: {}: {e}", args.controller.display()),
+                0,
+            ),
+            None,
+        ),
+        Err(e) => {
+            return Err(anyhow::Error::new(e).context(format!(
+                "{}: controller does not fit {}",
+                args.controller.display(),
+                args.model.display()
+            )))
+        }
+    };
     println!("verdict: {}", cert.verdict);
     println!("reason:  {}", cert.reason);
-    println!(
-        "plant {} DOF, {} actuators, {} sensors; controller {} DOF",
-        plant.n(),
-        plant.p(),
-        plant.m(),
-        cert.controller_dof
-    );
+    match &plant {
+        Some(p) => println!(
+            "plant {} DOF, {} actuators, {} sensors; controller {} DOF",
+            p.n(),
+            p.p(),
+            p.m(),
+            cert.controller_dof
+        ),
+        None => println!("plant {n_plant} DOF; the loop was not closed"),
+    }
     for (name, c) in [
         ("Mt", cert.mass),
         ("Kt", cert.stiffness),

@@ -1,0 +1,174 @@
+//! `dashpot certify` through the binary: the JSON document has exactly the
+//! keys and nesting of issue 4, its counts are consistent with the closed
+//! loop's size and with the verdict; a design that is not passive
+//! (violated placement, a negative virtual spring) is a `not certified`
+//! verdict with the reason in the JSON and a non-zero exit, and a usage
+//! error leaves no JSON behind.
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn root(p: &str) -> String {
+    format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn keys(v: &Value) -> BTreeSet<&str> {
+    v.as_object()
+        .expect("object")
+        .keys()
+        .map(|k| k.as_str())
+        .collect()
+}
+
+fn certify(model: &str, controller: &Path, json: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dashpot"))
+        .args(["-q", "certify", model, "--controller"])
+        .arg(controller)
+        .arg("--json")
+        .arg(json)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn read(json: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+}
+
+/// Checks the issue's schema exactly and returns the document.
+fn check_schema(v: &Value) {
+    let want: BTreeSet<&str> = [
+        "verdict",
+        "reason",
+        "mass",
+        "stiffness",
+        "damping",
+        "uncontrolled_rigid_body_modes",
+        "controller_dof",
+    ]
+    .into();
+    assert_eq!(keys(v), want);
+    let counts: BTreeSet<&str> = ["positive", "zero", "negative"].into();
+    for m in ["mass", "stiffness", "damping"] {
+        assert_eq!(keys(&v[m]), counts, "{m}");
+        for c in &counts {
+            assert!(v[m][c].is_u64(), "{m}.{c}");
+        }
+    }
+    assert!(v["reason"].is_string());
+    assert!(v["uncontrolled_rigid_body_modes"].is_u64());
+    assert!(v["controller_dof"].is_u64());
+    let verdict = v["verdict"].as_str().unwrap();
+    assert!(
+        ["asymptotically stable", "stable", "not certified"].contains(&verdict),
+        "{verdict}"
+    );
+}
+
+fn total(v: &Value, m: &str) -> u64 {
+    ["positive", "zero", "negative"]
+        .iter()
+        .map(|c| v[m][c].as_u64().unwrap())
+        .sum()
+}
+
+#[test]
+fn certify_json_has_the_issue_schema_and_consistent_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("cert.json");
+    let out = certify(
+        &root("models/station_small.toml"),
+        Path::new(&root("models/controllers/station.toml")),
+        &json,
+        &[],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = read(&json);
+    check_schema(&v);
+    // 1,842 plant DOF + 24 absorber masses
+    let nt = 1842 + 24;
+    assert_eq!(v["controller_dof"], 24);
+    for m in ["mass", "stiffness", "damping"] {
+        assert_eq!(total(&v, m), nt, "{m}");
+    }
+    assert_eq!(v["mass"]["positive"], nt);
+    // free-floating station: the 6 rigid-body motions stay free (deflated
+    // exactly), nothing negative, so `stable`
+    assert_eq!(v["verdict"], "stable");
+    assert_eq!(v["uncontrolled_rigid_body_modes"], 6);
+    assert_eq!(v["stiffness"]["zero"], 6);
+    assert_eq!(v["stiffness"]["negative"], 0);
+    assert!(
+        v["reason"]
+            .as_str()
+            .unwrap()
+            .contains("6 of 6 rigid-body motion(s)"),
+        "{}",
+        v["reason"]
+    );
+    assert!(stdout.contains("verdict: stable"), "{stdout}");
+}
+
+#[test]
+fn non_passive_designs_are_not_certified_with_the_reason_and_a_nonzero_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = root("models/paper_example2.toml");
+    for (name, spec, expect) in [
+        (
+            // displacement sensor on x1, actuator on x2: Bᵀ is not in the
+            // row space of Hd (Eq. 15)
+            "placement",
+            "[matrix]\nMc = [[0.5]]\nDc = [[0.3]]\nKc = [[10.0]]\n\
+             [[matrix.sensor]]\nname = \"y1\"\nquantity = \"displacement\"\nnode_set = \"m1\"\ndir = \"ux\"\n\
+             [[matrix.actuator]]\nname = \"u2\"\nnode_set = \"m2\"\ndir = \"ux\"\n\
+             [matrix.displacement]\nHc = [[10.0]]\n",
+            "Eq. 15",
+        ),
+        (
+            // collocated, but a negative virtual spring
+            "negative_kc",
+            "[matrix]\nMc = [[0.5]]\nDc = [[0.3]]\nKc = [[-10.0]]\n\
+             [[matrix.sensor]]\nname = \"y2\"\nquantity = \"displacement\"\nnode_set = \"m2\"\ndir = \"ux\"\n\
+             [[matrix.actuator]]\nname = \"u2\"\nnode_set = \"m2\"\ndir = \"ux\"\n\
+             [matrix.displacement]\nHc = [[10.0]]\n",
+            "Kc",
+        ),
+    ] {
+        let ctrl = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&ctrl, spec).unwrap();
+        let json = dir.path().join(format!("{name}.json"));
+        let out = certify(&model, &ctrl, &json, &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{name}: exit 0");
+        assert!(stderr.contains("not certified"), "{name}: {stderr}");
+        let v = read(&json);
+        check_schema(&v);
+        assert_eq!(v["verdict"], "not certified", "{name}");
+        let reason = v["reason"].as_str().unwrap();
+        assert!(reason.contains(expect), "{name}: {reason}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
+
+#[test]
+fn a_bad_zero_frequency_is_a_usage_error_and_writes_no_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("cert.json");
+    let out = certify(
+        &root("models/paper_example1.toml"),
+        Path::new(&root("models/controllers/paper_example1.toml")),
+        &json,
+        &["--zero-frequency=0"],
+    );
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--zero-frequency"), "{stderr}");
+    assert!(!json.exists());
+}
