@@ -770,3 +770,89 @@ fn calculix_dashpota_free_decay_matches_our_damped_system() {
         "ccx free decay differs by {worst:.2e} of the peak"
     );
 }
+
+/// Dashpots on beam nodes (which CalculiX expands): the deck runs, and
+/// the *EQUATION-tied helper leaves the structure free — ccx's undamped
+/// frequencies with the dashpots equal those without (damping does not
+/// enter *FREQUENCY; a helper that constrained the beam would raise them).
+/// The B32R corner and mid-nodes at 0.05 m spacing also exercise the
+/// 20-character field limit of CalculiX's reader.
+#[test]
+fn calculix_dashpots_on_beam_nodes_leave_the_frequencies_unchanged() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let (l, ne) = (2.0, 10usize);
+    let mut m = Mesh::default();
+    for i in 0..=ne {
+        m.nodes.push(Node {
+            id: i as u64 + 1,
+            x: [l * i as f64 / ne as f64, 0.0, 0.0],
+        });
+    }
+    m.materials.push(Material {
+        name: "AL".into(),
+        youngs_modulus: 70e9,
+        poisson_ratio: 0.33,
+        density: 2700.0,
+    });
+    let shape = BeamShape::Pipe { r: 0.1, t: 0.004 };
+    let (area, iy, iz, j) = shape_properties(&shape).unwrap();
+    m.sections.push(Section::Beam {
+        material: 0,
+        area,
+        iy,
+        iz,
+        j,
+        orientation: [0.0, 0.0, 1.0],
+        mass_per_length: 0.0,
+        shape,
+    });
+    for i in 0..ne {
+        m.elements.push(Element {
+            id: i as u64 + 1,
+            kind: ElementKind::Frame3d2,
+            nodes: [i, i + 1],
+            section: 0,
+        });
+    }
+    m.supports.push(Support {
+        node: 0,
+        dirs: Direction::ALL.to_vec(),
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let (free, _) = ccx_modes(&m, dir.path(), "beam", 6, 4);
+    let mut damped = m.clone();
+    for (a, b, dir) in [
+        (4, Some(ne), Direction::Uy),
+        (ne, None, Direction::Uz),
+        (2, Some(6), Direction::Ux),
+    ] {
+        damped.discretes.push(Discrete {
+            a,
+            b,
+            dir,
+            stiffness: 0.0,
+            damping: 50.0,
+        });
+    }
+    let (with, _) = ccx_modes(&damped, dir.path(), "beam_dashpots", 6, 4);
+    let text = read(&dir.path().join("beam_dashpots.inp"));
+    assert_eq!(
+        text.matches("TYPE=DASHPOTA").count(),
+        3,
+        "three dashpot groups"
+    );
+    assert_eq!(
+        text.matches("*EQUATION").count(),
+        1,
+        "one tied helper (Uy, off-line)"
+    );
+    for (k, (a, b)) in free.iter().zip(&with).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-6 * a,
+            "mode {}: ω² {a:e} without dashpots, {b:e} with",
+            k + 1
+        );
+    }
+}

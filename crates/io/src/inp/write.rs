@@ -102,15 +102,31 @@ fn calculix_beam_section(
     Ok(("PIPE", [r, r - ri], note))
 }
 
-/// A real as CalculiX and Abaqus read it: shortest round-trip digits, and
-/// always a decimal point (CalculiX tells a DOF line from a constant line
-/// by integer vs real).
-fn real(v: f64) -> String {
-    let s = format!("{v:e}");
-    match s.split_once('e') {
+/// CalculiX reads at most this many characters of a data field (a longer
+/// one is an error or, cut short, a different number).
+const FIELD_WIDTH: usize = 20;
+
+/// A real as CalculiX and Abaqus read it: shortest round-trip digits (the
+/// Abaqus flavour: read back exactly), or with a `width` (the CalculiX
+/// flavour, [`FIELD_WIDTH`]) those digits when they fit, else as many
+/// significant digits as fit (at least 14 for |exponent| < 100, a
+/// relative change below 5e-14; 13 for a negative number with a
+/// three-digit exponent). Always with a decimal point (CalculiX tells a
+/// DOF line from a constant line by integer vs real).
+fn real_width(v: f64, width: Option<usize>) -> String {
+    let point = |s: String| match s.split_once('e') {
         Some((m, e)) if !m.contains('.') => format!("{m}.0e{e}"),
         _ => s,
-    }
+    };
+    let s = point(format!("{v:e}"));
+    let Some(width) = width.filter(|&w| s.len() > w) else {
+        return s;
+    };
+    (1..=16)
+        .rev()
+        .map(|p| point(format!("{v:.p$e}")))
+        .find(|s| s.len() <= width)
+        .unwrap_or(s)
 }
 
 fn check_name(path: &str, what: &str, name: &str) -> Result<(), IoError> {
@@ -195,6 +211,7 @@ pub fn write_inp_noted(
     path: &str,
 ) -> Result<(String, Vec<String>), IoError> {
     let ccx = opts.flavour == InpFlavour::Calculix;
+    let real = |v: f64| real_width(v, ccx.then_some(FIELD_WIDTH));
     let mut notes: Vec<String> = Vec::new();
     let export_err = |what: String| IoError::Export {
         path: path.into(),
@@ -846,4 +863,41 @@ pub fn write_inp_noted(
         out.insert_str(extra_nodes_at, &extra_nodes);
     }
     Ok((out, notes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reals_fit_calculix_fields_and_keep_14_digits() {
+        for v in [
+            0.15000000000000002,
+            -0.15000000000000002,
+            -1.2345678901234567e-123,
+            std::f64::consts::PI * 1e300,
+            -f64::MIN_POSITIVE,
+            2.5,
+            -7.0,
+            1e-4,
+        ] {
+            let s = real_width(v, Some(FIELD_WIDTH));
+            assert!(s.len() <= FIELD_WIDTH, "{v:e} -> {s} ({} chars)", s.len());
+            assert!(s.contains('.'), "{s}");
+            let back: f64 = s.parse().unwrap();
+            let tol = if (1e-99..1e100).contains(&v.abs()) {
+                5e-14
+            } else {
+                5e-13
+            };
+            assert!((back - v).abs() <= tol * v.abs(), "{v:e} -> {s}");
+        }
+        assert_eq!(real_width(2.5, Some(FIELD_WIDTH)), "2.5e0");
+        assert_eq!(real_width(-7.0, None), "-7.0e0");
+        // the Abaqus flavour keeps every digit
+        assert_eq!(
+            real_width(0.15000000000000002, None),
+            "1.5000000000000002e-1"
+        );
+    }
 }
