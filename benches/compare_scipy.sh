@@ -1,76 +1,144 @@
 #!/usr/bin/env bash
-# dashpot vs scipy.sparse.linalg.eigsh (ARPACK shift-invert) on the same
-# exported K, M: the 20 lowest modes of a bundled station, both measured in
-# one run on this machine (wall time and peak RSS from /usr/bin/time -v).
+# dashpot vs scipy.sparse.linalg.eigsh (ARPACK shift-invert, SuperLU) on the
+# same K, M: the 20 lowest modes of a bundled station, both measured in one
+# run on this machine (wall time and peak RSS from /usr/bin/time -v; the
+# solve time each tool reports itself; medians of REPS runs).
 #
-#   benches/compare_scipy.sh [station_medium|station_large|station_small]
+#   benches/compare_scipy.sh [station_medium|station_small|...]   (REPS=3, DASHPOT=binary)
 #
-# scipy is a benchmark peer only: it is pip-installed into a private venv
-# under target/, never a dependency of dashpot.
+# K and M reach scipy through `dashpot export --format mtx`; scipy gets the
+# shift dashpot's Lanczos ran at (after its shift placement), so both solve
+# the same shift-invert problem. scipy is a benchmark peer only: it is
+# pip-installed into a private venv under the target directory, never a
+# dependency of dashpot. Writes benches/results/modal_scipy.{md,json}
+# (station_medium) or benches/results/modal_scipy_MODEL.{md,json}.
 set -euo pipefail
 MODEL=${1:-station_medium}
+REPS=${REPS:-3}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 TGT=${CARGO_TARGET_DIR:-$ROOT/target}
 WORK=$TGT/scipy-compare/$MODEL
 VENV=$TGT/scipy-venv
-mkdir -p "$WORK"
+SUFFIX=$([ "$MODEL" = station_medium ] && echo "" || echo "_$MODEL")
+OUT=$ROOT/benches/results/modal_scipy$SUFFIX
+mkdir -p "$WORK" "$ROOT/benches/results"
 
 if [ ! -x /usr/bin/time ]; then
-  echo "installing GNU time (for peak memory)" >&2
-  apt-get install -y time >/dev/null
+  echo "GNU time (/usr/bin/time) is needed for peak memory: apt-get install time" >&2
+  exit 1
 fi
 if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install --quiet numpy scipy
 fi
 
-(cd "$ROOT" && cargo build --release --quiet)
-DASHPOT=$TGT/release/dashpot
+if [ -z "${DASHPOT:-}" ]; then   # DASHPOT=path/to/dashpot skips the build
+  (cd "$ROOT" && cargo build --release --quiet --bin dashpot)
+  DASHPOT=$TGT/release/dashpot
+fi
 
-# one export for scipy (K.mtx, M.mtx); the same model for dashpot
-"$DASHPOT" -q generate "$ROOT/models/$MODEL.toml" -o "$WORK/mtx/"
+"$DASHPOT" -q export "$ROOT/models/$MODEL.toml" --format mtx -o "$WORK/mtx"
 
-/usr/bin/time -v -o "$WORK/dashpot.time" \
-  "$DASHPOT" -q modes "$ROOT/models/$MODEL.toml" --count 20 --json "$WORK/dashpot.json" >"$WORK/dashpot.txt"
+for r in $(seq 1 "$REPS"); do
+  uptime >"$WORK/dashpot-$r.load"
+  /usr/bin/time -v -o "$WORK/dashpot-$r.time" \
+    "$DASHPOT" -q modes "$ROOT/models/$MODEL.toml" --count 20 --json "$WORK/dashpot-$r.json" >"$WORK/dashpot-$r.txt"
+done
 
 cat >"$WORK/eigsh.py" <<'PY'
 import json, sys, time
-import numpy as np
+import numpy as np, scipy
 import scipy.io, scipy.sparse.linalg as sla
-work = sys.argv[1]
-d = json.load(open(f"{work}/dashpot.json"))
-sigma = d["info"]["solver"]["shifts"][0]          # the same shift dashpot used
+work, rep = sys.argv[1], sys.argv[2]
+d = json.load(open(f"{work}/dashpot-1.json"))
+sigma = d["info"]["above_eigenvalue"]       # the shift dashpot's Lanczos used
 t0 = time.perf_counter()
 K = scipy.io.mmread(f"{work}/mtx/K.mtx").tocsc()
 M = scipy.io.mmread(f"{work}/mtx/M.mtx").tocsc()
 t1 = time.perf_counter()
 vals = sla.eigsh(K, k=20, M=M, sigma=sigma, which="LM", return_eigenvectors=True)[0]
 t2 = time.perf_counter()
-vals = np.sort(vals)
-ours = np.array([m["eigenvalue"] for m in d["modes"]][:20])
-scale = d["info"]["solver"]["spectrum_scale"]
-diff = np.max(np.abs(vals - ours) / np.maximum(np.abs(ours), 1e-10 * scale))
-json.dump({"read_s": t1 - t0, "eigsh_s": t2 - t1, "max_rel_diff": float(diff),
-           "n": int(K.shape[0])}, open(f"{work}/scipy.json", "w"))
+json.dump({"read_s": t1 - t0, "eigsh_s": t2 - t1, "sigma": sigma,
+           "eigenvalues": sorted(float(v) for v in vals), "n": int(K.shape[0]),
+           "scipy": scipy.__version__, "numpy": np.__version__},
+          open(f"{work}/scipy-{rep}.json", "w"))
 PY
-/usr/bin/time -v -o "$WORK/scipy.time" "$VENV/bin/python" "$WORK/eigsh.py" "$WORK"
+for r in $(seq 1 "$REPS"); do
+  uptime >"$WORK/scipy-$r.load"
+  /usr/bin/time -v -o "$WORK/scipy-$r.time" "$VENV/bin/python" "$WORK/eigsh.py" "$WORK" "$r"
+done
 
-"$VENV/bin/python" - "$WORK" <<'PY'
-import json, re, sys
-w = sys.argv[1]
+"$VENV/bin/python" - "$WORK" "$REPS" "$OUT" "$MODEL" <<'PY'
+import json, re, statistics, sys
+w, reps, out, model = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 def tv(f):
     t = open(f).read()
     wall = t.split("Elapsed (wall clock) time (h:mm:ss or m:ss): ")[1].split()[0].split(":")
     sec = sum(float(x) * 60 ** i for i, x in enumerate(reversed(wall)))
     rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", t).group(1)) / 1024 ** 2
     return sec, rss
-d = json.load(open(f"{w}/dashpot.json")); s = json.load(open(f"{w}/scipy.json"))
-dw, dm = tv(f"{w}/dashpot.time"); sw, sm = tv(f"{w}/scipy.time")
-ds = d["info"]["solver"]["time"]["total"]
-print(f"model {w.rsplit('/', 1)[-1]}: n = {s['n']}, 20 lowest modes, same shift sigma = {d['info']['solver']['shifts'][0]:.4e}")
-print(f"{'':12} {'solve [s]':>10} {'process wall [s]':>17} {'peak RSS [GB]':>14}")
-print(f"{'dashpot':12} {ds:10.2f} {dw:17.2f} {dm:14.2f}   (process includes model generation + assembly)")
-print(f"{'scipy eigsh':12} {s['eigsh_s']:10.2f} {sw:17.2f} {sm:14.2f}   (process includes reading .mtx: {s['read_s']:.2f} s)")
-print(f"speed-up (solve): {s['eigsh_s'] / ds:.1f}x; max relative eigenvalue difference {s['max_rel_diff']:.1e}")
-print(f"dashpot completeness: found {d['completeness']['found']} of {d['completeness']['expected']} below {d['completeness']['below_eigenvalue']:.6e}")
+def load(f):
+    return float(open(f).read().split("load average:")[1].split(",")[0])
+med = statistics.median
+D = [json.load(open(f"{w}/dashpot-{r}.json")) for r in range(1, reps + 1)]
+S = [json.load(open(f"{w}/scipy-{r}.json")) for r in range(1, reps + 1)]
+dt = [tv(f"{w}/dashpot-{r}.time") for r in range(1, reps + 1)]
+st = [tv(f"{w}/scipy-{r}.time") for r in range(1, reps + 1)]
+loads = [load(f"{w}/{k}-{r}.load") for k in ("dashpot", "scipy") for r in range(1, reps + 1)]
+d = D[0]
+ours = [m["eigenvalue"] for m in d["modes"]][:20]
+theirs = S[0]["eigenvalues"]
+rigid = d["rigid_body_modes"]
+first = ours[rigid] if rigid < len(ours) else max(abs(x) for x in ours)
+# zero modes are rounding noise in both: compare them against the first
+# flexible eigenvalue, the flexible ones relative to themselves
+diff = max(abs(a - b) / abs(a) for a, b in list(zip(ours, theirs))[rigid:])
+zero_diff = max([abs(a - b) / first for a, b in list(zip(ours, theirs))[:rigid]] or [0.0])
+solver = d["info"]["solver"]
+res = {
+    "model": model, "n": S[0]["n"], "modes": 20, "reps": reps,
+    "sigma": S[0]["sigma"],
+    "dashpot": {"solve_s": med(x["info"]["solver"]["time"]["total"] for x in D),
+                "process_wall_s": med(x for x, _ in dt), "peak_rss_gb": max(x for _, x in dt),
+                "time_split_s": solver["time"], "factorizations": solver["factorizations"],
+                "nnz_l": solver["nnz_l"], "flops_per_factorization": solver["flops"],
+                "completeness": d["completeness"]},
+    "scipy": {"eigsh_s": med(x["eigsh_s"] for x in S), "read_mtx_s": med(x["read_s"] for x in S),
+              "process_wall_s": med(x for x, _ in st), "peak_rss_gb": max(x for _, x in st),
+              "version": S[0]["scipy"], "numpy": S[0]["numpy"]},
+    "load_average_1min": {"min": min(loads), "max": max(loads)},
+    "max_relative_eigenvalue_difference_flexible": diff,
+    "max_zero_mode_difference_over_first_flexible": zero_diff,
+}
+res["speedup_solve"] = res["scipy"]["eigsh_s"] / res["dashpot"]["solve_s"]
+res["speedup_process"] = res["scipy"]["process_wall_s"] / res["dashpot"]["process_wall_s"]
+json.dump(res, open(out + ".json", "w"), indent=2)
+dp, sp = res["dashpot"], res["scipy"]
+md = f"""# dashpot modes vs scipy eigsh: {model}, n = {res['n']}, 20 lowest modes
+
+Same machine, one run of this script (medians of {reps}); load average
+(1 min) {min(loads):.1f}–{max(loads):.1f} during the runs. Both solve the
+shift-invert problem at the same σ = {res['sigma']:.4e} (the shift dashpot's
+Lanczos used after its shift placement). scipy {sp['version']}, numpy {sp['numpy']}.
+
+| | solve [s] | process wall [s] | peak RSS [GB] |
+|---|---:|---:|---:|
+| dashpot modes | {dp['solve_s']:.2f} | {dp['process_wall_s']:.2f} | {dp['peak_rss_gb']:.2f} |
+| scipy eigsh (ARPACK + SuperLU) | {sp['eigsh_s']:.2f} | {sp['process_wall_s']:.2f} | {sp['peak_rss_gb']:.2f} |
+
+- speed-up, solve: **{res['speedup_solve']:.1f}×**; whole process: {res['speedup_process']:.1f}×
+  (dashpot's process includes model generation and assembly; scipy's includes
+  reading the .mtx files, {sp['read_mtx_s']:.2f} s).
+- dashpot solve split: ordering {dp['time_split_s']['ordering']:.2f} s, factorization
+  {dp['time_split_s']['factorization']:.2f} s ({dp['factorizations']} factorizations),
+  solves {dp['time_split_s']['solves']:.2f} s, orthogonalization {dp['time_split_s']['orthogonalization']:.2f} s;
+  nnz(L) = {dp['nnz_l']}.
+- completeness (dashpot): found {dp['completeness']['found']} of {dp['completeness']['expected']}
+  below λ = {dp['completeness']['below_eigenvalue']:.6e}; scipy gives no such proof.
+- largest relative eigenvalue difference of the flexible modes: {diff:.1e};
+  zero modes (rounding noise in both) differ by {zero_diff:.1e} of the first
+  flexible eigenvalue.
+"""
+open(out + ".md", "w").write(md)
+print(md)
 PY

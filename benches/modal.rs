@@ -3,7 +3,7 @@
 //! for, printed once per station on stderr: nnz(L), factorization flops,
 //! the time split (ordering, factorization, solves, orthogonalization) and
 //! the solve time against the memory-bandwidth bound of the triangular
-//! solves (2 · 8 · nnz(L) bytes per block solve over a measured copy
+//! solves (2 · 8 · nnz(L) bytes per block solve over a measured triad
 //! bandwidth).
 //!
 //! `cargo bench --bench modal -- medium` runs only the medium station;
@@ -21,23 +21,31 @@ fn load(name: &str) -> SecondOrderSystem {
     dashpot_fem::assembly::assemble(&mesh).expect("assembly")
 }
 
-/// Sustained copy bandwidth (bytes/s, read + write counted) of a 512 MiB
-/// array copy, best of 5, on all threads (the solves are parallel too).
-fn copy_bandwidth() -> f64 {
+/// Sustained memory bandwidth (bytes/s) of a STREAM-style triad
+/// `a = b + s·c` over three 256 MiB arrays (24 bytes moved per element,
+/// write-allocate traffic not counted), best of 5, on all threads (the
+/// triangular solves are parallel too).
+fn triad_bandwidth() -> f64 {
     use rayon::prelude::*;
-    let n = 64 << 20; // 64 Mi f64 = 512 MiB
-    let src = vec![1.0f64; n];
-    let mut dst = vec![0.0f64; n];
+    let n = 32 << 20; // 32 Mi f64 = 256 MiB per array
+    let b = vec![1.0f64; n];
+    let c = vec![2.0f64; n];
+    let mut a = vec![0.0f64; n];
+    let s = std::hint::black_box(3.0);
     let mut best = f64::INFINITY;
     for _ in 0..5 {
         let t = Instant::now();
-        dst.par_chunks_mut(1 << 16)
-            .zip(src.par_chunks(1 << 16))
-            .for_each(|(d, s)| d.copy_from_slice(s));
+        a.par_chunks_mut(1 << 16)
+            .zip(b.par_chunks(1 << 16).zip(c.par_chunks(1 << 16)))
+            .for_each(|(a, (b, c))| {
+                for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + s * c;
+                }
+            });
         best = best.min(t.elapsed().as_secs_f64());
     }
-    std::hint::black_box(&dst);
-    2.0 * 8.0 * n as f64 / best
+    std::hint::black_box(&a);
+    3.0 * 8.0 * n as f64 / best
 }
 
 fn report(name: &str, sys: &SecondOrderSystem, bandwidth: f64) {
@@ -49,7 +57,8 @@ fn report(name: &str, sys: &SecondOrderSystem, bandwidth: f64) {
         "\nmodal/{name}: n = {}, nnz(L) = {}, flops/factorization = {:.3e}, {} factorizations, \
          {} solves in {} blocks, {} restarts; found {} of {} below λ = {:.6e}\n  \
          time: total {:.2} s = ordering {:.2} + factorization {:.2} + solves {:.2} + orthogonalization {:.2}\n  \
-         copy bandwidth {:.2} GB/s; solve bound {:.3} s ({:.3} s per block), measured/bound = {:.2}",
+         triad bandwidth {:.2} GB/s; solve bound {:.3} s ({:.3} s per block), measured/bound = {:.2}\n  \
+         shifts {:?} ({} placement moves), zero-mode conditioning {:?}",
         i.dof,
         i.nnz_l,
         i.flops,
@@ -68,12 +77,15 @@ fn report(name: &str, sys: &SecondOrderSystem, bandwidth: f64) {
         bandwidth / 1e9,
         bound,
         bytes / bandwidth,
-        i.time.solves / bound
+        i.time.solves / bound,
+        i.shifts,
+        i.reshifts,
+        i.conditioning
     );
 }
 
 fn modal(c: &mut Criterion) {
-    let bandwidth = copy_bandwidth();
+    let bandwidth = triad_bandwidth();
     let mut g = c.benchmark_group("modal");
     g.sample_size(10);
     for (name, secs) in [("station_medium", 30), ("station_large", 120)] {

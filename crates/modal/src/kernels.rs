@@ -181,10 +181,17 @@ pub fn combine(v: MatRef<'_, f64>, s: MatRef<'_, f64>, mut x: MatMut<'_, f64>, p
     subtract(v, neg.as_ref(), x.as_mut(), par);
 }
 
+/// Below this length the level-1 kernels ([`dot`], [`axpy`]) run
+/// sequentially: they are memory-bound, and the within-block
+/// Gram–Schmidt calls them hundreds of times per step, where waking the
+/// thread pool (slow on a loaded machine) costs more than a second core
+/// gains.
+const PAR_MIN_LEVEL1: usize = 1 << 19;
+
 /// `xᵀ y` for two slices.
 #[inline]
 pub fn dot(x: &[f64], y: &[f64]) -> f64 {
-    if x.len() >= PAR_MIN_ROWS * 4 {
+    if x.len() >= PAR_MIN_LEVEL1 {
         x.par_chunks(1 << 14)
             .zip(y.par_chunks(1 << 14))
             .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
@@ -197,7 +204,7 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
 /// `y ← y + alpha x`.
 #[inline]
 pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    if y.len() >= PAR_MIN_ROWS * 4 {
+    if y.len() >= PAR_MIN_LEVEL1 {
         y.par_chunks_mut(1 << 14)
             .zip(x.par_chunks(1 << 14))
             .for_each(|(b, a)| b.iter_mut().zip(a).for_each(|(q, p)| *q += alpha * p));

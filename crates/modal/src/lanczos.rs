@@ -28,7 +28,7 @@
 use std::time::Instant;
 
 use dashpot_core::SparseMat;
-use faer::Mat;
+use faer::{Mat, MatRef};
 
 use crate::dense::sym_eig;
 use crate::error::{ModalError, Result};
@@ -43,6 +43,10 @@ const DEFLATION: f64 = 1e-12;
 /// With `far_check`, a negative σ closer to zero than this fraction of the
 /// wanted eigenvalues is re-placed too.
 const NEAR_SHIFT: f64 = 1e-3;
+
+/// A full reorthogonalization pass is repeated when it leaves less than
+/// this fraction of a column's `M`-norm (Daniel–Gragg–Kaufman–Stewart).
+const DGKS: f64 = 0.5;
 
 /// Counters and timers accumulated over a whole modal solve.
 #[derive(Clone, Debug, Default)]
@@ -155,6 +159,41 @@ impl<'a> Work<'a> {
     /// coefficients against `V` are added to `T[0..nv, col0..col0+bb)` when
     /// `col0` is given.
     fn orth_pass(&mut self, locked: &Locked, nv: usize, bb: usize, col0: Option<usize>) {
+        self.orth_pass_ref(locked, 0, nv, bb, col0, false)
+    }
+
+    /// [`orth_pass`](Self::orth_pass); with `reduce_ref` (first pass, right
+    /// after [`record_norms`](Self::record_norms)) the reference norms of
+    /// the deflation test become those of `w` without its locked part,
+    /// `ν0² = ‖w‖²_M − ‖Yᵀ M w‖²` (`Y` is `M`-orthonormal).
+    ///
+    /// Why without the locked part: the test asks whether `w` depends on
+    /// the Krylov basis `V`; `OP` amplifies the locked directions by their
+    /// θ, so measured against `‖OP v‖_M` a column with a usable new part
+    /// could look deflated. The subtraction of squares loses accuracy only
+    /// when `ν0 ≲ √ε ‖w‖_M`; it then overestimates `ν0` (a stricter test,
+    /// never a false acceptance).
+    ///
+    /// Not cured by this: the same amplification of large-θ directions
+    /// already in `V` (zero modes not yet locked). With σ at the rounding
+    /// level of the zero modes (θ_rigid/θ_flexible ~ 10¹³) every `OP`
+    /// image, random top-ups included, is zero-mode to within 10⁻¹² of its
+    /// norm and no new direction survives. `run` reports that as a
+    /// breakdown (fewer vectors than the rank bound), never as an
+    /// exhausted space; the driver keeps the ratio moderate by placing σ
+    /// from the Ritz estimate of the wanted eigenvalues (`far_check`).
+    ///
+    /// Only `V[from..nv)` is used (`from > 0`: the local first pass of
+    /// [`expand`](Self::expand)).
+    fn orth_pass_ref(
+        &mut self,
+        locked: &Locked,
+        from: usize,
+        nv: usize,
+        bb: usize,
+        col0: Option<usize>,
+        reduce_ref: bool,
+    ) {
         let n = self.n;
         let par = par_for(n);
         let ny = locked.len();
@@ -163,16 +202,23 @@ impl<'a> Work<'a> {
             let mut g = Mat::<f64>::zeros(ny, bb);
             kernels::inner(y, view(&self.mw, n, bb), g.as_mut(), par);
             kernels::subtract(y, g.as_ref(), view_mut(&mut self.w, n, bb), par);
+            if reduce_ref {
+                for c in 0..bb {
+                    let g2: f64 = (0..ny).map(|i| g[(i, c)] * g[(i, c)]).sum();
+                    self.nu0[c] = (self.nu0[c] * self.nu0[c] - g2).max(0.0).sqrt();
+                }
+            }
         }
-        if nv > 0 {
-            let v = view(&self.v, n, nv);
-            let mut h = Mat::<f64>::zeros(nv, bb);
+        if nv > from {
+            let k = nv - from;
+            let v = MatRef::from_column_major_slice(&self.v[from * n..nv * n], n, k);
+            let mut h = Mat::<f64>::zeros(k, bb);
             kernels::inner(v, view(&self.mw, n, bb), h.as_mut(), par);
             kernels::subtract(v, h.as_ref(), view_mut(&mut self.w, n, bb), par);
             if let Some(c0) = col0 {
                 for c in 0..bb {
-                    for i in 0..nv {
-                        self.t[(i, c0 + c)] += h[(i, c)];
+                    for i in 0..k {
+                        self.t[(from + i, c0 + c)] += h[(i, c)];
                     }
                 }
             }
@@ -191,10 +237,13 @@ impl<'a> Work<'a> {
         acc0: usize,
         bb: usize,
         col0: Option<usize>,
+        mw_fresh: bool,
         stats: &mut Stats,
     ) -> usize {
         let n = self.n;
-        self.m_times_w(bb, stats);
+        if !mw_fresh {
+            self.m_times_w(bb, stats);
+        }
         let mut acc = acc0;
         for c in 0..bb {
             let (wc, mwc) = (c * n..(c + 1) * n, c * n..(c + 1) * n);
@@ -232,29 +281,17 @@ impl<'a> Work<'a> {
         acc
     }
 
-    /// Removes the locked components of `w` (needs `mw = M w`; refreshes
-    /// it), then records the reference norms `ν0` of the deflation test.
-    ///
-    /// The test asks whether `w` depends on the Krylov basis `V`; the
-    /// locked `Y` is not part of that question, but `OP` amplifies the
-    /// locked directions by their θ, so measured against `‖OP v‖_M` a
-    /// column with a usable new part could look deflated. Measured after
-    /// removing `Y`, `ν0` is the size of the part the basis can use.
-    ///
-    /// Not cured by this: the same amplification of large-θ directions
-    /// already in `V` (zero modes not yet locked). With σ at the rounding
-    /// level of the zero modes (θ_rigid/θ_flexible ~ 10¹³) every `OP`
-    /// image, random top-ups included, is zero-mode to within 10⁻¹² of its
-    /// norm and no new direction survives. `run` reports that as a
-    /// breakdown (fewer vectors than the rank bound), never as an
-    /// exhausted space; the driver keeps the ratio moderate by placing σ
-    /// from the Ritz estimate of the wanted eigenvalues (`far_check`).
-    fn deflate_locked_then_record(&mut self, locked: &Locked, bb: usize, stats: &mut Stats) {
-        if locked.len() > 0 {
-            self.orth_pass(locked, 0, bb, None);
-            self.m_times_w(bb, stats);
-        }
-        self.record_norms(bb);
+    /// `‖w_c‖_M` of the first `bb` columns (needs `mw = M w`).
+    fn col_norms(&self, bb: usize) -> Vec<f64> {
+        let n = self.n;
+        (0..bb)
+            .map(|c| {
+                let r = c * n..(c + 1) * n;
+                kernels::dot(&self.w[r.clone()], &self.mw[r])
+                    .max(0.0)
+                    .sqrt()
+            })
+            .collect()
     }
 
     /// Records `ν0_c = ‖w_c‖_M` (needs `mw = M w`).
@@ -297,12 +334,12 @@ impl<'a> Work<'a> {
         stats.block_solves += 1;
         let t = Instant::now();
         self.m_times_w(k, stats);
-        self.deflate_locked_then_record(locked, k, stats);
+        self.record_norms(k);
         let nv = start + acc0;
-        self.orth_pass(locked, nv, k, None);
+        self.orth_pass_ref(locked, 0, nv, k, None, true);
         self.m_times_w(k, stats);
         self.orth_pass(locked, nv, k, None);
-        let acc = self.normalize(start, acc0, k, None, stats);
+        let acc = self.normalize(start, acc0, k, None, false, stats);
         stats.orth_seconds += t.elapsed().as_secs_f64();
         acc
     }
@@ -310,12 +347,24 @@ impl<'a> Work<'a> {
     /// One block step: `W = OP V[j0..j1)` (`mvb` holds `M V[j0..j1)`),
     /// orthogonalized against `Y` and `V[0..j1)`, normalized and appended
     /// at `j1`. Returns the number of columns appended (0 = exhausted).
+    ///
+    /// Orthogonalization: a first classical Gram–Schmidt pass against `Y`
+    /// and only the blocks `V[local_from..j1)` the recurrence couples `W`
+    /// to (the previous and current block; after a thick restart, all of
+    /// `V`: the arrowhead), then one full pass against `Y` and `V[0..j1)`
+    /// as the reorthogonalization, and a third (full) one only where that
+    /// pass still removed more than half of a column's norm (the DGKS
+    /// criterion, "twice is enough"). In exact arithmetic `W` is already
+    /// orthogonal to the distant blocks after the first pass, so the
+    /// full pass is the second pass of CGS2 at the cost of one.
+    #[allow(clippy::too_many_arguments)]
     fn expand(
         &mut self,
         op: &mut ShiftInvert,
         locked: &Locked,
         j0: usize,
         j1: usize,
+        local_from: usize,
         rng: &mut SplitMix64,
         stats: &mut Stats,
     ) -> usize {
@@ -329,11 +378,18 @@ impl<'a> Work<'a> {
         stats.block_solves += 1;
         let t = Instant::now();
         self.m_times_w(bb, stats);
-        self.deflate_locked_then_record(locked, bb, stats);
+        self.record_norms(bb);
+        self.orth_pass_ref(locked, local_from, j1, bb, Some(j0), true);
+        self.m_times_w(bb, stats);
+        let before = self.col_norms(bb);
         self.orth_pass(locked, j1, bb, Some(j0));
         self.m_times_w(bb, stats);
-        self.orth_pass(locked, j1, bb, Some(j0));
-        let acc = self.normalize(j1, 0, bb, Some(j0), stats);
+        let after = self.col_norms(bb);
+        if before.iter().zip(&after).any(|(b, a)| *a < DGKS * b) {
+            self.orth_pass(locked, j1, bb, Some(j0));
+            self.m_times_w(bb, stats);
+        }
+        let acc = self.normalize(j1, 0, bb, Some(j0), true, stats);
         stats.orth_seconds += t.elapsed().as_secs_f64();
         if acc < self.b {
             self.top_up(op, locked, j1, acc, rng, stats)
@@ -381,10 +437,12 @@ pub(crate) fn run(
     let mut exhausted = cols == 0;
     let mut restarts_here = 0;
     let mut far_pending = cfg.far_check;
+    let mut local_from = 0;
     loop {
         while nt < m && !exhausted {
             let (j0, j1) = (nt, cols);
-            let added = work.expand(op, locked, j0, j1, rng, stats);
+            let added = work.expand(op, locked, j0, j1, local_from, rng, stats);
+            local_from = j0;
             nt = j1;
             cols = j1 + added;
             exhausted = added == 0;
@@ -561,6 +619,7 @@ pub(crate) fn run(
         stats.orth_seconds += t.elapsed().as_secs_f64();
         nt = p;
         cols = p + bl;
+        local_from = 0; // the arrowhead couples the next block to all kept vectors
     }
 }
 
