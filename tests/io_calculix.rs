@@ -317,7 +317,7 @@ fn truss_deck_runs_in_calculix() {
 // ---------------------------------------------------------------------
 // Station decks in the CalculiX flavour (`--flavour calculix`): B32R
 // beams with PIPE sections, non-structural mass as a section density,
-// rotary inertia dropped. CalculiX expands each B32R into a quadratic
+// rotary inertia on satellite masses. CalculiX expands each B32R into a quadratic
 // 20-node brick, so its station is a different discretisation of the
 // same structure whose frequencies converge from above as the B32R
 // divisions per frame grow. Measured (2026-12-13): station_small's lowest
@@ -363,13 +363,15 @@ fn dashpot_modes(model: &Path, count: usize, dir: &Path) -> Vec<f64> {
 }
 
 /// ccx's eigenvalues without the 6 rigid-body ones of a free-free model
-/// (checked to be rounding-level against the first flexible one).
+/// (checked to be rounding-level against the first flexible one: below
+/// 10⁻³ of it; measured up to 1.7e-4 on station_small with stiff
+/// rotary-inertia links).
 fn flexible(ccx: &[f64], rigid: usize) -> Vec<f64> {
     assert!(ccx.len() > rigid, "{ccx:?}");
     let first = ccx[rigid];
     for (k, w) in ccx[..rigid].iter().enumerate() {
         assert!(
-            w.abs() < 1e-4 * first,
+            w.abs() < 1e-3 * first,
             "ccx mode {}: ω² = {w:e} is not a rigid-body mode (first flexible {first:e})",
             k + 1
         );
@@ -423,7 +425,7 @@ fn ccx_modes(
     (ev, notes)
 }
 
-/// The same mesh without rotary inertia (what the CalculiX deck carries).
+/// The same mesh without rotary inertia.
 fn without_rotary_inertia(mesh: &Mesh) -> Mesh {
     let mut m = mesh.clone();
     for p in &mut m.point_masses {
@@ -456,27 +458,20 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "dashpot generate: {stderr}");
     assert!(
-        stderr.contains("rotary inertia") && stderr.contains("dropped"),
-        "the dropped rotary inertia is reported: {stderr}"
+        !stderr.contains("dropped"),
+        "the docked vehicle's rotary inertia is carried, not dropped: {stderr}"
     );
     let deck = read(&dir.path().join("station.inp"));
     assert!(deck.contains("TYPE=B32R") && deck.contains("SECTION=PIPE"));
+    assert!(deck.contains("ELSET=DP_ROT_LINK"), "satellite links");
     assert!(!deck.contains("ROTARYI") && !deck.contains("NONSTRUCTURAL"));
     let deck = deck.replacen("*FREQUENCY\n10\n", &format!("*FREQUENCY\n{}\n", 6 + n), 1);
     std::fs::write(dir.path().join("station.inp"), deck).unwrap();
     let (ccx, _) = run_ccx(dir.path(), "station");
     assert_eq!(ccx.len(), 6 + n, "eigenvalues read from station.dat");
     let ccx = flexible(&ccx, 6);
-    // dashpot side, same physics: the station without the docked
-    // vehicle's rotary inertia, as an Abaqus deck through `dashpot modes`
-    let deck = dir.path().join("station_no_inertia.inp");
-    write_inp_file_with(
-        &without_rotary_inertia(&mesh),
-        &deck,
-        &InpWriteOptions::default(),
-    )
-    .unwrap();
-    let ours = dashpot_modes(&deck, 6 + n, dir.path());
+    // dashpot side: `dashpot modes` on the spec
+    let ours = dashpot_modes(&spec, 6 + n, dir.path());
     let worst = worst_frequency_difference(&ours, &ccx, n, "station_small");
     eprintln!(
         "station_small: worst relative frequency difference to ccx over {n} flexible modes {worst:.2e} (gate {STATION_TOL})"
@@ -485,13 +480,105 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
         worst < STATION_TOL,
         "station_small: ccx and dashpot modes differ by {worst:.2e} in frequency (gate {STATION_TOL})"
     );
-    // the consequence of dropping the rotary inertia, in dashpot itself
-    let full = dashpot_modes(&spec, 6 + n, dir.path());
+    // what the satellites carry, in dashpot itself: the station without
+    // the docked vehicle's rotary inertia
+    let deck = dir.path().join("station_no_inertia.inp");
+    write_inp_file_with(
+        &without_rotary_inertia(&mesh),
+        &deck,
+        &InpWriteOptions::default(),
+    )
+    .unwrap();
+    let bare = dashpot_modes(&deck, 6 + n, dir.path());
     let shift = (0..n)
-        .map(|k| (full[k].sqrt() - ours[k].sqrt()).abs() / full[k].sqrt())
+        .map(|k| (ours[k].sqrt() - bare[k].sqrt()).abs() / ours[k].sqrt())
         .fold(0.0f64, f64::max);
     eprintln!(
-        "station_small: dropping the docked vehicle's rotary inertia moves the lowest {n} flexible frequencies by at most {shift:.2e}"
+        "station_small: the docked vehicle's rotary inertia moves the lowest {n} flexible frequencies by at most {shift:.2e}"
+    );
+}
+
+/// A clamped pipe cantilever with a tip mass and rotary inertia
+/// J = (1, 1, 2) kg m² about the global axes: the CalculiX deck carries J
+/// by satellite masses on stiff links. Its bending pair splits (Iy ≠ Iz
+/// at the tip) and its torsion mode is set by Jx; with J dropped the
+/// bending frequencies would rise by 4.8 % and 2.4 %, past the gate.
+#[test]
+fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let (l, ne) = (2.0, 10usize);
+    let mut m = Mesh::default();
+    for i in 0..=ne {
+        m.nodes.push(Node {
+            id: i as u64 + 1,
+            x: [l * i as f64 / ne as f64, 0.0, 0.0],
+        });
+    }
+    m.materials.push(Material {
+        name: "AL".into(),
+        youngs_modulus: 70e9,
+        poisson_ratio: 0.33,
+        density: 2700.0,
+    });
+    let shape = BeamShape::Pipe { r: 0.1, t: 0.004 };
+    let (area, iy, iz, j) = shape_properties(&shape).unwrap();
+    m.sections.push(Section::Beam {
+        material: 0,
+        area,
+        iy,
+        iz,
+        j,
+        orientation: [0.0, 1.0, 0.0],
+        mass_per_length: 0.0,
+        shape,
+    });
+    for i in 0..ne {
+        m.elements.push(Element {
+            id: i as u64 + 1,
+            kind: ElementKind::Frame3d2,
+            nodes: [i, i + 1],
+            section: 0,
+        });
+    }
+    m.supports.push(Support {
+        node: 0,
+        dirs: Direction::ALL.to_vec(),
+    });
+    m.point_masses.push(PointMass {
+        node: ne,
+        mass: 8.0,
+        inertia: Some([1.0, 1.0, 2.0]),
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let deck = dir.path().join("tip.inp");
+    write_inp_file_with(&m, &deck, &InpWriteOptions::default()).unwrap();
+    let ours = dashpot_modes(&deck, 4, dir.path());
+    let (ccx, notes) = ccx_modes(&m, dir.path(), "tip_ccx", 4, 4);
+    assert!(notes.is_empty(), "{notes:?}");
+    let worst = worst_frequency_difference(&ours, &ccx, 4, "tip inertia");
+    let bare_deck = dir.path().join("tip_bare.inp");
+    write_inp_file_with(
+        &without_rotary_inertia(&m),
+        &bare_deck,
+        &InpWriteOptions::default(),
+    )
+    .unwrap();
+    let bare = dashpot_modes(&bare_deck, 2, dir.path());
+    let dropped = (0..2)
+        .map(|k| (bare[k].sqrt() - ours[k].sqrt()).abs() / ours[k].sqrt())
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "tip inertia: ccx with satellites vs dashpot {worst:.2e}; dropping J would move the bending pair by {dropped:.2e} (gate {STATION_TOL})"
+    );
+    assert!(
+        dropped > STATION_TOL,
+        "the check must see the inertia: {dropped:.2e}"
+    );
+    assert!(
+        worst < STATION_TOL,
+        "ccx with satellite masses: {worst:.2e}"
     );
 }
 

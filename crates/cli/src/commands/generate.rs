@@ -5,8 +5,9 @@
 //! VTK grid (`OUT.vtu`) or a directory of Matrix Market files (`OUT` with
 //! no extension, or ending in `/`). A deck is written for Abaqus (the
 //! default, read back exactly by dashpot) or for CalculiX 2.20
-//! (`--flavour calculix`: B32R beams, DASHPOTA, rotary inertia dropped with
-//! a warning; see `dashpot_io::inp`). Every writer is atomic: a failed run
+//! (`--flavour calculix`: B32R beams, DASHPOTA, rotary inertia on
+//! satellite masses; what it cannot carry is a warning; see
+//! `dashpot_io::inp`). Every writer is atomic: a failed run
 //! leaves nothing at OUT.
 use std::path::{Path, PathBuf};
 

@@ -51,8 +51,13 @@
 //! - dashpots are `DASHPOTA` to a fixed helper node one metre along the
 //!   direction (grounded), or between helper nodes tied by `*EQUATION`
 //!   `u_p = u_b − u_a` (two-node, unless `b − a` is along the direction);
-//! - rotary inertia is dropped, and a discrete spring or dashpot in a
-//!   rotation is an export error;
+//! - rotary inertia `diag(Jx, Jy, Jz)` at a frame node with a point mass
+//!   is carried by six satellite masses at ±d along the global axes on
+//!   stiff (100 E), nearly massless `B32R` links, d chosen so they take
+//!   half the point mass: the same mass and inertia in the rigid-link
+//!   limit (a tip-inertia cantilever agrees with dashpot to 1.3 %, its
+//!   torsion mode to 1.2e-4); inertia elsewhere is dropped with a note;
+//! - a discrete spring or dashpot in a rotation is an export error;
 //! - what is not carried exactly is returned as notes by
 //!   [`write_inp_noted`] (and logged by [`write_inp`]).
 //!

@@ -18,7 +18,7 @@ pub enum InpFlavour {
     Abaqus,
     /// What CalculiX 2.20 runs (see the module docs): `B32R` beams with a
     /// `PIPE`/`RECT` section, non-structural mass folded into a per-section
-    /// density, dashpots as `DASHPOTA`, rotary inertia dropped (noted). Not
+    /// density, dashpots as `DASHPOTA`, rotary inertia on satellite masses. Not
     /// meant to be read back by dashpot (`B32R` is not in the read subset).
     Calculix,
 }
@@ -203,7 +203,7 @@ fn axis(c: usize) -> [f64; 3] {
 
 /// The deck text of `mesh` and notes on what the flavour does not carry
 /// over exactly (always empty for [`InpFlavour::Abaqus`]; for
-/// [`InpFlavour::Calculix`]: dropped rotary inertia, a lumped model written
+/// [`InpFlavour::Calculix`]: rotary inertia it cannot carry, a lumped model written
 /// with CalculiX's consistent brick mass, torsion constants replaced).
 pub fn write_inp_noted(
     mesh: &Mesh,
@@ -378,12 +378,50 @@ pub fn write_inp_noted(
         }
     };
     let alpha = mesh.rayleigh.map(|r| r.alpha).unwrap_or(0.0);
+    // CalculiX flavour, rotary inertia J = diag(Jx, Jy, Jz) of a point
+    // mass m on a frame node: six satellite masses at ±d along the global
+    // axes on stiff, nearly massless B32R links carry it. A pair of masses
+    // m_x at ±d e_x adds 2 m_x d² to Jy and Jz, so
+    // m_x = (Jy + Jz − Jx)/(4d²) (and cyclically), which is ≥ 0 for a
+    // physical inertia; d is chosen so the satellites take half of m
+    // (Σ 2 m_c = (Jx + Jy + Jz)/(2d²) = m/2) and the node keeps the rest:
+    // the same mass and inertia in the rigid-link limit. Inertia on a node
+    // with no frame, on a zero mass, or non-physical is dropped (noted).
+    let mut on_frame = vec![false; mesh.nodes.len()];
+    for e in &mesh.elements {
+        if e.kind == ElementKind::Frame3d2 {
+            on_frame[e.nodes[0]] = true;
+            on_frame[e.nodes[1]] = true;
+        }
+    }
+    let mut carried: Vec<Option<(f64, [f64; 3])>> = vec![None; mesh.point_masses.len()];
+    let mut node_mass: Vec<f64> = mesh.point_masses.iter().map(|p| p.mass).collect();
+    if ccx {
+        for (k, p) in mesh.point_masses.iter().enumerate() {
+            let Some(j) = p.inertia else { continue };
+            let sum = j[0] + j[1] + j[2];
+            let four_md2 = [j[1] + j[2] - j[0], j[0] + j[2] - j[1], j[0] + j[1] - j[2]];
+            if on_frame[p.node]
+                && p.mass > 0.0
+                && sum > 0.0
+                && four_md2.iter().all(|&v| v >= -1e-12 * sum)
+            {
+                let d = (sum / p.mass).sqrt();
+                let ms = four_md2.map(|v| v.max(0.0) / (4.0 * d * d));
+                carried[k] = Some((d, ms));
+                node_mass[k] = p.mass - 2.0 * (ms[0] + ms[1] + ms[2]);
+            }
+        }
+    }
     // point masses, grouped by value
     let mut mass_groups: BTreeMap<u64, Vec<usize>> = BTreeMap::new();
     let mut rot_groups: BTreeMap<[u64; 3], Vec<usize>> = BTreeMap::new();
     for (k, p) in mesh.point_masses.iter().enumerate() {
         if p.mass != 0.0 || p.inertia.is_none() {
-            mass_groups.entry(p.mass.to_bits()).or_default().push(k);
+            mass_groups
+                .entry(node_mass[k].to_bits())
+                .or_default()
+                .push(k);
         }
         if let Some(j) = p.inertia {
             if !ccx {
@@ -395,13 +433,15 @@ pub fn write_inp_noted(
         let (count, sum) = mesh
             .point_masses
             .iter()
-            .filter_map(|p| p.inertia)
+            .zip(&carried)
+            .filter(|(_, c)| c.is_none())
+            .filter_map(|(p, _)| p.inertia)
             .fold((0usize, [0.0f64; 3]), |(c, s), j| {
                 (c + 1, [s[0] + j[0], s[1] + j[1], s[2] + j[2]])
             });
         if count > 0 {
             notes.push(format!(
-                "rotary inertia of {count} point mass(es) (sum Jx, Jy, Jz = {:e}, {:e}, {:e} kg m²) dropped: CalculiX 2.20 has no ROTARYI element",
+                "rotary inertia of {count} point mass(es) (sum Jx, Jy, Jz = {:e}, {:e}, {:e} kg m²) dropped: CalculiX 2.20 has no ROTARYI element, and these are on a node without a frame, on a zero mass, or not a physical inertia",
                 sum[0], sum[1], sum[2]
             ));
         }
@@ -423,6 +463,74 @@ pub fn write_inp_noted(
             let _ = writeln!(props, "*MASS, ELSET=DP_MASS{g}");
         }
         let _ = writeln!(props, "{}", real(f64::from_bits(*bits)));
+    }
+    if carried.iter().any(Option::is_some) {
+        let mut links = String::new();
+        let mut link_d = f64::INFINITY;
+        for (k, c) in carried.iter().enumerate() {
+            let Some((d, ms)) = *c else { continue };
+            link_d = link_d.min(d);
+            let node = &mesh.nodes[mesh.point_masses[k].node];
+            let mut sats: [Vec<u64>; 3] = Default::default();
+            for (axis_c, m_c) in ms.iter().enumerate() {
+                if *m_c == 0.0 {
+                    continue;
+                }
+                for sign in [1.0, -1.0] {
+                    let at = |f: f64| {
+                        std::array::from_fn(|i| node.x[i] + sign * f * d * axis(axis_c)[i])
+                    };
+                    let mid = new_node(at(0.5), &mut extra_nodes);
+                    let sat = new_node(at(1.0), &mut extra_nodes);
+                    let _ = writeln!(links, "{}, {}, {mid}, {sat}", take(), node.id);
+                    sats[axis_c].push(sat);
+                }
+            }
+            for (axis_c, ids) in sats.iter().enumerate() {
+                if ids.is_empty() {
+                    continue;
+                }
+                let set = format!("DP_ROT_M{k}_{axis_c}");
+                let _ = writeln!(o, "*ELEMENT, TYPE=MASS, ELSET={set}");
+                for sat in ids {
+                    let _ = writeln!(o, "{}, {sat}", take());
+                }
+                let _ = writeln!(props, "*MASS, ELSET={set}");
+                let _ = writeln!(props, "{}", real(ms[axis_c]));
+            }
+        }
+        let _ = writeln!(
+            o,
+            "** stiff links carrying rotary inertia to satellite masses"
+        );
+        let _ = writeln!(o, "*ELEMENT, TYPE=B32R, ELSET=DP_ROT_LINK");
+        o.push_str(&links);
+        // links 100× stiffer than the stiffest material (their own modes
+        // sit 10³ above a station's lowest; stiffer only worsens ccx's
+        // rigid-body rounding), 10⁻⁶ of its density, solid circles of
+        // radius d/10 (shortest link d)
+        let e_max = mesh
+            .materials
+            .iter()
+            .map(|m| m.youngs_modulus)
+            .fold(0.0f64, f64::max);
+        let e_link = if e_max > 0.0 { 1e2 * e_max } else { 1e13 };
+        let rho_max = mesh
+            .materials
+            .iter()
+            .map(|m| m.density)
+            .fold(0.0f64, f64::max);
+        let rho_link = if rho_max > 0.0 { 1e-6 * rho_max } else { 1e-3 };
+        let r = link_d / 10.0;
+        let _ = writeln!(props, "*MATERIAL, NAME=DP_ROT_LINK_MAT");
+        let _ = writeln!(props, "*ELASTIC\n{}, 0.3", real(e_link));
+        let _ = writeln!(props, "*DENSITY\n{}", real(rho_link));
+        let _ = writeln!(
+            props,
+            "*BEAM SECTION, ELSET=DP_ROT_LINK, MATERIAL=DP_ROT_LINK_MAT, SECTION=PIPE"
+        );
+        let _ = writeln!(props, "{}, {}", real(r), real(r));
+        let _ = writeln!(props, "1., 1., 1.");
     }
     for (g, (bits, members)) in rot_groups.iter().enumerate() {
         let _ = writeln!(o, "*ELEMENT, TYPE=ROTARYI, ELSET=DP_ROT{g}");
