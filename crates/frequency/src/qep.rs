@@ -156,6 +156,13 @@ pub struct DampedMode {
     pub backward_error: f64,
     /// `‖P(λ)φ‖₂` for the unit `φ`.
     pub residual_norm: f64,
+    /// First-order bound of the eigenvalue error (rad/s),
+    /// `‖P(λ)φ‖ / |φᵀP′(λ)φ|`, `P′(λ) = 2λM + D` (the left eigenvector of
+    /// a real symmetric QEP is `φ̄`). On stiff models the residual cannot
+    /// drop below about `ε‖K‖`: an eigenvalue with `|λ|` under this bound
+    /// (typically a rigid-body motion of a free-floating structure) is not
+    /// resolved in double precision, whatever the sign of its real part.
+    pub error_bound: f64,
     /// Ritz residual of the linearized problem relative to `|θ|`.
     pub ritz_residual: f64,
     /// `a = φᵀ(2λM + D)φ` (no conjugation): the modal normalisation of the
@@ -311,38 +318,36 @@ fn pivot_ratio(f: &SymmetricFactor) -> f64 {
 
 /// `‖P(λ)φ‖₂` for complex λ and φ with six real sparse products.
 pub fn qep_residual(sys: &SecondOrderSystem, lambda: c64, phi: &[c64]) -> f64 {
+    residual_and_derivative(sys, lambda, phi).0
+}
+
+/// `(‖P(λ)φ‖₂, φᵀP′(λ)φ)` with `P′(λ) = 2λM + D` (no conjugation), from
+/// the same six real sparse products.
+fn residual_and_derivative(sys: &SecondOrderSystem, lambda: c64, phi: &[c64]) -> (f64, c64) {
     let n = sys.n();
     let re: Vec<f64> = phi.iter().map(|z| z.re).collect();
     let im: Vec<f64> = phi.iter().map(|z| z.im).collect();
     let mut out = vec![c64::new(0.0, 0.0); n];
-    let mut y = vec![0.0; n];
+    let mut yr = vec![0.0; n];
+    let mut yi = vec![0.0; n];
     let l2 = lambda * lambda;
-    for (a, coef) in [(&sys.M, l2), (&sys.D, lambda), (&sys.K, c64::new(1.0, 0.0))] {
-        sym_matvec(a.as_ref(), &re, &mut y);
-        for (o, v) in out.iter_mut().zip(&y) {
-            *o += coef * v;
+    let mut deriv = c64::new(0.0, 0.0);
+    for (a, coef, dcoef) in [
+        (&sys.M, l2, lambda * 2.0),
+        (&sys.D, lambda, c64::new(1.0, 0.0)),
+        (&sys.K, c64::new(1.0, 0.0), c64::new(0.0, 0.0)),
+    ] {
+        sym_matvec(a.as_ref(), &re, &mut yr);
+        sym_matvec(a.as_ref(), &im, &mut yi);
+        let mut quad = c64::new(0.0, 0.0);
+        for ((o, (r, i)), p) in out.iter_mut().zip(yr.iter().zip(&yi)).zip(phi) {
+            let ap = c64::new(*r, *i);
+            *o += coef * ap;
+            quad += p * ap;
         }
-        sym_matvec(a.as_ref(), &im, &mut y);
-        for (o, v) in out.iter_mut().zip(&y) {
-            *o += coef * c64::new(0.0, *v);
-        }
+        deriv += dcoef * quad;
     }
-    out.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt()
-}
-
-/// `xᵀ A y` (no conjugation) for real symmetric `A` and complex `x, y`.
-fn bilinear(a: &dashpot_core::SparseMat, x: &[c64], y: &[c64]) -> c64 {
-    let n = x.len();
-    let yr: Vec<f64> = y.iter().map(|z| z.re).collect();
-    let yi: Vec<f64> = y.iter().map(|z| z.im).collect();
-    let mut ar = vec![0.0; n];
-    let mut ai = vec![0.0; n];
-    sym_matvec(a.as_ref(), &yr, &mut ar);
-    sym_matvec(a.as_ref(), &yi, &mut ai);
-    x.iter()
-        .zip(ar.iter().zip(&ai))
-        .map(|(xi, (r, i))| xi * c64::new(*r, *i))
-        .sum()
+    (out.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt(), deriv)
 }
 
 /// The TOAR basis and projected matrix.
@@ -356,8 +361,8 @@ struct Toar {
     k: usize,
     kmax: usize,
     max_rank: usize,
+    /// `[a; b]`, the expanded current basis vector (2n).
     a: Vec<f64>,
-    b: Vec<f64>,
     x: Vec<f64>,
     coef: Mat<f64>,
     solve_seconds: f64,
@@ -389,8 +394,7 @@ impl Toar {
             k: 0,
             kmax,
             max_rank: 1,
-            a: vec![0.0; n],
-            b: vec![0.0; n],
+            a: vec![0.0; 2 * n],
             x: vec![0.0; n],
             coef: Mat::zeros(rmax, 1),
             solve_seconds: 0.0,
@@ -406,16 +410,21 @@ impl Toar {
         }
     }
 
-    /// `out = Q[:, :r] c`.
-    fn expand(&self, c: &[f64], out: &mut [f64]) {
+    /// `[a, b] = Q[:, :r] [c1, c2]` in one pass over `Q` (the step is
+    /// memory-bound: `Q` is `n × r`).
+    fn expand2(&self, c1: &[f64], c2: &[f64], ab: &mut [f64]) {
         let r = self.r;
-        let cm = MatRef::from_column_major_slice(c, r, 1);
-        let om = faer::MatMut::from_column_major_slice_mut(out, self.n, 1);
+        let mut c = Mat::<f64>::zeros(r, 2);
+        for i in 0..r {
+            c[(i, 0)] = c1[i];
+            c[(i, 1)] = c2[i];
+        }
+        let om = faer::MatMut::from_column_major_slice_mut(ab, self.n, 2);
         matmul(
             om,
             Accum::Replace,
             self.q.as_ref().subcols(0, r),
-            cm,
+            c.as_ref(),
             1.0,
             self.par(),
         );
@@ -426,20 +435,24 @@ impl Toar {
         let (n, r, k) = (self.n, self.r, self.k);
         let c1: Vec<f64> = (0..r).map(|i| self.u1[(i, k)]).collect();
         let c2: Vec<f64> = (0..r).map(|i| self.u2[(i, k)]).collect();
-        let mut a = std::mem::take(&mut self.a);
-        let mut b = std::mem::take(&mut self.b);
+        let mut ab = std::mem::take(&mut self.a);
         let mut x = std::mem::take(&mut self.x);
         let t0 = Instant::now();
-        self.expand(&c1, &mut a);
-        self.expand(&c2, &mut b);
-        op.apply(&a, &b, &mut x);
+        self.expand2(&c1, &c2, &mut ab);
+        {
+            let (a, b) = ab.split_at(n);
+            op.apply(a, b, &mut x);
+        }
         let t1 = Instant::now();
         self.solve_seconds += (t1 - t0).as_secs_f64();
         let x_norm = norm(&x);
-        // orthogonalise x against Q (classical Gram–Schmidt, twice)
+        // orthogonalise x against Q: classical Gram–Schmidt, repeated
+        // when the norm drops below 1/√2 of what it was (DGKS criterion;
+        // each pass reads Q twice, the dominant cost of a step)
         let par = self.par();
         let mut s = vec![0.0; r + 1];
-        for _ in 0..2 {
+        let mut before = x_norm;
+        for _ in 0..3 {
             let qr = self.q.as_ref().subcols(0, r);
             let xm = MatRef::from_column_major_slice(&x, n, 1);
             let mut cm = self.coef.as_mut().subrows_mut(0, r);
@@ -449,6 +462,11 @@ impl Toar {
             for i in 0..r {
                 s[i] += self.coef[(i, 0)];
             }
+            let after = norm(&x);
+            if after > std::f64::consts::FRAC_1_SQRT_2 * before {
+                break;
+            }
+            before = after;
         }
         let alpha = norm(&x);
         self.orth_seconds += t1.elapsed().as_secs_f64();
@@ -464,8 +482,7 @@ impl Toar {
                 self.u2[(r, j)] = 0.0;
             }
         }
-        self.a = a;
-        self.b = b;
+        self.a = ab;
         self.x = x;
         self.r = r_new;
         self.max_rank = self.max_rank.max(r_new);
@@ -680,7 +697,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         None => match factor_at(&pencil, &sym, 0.0) {
             Ok(f) if pivot_ratio(&f) > 1e-14 => (0.0, f),
             _ => {
-                let s = fallback_shift(sys);
+                let s = place_shift(sys, &pencil, &sym, params.n_modes);
                 (s, factor_at(&pencil, &sym, s)?)
             }
         },
@@ -795,13 +812,12 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let iteration_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
 
-    // --- modes from the converged Ritz pairs
+    // --- candidate pairs from the converged Ritz values (Im λ ≥ 0)
     let rz = &final_ritz;
     let k = toar.k;
     let r = toar.r;
     let u1 = toar.u1.view((0, 0), (r, k)).map(|v| c64::new(v, 0.0));
-    let u2 = toar.u2.view((0, 0), (r, k)).map(|v| c64::new(v, 0.0));
-    let mut modes = Vec::new();
+    let mut cands: Vec<Candidate> = Vec::new();
     let mut converged_eigenvalues = 0;
     for p in 0..final_count {
         let i = rz.order[p];
@@ -821,22 +837,20 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             mu * gamma
         };
         let y = &rz.z * dense::triangular_eigenvector(&rz.t, i);
-        let c1 = &u1 * &y;
-        let c2 = &u2 * &y;
-        let top = toar_vector(&toar, &c1, c64::new(1.0, 0.0));
-        let bottom = toar_vector(&toar, &c2, mu.inv());
-        let mut best: Option<(Vec<c64>, f64)> = None;
-        for mut v in [top, bottom] {
-            normalise(&mut v, is_real);
-            let res = qep_residual(sys, lambda, &v);
-            if best.as_ref().is_none_or(|(_, r0)| res < *r0) {
-                best = Some((v, res));
-            }
-        }
-        let (vector, residual_norm) = best.expect("two candidates");
+        cands.push(Candidate {
+            lambda,
+            is_real,
+            coef: &u1 * &y,
+            ritz_residual: rz.residual[i],
+        });
+    }
+    let vectors = candidate_vectors(&toar, &cands);
+    let mut modes = Vec::new();
+    for (cand, mut vector) in cands.iter().zip(vectors) {
+        let (lambda, is_real) = (cand.lambda, cand.is_real);
+        normalise(&mut vector, is_real);
+        let (residual_norm, a) = residual_and_derivative(sys, lambda, &vector);
         let omega = lambda.norm();
-        let a = bilinear(&sys.M, &vector, &vector) * (lambda * 2.0)
-            + bilinear(&sys.D, &vector, &vector);
         modes.push(DampedMode {
             lambda,
             real: lambda.re,
@@ -852,7 +866,12 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             vector,
             backward_error: residual_norm / pencil.scale_at(omega).max(f64::MIN_POSITIVE),
             residual_norm,
-            ritz_residual: rz.residual[i],
+            error_bound: if a.norm() > 0.0 {
+                residual_norm / a.norm()
+            } else {
+                f64::INFINITY
+            },
+            ritz_residual: cand.ritz_residual,
             modal_a: a,
         });
     }
@@ -988,17 +1007,40 @@ fn completeness_statement(
     s
 }
 
-/// `Q c · scale` for complex coefficients `c`.
-fn toar_vector(toar: &Toar, c: &DVector<c64>, scale: c64) -> Vec<c64> {
-    let re: Vec<f64> = c.iter().map(|z| z.re).collect();
-    let im: Vec<f64> = c.iter().map(|z| z.im).collect();
-    let mut vr = vec![0.0; toar.n];
-    let mut vi = vec![0.0; toar.n];
-    toar.expand(&re, &mut vr);
-    toar.expand(&im, &mut vi);
-    vr.iter()
-        .zip(&vi)
-        .map(|(a, b)| c64::new(*a, *b) * scale)
+/// A converged Ritz pair of the linearization, `Im λ ≥ 0`: its eigenvalue
+/// and the coefficients `c` of the top block, `φ ≈ Q c`.
+struct Candidate {
+    lambda: c64,
+    is_real: bool,
+    coef: DVector<c64>,
+    ritz_residual: f64,
+}
+
+/// The top-block vectors `φ = Q c` of all candidates, in one pass over
+/// `Q` (a matrix product with the stacked real and imaginary parts).
+fn candidate_vectors(toar: &Toar, cands: &[Candidate]) -> Vec<Vec<c64>> {
+    let (n, r, m) = (toar.n, toar.r, cands.len());
+    let mut c = Mat::<f64>::zeros(r, 2 * m);
+    for (j, cand) in cands.iter().enumerate() {
+        for i in 0..r {
+            c[(i, 2 * j)] = cand.coef[i].re;
+            c[(i, 2 * j + 1)] = cand.coef[i].im;
+        }
+    }
+    let mut v = Mat::<f64>::zeros(n, 2 * m);
+    matmul(
+        v.as_mut(),
+        Accum::Replace,
+        toar.q.as_ref().subcols(0, r),
+        c.as_ref(),
+        1.0,
+        toar.par(),
+    );
+    (0..m)
+        .map(|j| {
+            let (re, im) = (v.col_as_slice(2 * j), v.col_as_slice(2 * j + 1));
+            re.iter().zip(im).map(|(a, b)| c64::new(*a, *b)).collect()
+        })
         .collect()
 }
 
@@ -1030,9 +1072,9 @@ fn normalise(v: &mut [c64], real: bool) {
     }
 }
 
-/// A small positive shift when `K` is singular (free-floating structure):
-/// `10⁻³ · sqrt(median_i K_ii / M_ii)`.
-fn fallback_shift(sys: &SecondOrderSystem) -> f64 {
+/// `sqrt(median_i K_ii / M_ii)` over the DOFs with both positive (0 when
+/// there are none): a typical element frequency.
+fn typical_frequency(sys: &SecondOrderSystem) -> f64 {
     let kd = dashpot_core::sparse::diagonal(&sys.K);
     let md = dashpot_core::sparse::diagonal(&sys.M);
     let mut r: Vec<f64> = kd
@@ -1042,14 +1084,60 @@ fn fallback_shift(sys: &SecondOrderSystem) -> f64 {
         .map(|(k, m)| k / m)
         .collect();
     if r.is_empty() {
-        return 1e-3;
+        return 0.0;
     }
     r.sort_by(f64::total_cmp);
-    1e-3 * r[r.len() / 2].sqrt()
+    r[r.len() / 2].sqrt()
+}
+
+/// The positive shift used when `K` is singular (free-floating
+/// structure): at the bottom of the wanted band, found with undamped Sturm
+/// counts.
+///
+/// Starting from `r = 10⁻³ sqrt(median_i K_ii/M_ii)` (a typical element
+/// frequency scaled down), `r` is divided by 10 until the Sturm count of
+/// `K − r²M` (undamped frequencies below `r`) is at most `n_modes`, but
+/// not below `sqrt(ε) sqrt(median_i K_ii/M_ii)`; σ = r. Then σ lies below (or within a decade of) the
+/// `n_modes`-th frequency: the shift-inverted images `1/(λ − σ)` of the
+/// wanted eigenvalues are as well separated as the `|λ|` themselves. Too
+/// high a σ (the element-scale value, 80 rad/s on the medium station,
+/// against wanted modes of 0.3–2 rad/s) makes all images nearly equal and
+/// the iteration stalls; too low a σ lets the (possibly defective, when
+/// `Dφ = 0`) rigid-body eigenvalue `1/(0 − σ)` swamp the basis and costs
+/// accuracy.
+fn place_shift(
+    sys: &SecondOrderSystem,
+    pencil: &Pencil,
+    sym: &SymbolicFactor,
+    n_modes: usize,
+) -> f64 {
+    let typical = typical_frequency(sys);
+    let floor = f64::EPSILON.sqrt() * typical;
+    let mut r = 1e-3 * typical;
+    if !(r > 0.0 && r.is_finite()) {
+        return 1e-3;
+    }
+    for _ in 0..12 {
+        let count = SymmetricFactor::ldlt(sym, &pencil.combine(-r * r, 0.0, 1.0))
+            .map(|f| f.inertia(0.0).negative)
+            .ok();
+        tracing::debug!("qep: shift placement: {count:?} undamped frequencies below {r:.4e} rad/s");
+        if count.is_some_and(|c| c <= n_modes) || r / 10.0 < floor {
+            break;
+        }
+        r /= 10.0;
+    }
+    r.max(floor)
 }
 
 /// γ from two steps of inverse iteration `x ← P(σ)⁻¹ M x`:
-/// `γ² = max(xᵀKx / xᵀMx, σ²)`.
+/// `γ = max(sqrt(xᵀKx / xᵀMx), σ, γ₀)`, `γ₀ = 10⁻³ sqrt(median_i K_ii/M_ii)`.
+///
+/// The floor γ₀ matters for a free-floating structure: there the inverse
+/// iteration converges to the rigid-body motions (`xᵀKx ≈ 0`) and σ is
+/// tiny, and a γ far *below* the wanted `|λ|` unbalances the two halves
+/// `[φ; (λ/γ) φ]` of the linearized vectors and costs accuracy; a γ above
+/// them is harmless (the second half is merely small).
 fn estimate_scale(op: &mut ShiftInvert<'_>, sys: &SecondOrderSystem, seed: u64) -> f64 {
     let n = sys.n();
     let mut x = pseudo_random(n, seed ^ 0x9e37_79b9);
@@ -1067,7 +1155,10 @@ fn estimate_scale(op: &mut ShiftInvert<'_>, sys: &SecondOrderSystem, seed: u64) 
     sym_matvec(sys.M.as_ref(), &x, &mut y);
     let xmx: f64 = x.iter().zip(&y).map(|(a, b)| a * b).sum();
     let g2 = if xmx > 0.0 { (xkx / xmx).max(0.0) } else { 0.0 };
-    let g = g2.max(op.sigma * op.sigma).sqrt();
+    let g = g2
+        .max(op.sigma * op.sigma)
+        .sqrt()
+        .max(typical_frequency(sys) * 1e-3);
     if g > 0.0 && g.is_finite() {
         g
     } else {

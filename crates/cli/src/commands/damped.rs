@@ -18,6 +18,12 @@ use super::modes::ModesArgs;
 /// (the same threshold as `dashpot report`).
 const RIGID_HZ: f64 = 1e-3;
 
+/// A rigid-body motion: `|λ|` below 1 mHz, or not resolved from `λ = 0`
+/// in double precision (`|λ|` within the mode's first-order error bound).
+fn is_rigid(m: &dashpot_frequency::DampedMode) -> bool {
+    m.frequency_hz < RIGID_HZ || m.omega <= m.error_bound
+}
+
 /// Runs `dashpot modes --damped`.
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     if args.min_freq.is_some() || args.max_freq.is_some() {
@@ -75,7 +81,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
 }
 
 fn kind_name(m: &dashpot_frequency::DampedMode) -> &'static str {
-    if m.frequency_hz < RIGID_HZ {
+    if is_rigid(m) {
         "rigid body"
     } else if m.kind == ModeKind::Real {
         "real"
@@ -86,12 +92,12 @@ fn kind_name(m: &dashpot_frequency::DampedMode) -> &'static str {
 
 fn print_table(r: &QepResult) {
     println!(
-        "{:>5} {:>14} {:>14} {:>14} {:>14} {:>11} {:>10}  kind",
-        "mode", "f [Hz]", "ω [rad/s]", "Re λ", "Im λ", "ζ", "bwd err"
+        "{:>5} {:>14} {:>14} {:>14} {:>14} {:>11} {:>10} {:>10}  kind",
+        "mode", "f [Hz]", "ω [rad/s]", "Re λ", "Im λ", "ζ", "bwd err", "|δλ| ≤"
     );
     for (i, m) in r.modes.iter().enumerate() {
         println!(
-            "{:>5} {:>14.6} {:>14.6} {:>14.6e} {:>14.6e} {:>11.4e} {:>10.1e}  {}",
+            "{:>5} {:>14.6} {:>14.6} {:>14.6e} {:>14.6e} {:>11.4e} {:>10.1e} {:>10.1e}  {}",
             i + 1,
             m.frequency_hz,
             m.omega,
@@ -99,6 +105,7 @@ fn print_table(r: &QepResult) {
             m.imag,
             m.damping_ratio,
             m.backward_error,
+            m.error_bound,
             kind_name(m)
         );
     }
@@ -139,10 +146,11 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
                 "damping_ratio": m.damping_ratio,
                 "omega_rad_s": m.omega,
                 "frequency_hz": m.frequency_hz,
-                "rigid_body": m.frequency_hz < RIGID_HZ,
+                "rigid_body": is_rigid(m),
                 "kind": kind_name(m),
                 "residual": m.residual_norm,
                 "backward_error": m.backward_error,
+                "error_bound": m.error_bound,
             })
         })
         .collect();
@@ -151,7 +159,7 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
         "dof": r.info.n,
         "controller_dof": controller_dof,
         "damped": true,
-        "rigid_body_modes": r.modes.iter().filter(|m| m.frequency_hz < RIGID_HZ).count(),
+        "rigid_body_modes": r.modes.iter().filter(|m| is_rigid(m)).count(),
         "modes": modes,
         "completeness": {
             "statement": c.statement,

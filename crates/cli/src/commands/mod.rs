@@ -54,7 +54,7 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Natural modes K φ = λ M φ with a Sturm-count proof of completeness.
     Modes(modes::ModesArgs),
-    /// The modal stability report (HTML): certificate, open/closed-loop modes, poles, FRFs, mode shapes. No arguments: the bundled small station.
+    /// The modal stability report (HTML): certificate, open/closed-loop modes, poles, FRFs, mode shapes. No arguments: the bundled medium station.
     Report(report::ReportArgs),
     /// Time integration (Newmark, HHT, generalised-α, central difference) with MCAP/CSV output.
     Simulate(simulate::SimulateArgs),

@@ -3,13 +3,10 @@
 //! closed-loop modes with damping ratios, poles, FRFs, mode shapes, the
 //! controller matrices and run times — as one self-contained HTML file.
 //!
-//! With no MODEL it runs the bundled small station (`models/station_small.toml`,
-//! ~1,800 DOF) with its bundled controller (`models/controllers/station.toml`);
-//! both are embedded in the binary, so the command works from any folder.
-//! (The issue asks for the medium station here; its closed-loop damped-mode
-//! solve did not finish in 15 minutes on the 2-core box, so the default
-//! stays small until that is fixed — pass `models/station_medium.toml`
-//! explicitly to try it.)
+//! With no MODEL it runs the bundled medium station
+//! (`models/station_medium.toml`, 99,534 DOF) with its bundled controller
+//! (`models/controllers/station.toml`, 24 ports, 24 controller DOF); both
+//! are embedded in the binary, so the command works from any folder.
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -30,8 +27,8 @@ use dashpot_report::{
     NamedMatrix, ReportData,
 };
 
-const DEFAULT_MODEL: &str = include_str!("../../../../models/station_small.toml");
-const DEFAULT_MODEL_NAME: &str = "models/station_small.toml (embedded)";
+const DEFAULT_MODEL: &str = include_str!("../../../../models/station_medium.toml");
+const DEFAULT_MODEL_NAME: &str = "models/station_medium.toml (embedded)";
 const DEFAULT_CONTROLLER: &str = include_str!("../../../../models/controllers/station.toml");
 /// Below this frequency a closed-loop mode is a rigid-body motion (same
 /// threshold as the certificate's default).
@@ -42,7 +39,7 @@ const DEFAULT_CONTROLLER_NAME: &str = "models/controllers/station.toml (embedded
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     /// The plant (.toml spec or .inp deck). Omit it, and --controller, to
-    /// report on the bundled small station with its bundled controller.
+    /// report on the bundled medium station with its bundled controller.
     pub model: Option<PathBuf>,
     /// The controller spec (see models/controllers/). Required with MODEL.
     #[arg(long, value_name = "CTRL.toml")]
@@ -181,9 +178,11 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         if m.imag >= 0.0 {
             closed_poles.push((m.real, m.imag));
         }
-        // |λ| below 1 mHz is a rigid-body motion the controller does not
-        // hold; a real pole is an overdamped (controller) mode
-        let kind = if m.frequency_hz < RIGID_HZ {
+        // |λ| below 1 mHz, or within the mode's error bound of λ = 0 (not
+        // resolved in double precision), is a rigid-body motion the
+        // controller does not hold; a real pole is an overdamped
+        // (controller) mode
+        let kind = if m.frequency_hz < RIGID_HZ || m.omega <= m.error_bound {
             ModeKind::RigidBody
         } else if m.kind == QepModeKind::Real {
             ModeKind::Overdamped

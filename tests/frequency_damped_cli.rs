@@ -1,0 +1,125 @@
+//! `dashpot modes MODEL --controller CTRL.toml --damped` through the binary:
+//! on paper Example 1 (m = 1, k = 1; virtual absorber mc = 0.5, kc = 10,
+//! dc = 0.3 to virtual ground; Eq. 32) the modal JSON carries, per mode,
+//! `real`, `imag`, `damping_ratio`, and they are the roots of the
+//! characteristic polynomial
+//! `det(λ²Mt + λDt + Kt) = (mλ² + k + kc)(mc λ² + dc λ + kc) − kc²`
+//! (solved here independently, by the eigenvalues of its companion
+//! matrix). Bad combinations of options are refused with a message.
+use std::process::Command;
+
+use faer::{c64, Mat};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dashpot"))
+}
+
+fn root(p: &str) -> String {
+    format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Roots of a polynomial (highest coefficient first).
+fn roots(c: &[f64]) -> Vec<c64> {
+    let deg = c.len() - 1;
+    let mut a = Mat::<f64>::zeros(deg, deg);
+    for j in 0..deg {
+        a[(0, j)] = -c[j + 1] / c[0];
+    }
+    for i in 1..deg {
+        a[(i, i - 1)] = 1.0;
+    }
+    a.eigenvalues().unwrap()
+}
+
+#[test]
+fn example1_damped_closed_loop_modes_are_the_characteristic_roots() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("modes.json");
+    let out = bin()
+        .args([
+            "modes",
+            &root("models/paper_example1.toml"),
+            "--controller",
+            &root("models/controllers/paper_example1.toml"),
+            "--damped",
+            "--count",
+            "2",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "modes --damped failed: {stderr}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(doc["dof"], 2);
+    assert_eq!(doc["controller_dof"], 1);
+    assert_eq!(doc["damped"], true);
+    let modes = doc["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+
+    // (λ² + 11)(0.5 λ² + 0.3 λ + 10) − 100
+    let (m, k, mc, kc, dc) = (1.0, 1.0, 0.5, 10.0, 0.3);
+    let poly = [
+        m * mc,
+        m * dc,
+        m * kc + (k + kc) * mc,
+        (k + kc) * dc,
+        (k + kc) * kc - kc * kc,
+    ];
+    let mut want: Vec<c64> = roots(&poly).into_iter().filter(|z| z.im > 0.0).collect();
+    want.sort_by(|a, b| a.norm().total_cmp(&b.norm()));
+    assert_eq!(want.len(), 2, "two oscillatory pairs expected: {want:?}");
+    for (mode, w) in modes.iter().zip(&want) {
+        let re = mode["real"].as_f64().unwrap();
+        let im = mode["imag"].as_f64().unwrap();
+        let zeta = mode["damping_ratio"].as_f64().unwrap();
+        let got = c64::new(re, im);
+        assert!(
+            (got - w).norm() < 1e-10 * w.norm(),
+            "pole {got} vs root {w}"
+        );
+        assert!((zeta + w.re / w.norm()).abs() < 1e-10, "zeta {zeta}");
+        let omega = mode["omega_rad_s"].as_f64().unwrap();
+        assert!((omega - w.norm()).abs() < 1e-10 * w.norm());
+        assert!(re < 0.0, "closed loop is asymptotically stable (dc > 0)");
+        assert_eq!(mode["kind"], "oscillatory");
+    }
+    // 4 eigenvalues in a 2-DOF problem: the Krylov space is the whole space
+    let status = doc["info"]["solver"]["status"].as_str().unwrap();
+    assert!(status == "Exhausted" || status == "Converged", "{status}");
+    let statement = doc["completeness"]["statement"].as_str().unwrap();
+    assert!(!statement.contains("NOT CONVERGED"), "{statement}");
+}
+
+#[test]
+fn damped_option_combinations_are_refused_with_a_message() {
+    // --controller without --damped: a usage error
+    let out = bin()
+        .args([
+            "modes",
+            &root("models/paper_example1.toml"),
+            "--controller",
+            &root("models/controllers/paper_example1.toml"),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--damped"));
+    // a frequency band is not a damped-mode selection
+    let out = bin()
+        .args([
+            "modes",
+            &root("models/paper_example1.toml"),
+            "--damped",
+            "--max-freq",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--count"), "{stderr}");
+    assert!(!stderr.contains("panicked"));
+}
