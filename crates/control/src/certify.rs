@@ -89,7 +89,9 @@ pub struct CertifyParams {
     /// Rounding gives at most ~1e-14 per row; a controller spring `k` to
     /// ground on a node whose structural row stiffness is `s` gives `k/s`.
     /// Directions that pass must also have Ritz values of `(Kt, Mt)`
-    /// below `σ_K / floor_margin` ([`crate::deflate::null_subspace`]).
+    /// below `max(σ_K / floor_margin, 2·floor)` ([`crate::deflate::null_subspace`];
+    /// a spring whose energy is below the rounding floor of the stored
+    /// matrix cannot be resolved by any count).
     pub rigid_tol: f64,
     /// The rounding floor `ε·tr(A)/tr(Mt)` of a matrix's zero eigenvalues
     /// counts as "well below" the zero threshold σ when
@@ -216,7 +218,7 @@ pub struct DeflationInfo {
     /// The residual accepted as a null vector.
     pub threshold: f64,
     /// Ritz values of `(A, Mt)` on the directions that passed the residual
-    /// test (deflated when `|θ| <= σ / floor_margin`).
+    /// test (deflated when `|θ| <= max(σ / floor_margin, 2·floor)`).
     pub rayleigh: Vec<f64>,
     /// False when the bordered counts were inconsistent and the two-shift
     /// count was used.
@@ -523,7 +525,10 @@ pub fn certify_with_rigid_body(
                 &closed.M,
                 cands,
                 params.rigid_tol,
-                sigma / params.floor_margin,
+                // the stored matrix's own rounding: exact rigid motions of an
+                // assembled station have Ritz values up to ~0.5 floor
+                // (measured on station_medium: |θ| <= 8.5e-4, floor 1.6e-3)
+                (sigma / params.floor_margin).max(2.0 * floor),
             )?;
             let mut d = DeflationInfo {
                 candidates: ns.candidates,

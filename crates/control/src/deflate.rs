@@ -18,7 +18,9 @@
 //!    rows it touches. The null subspace is spanned by the eigenvectors of
 //!    `WᵀW` with `√μ ≤ tol·√nt`. On that subspace the Ritz values θ of
 //!    `(A, Mt)` must also be negligible, `|θ| ≤ rayleigh_bound` (the
-//!    certificate uses `σ / floor_margin`): deflating a direction with
+//!    certificate uses `max(σ / floor_margin, 2·ε·tr A/tr Mt)`: the
+//!    assembled matrix itself moves exact rigid motions to |θ| of about
+//!    half that floor): deflating a direction with
 //!    residual `e = A v` is exact for `A − E` with `‖E‖ ~ |θ|`, so no
 //!    eigenvalue moves across the threshold. The result `N` has
 //!    orthonormal columns.
