@@ -605,3 +605,167 @@ fn bad_values_name_the_data_line() {
         "1..7 are not within 1..6",
     );
 }
+
+/// The CalculiX flavour of the small station, checked without CalculiX:
+/// only keywords and element types CalculiX 2.20 has, every element node
+/// defined, element and node numbers unique, every real within the
+/// 20-character field, `divisions` B32R per frame plus six satellite links
+/// per rotary inertia, and the total mass kept: point masses, satellites
+/// and ρ'·A·L of every section (ρ' = ρ + μ/A) add up to the model's mass
+/// (to the links' 10⁻⁶-density mass).
+#[test]
+fn calculix_flavour_station_deck_is_consistent() {
+    use std::collections::{HashMap, HashSet};
+    let spec =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/station_small.toml");
+    let mesh = dashpot_fem::spec::load_spec_file(&spec).unwrap();
+    let divisions = 3;
+    let opts = InpWriteOptions {
+        flavour: super::InpFlavour::Calculix,
+        calculix_beam_divisions: divisions,
+        ..Default::default()
+    };
+    let (text, notes) = super::write_inp_noted(&mesh, &opts, "s.inp").unwrap();
+    assert!(notes.is_empty(), "{notes:?}");
+    for banned in [
+        "ROTARYI",
+        "ROTARY INERTIA",
+        "NONSTRUCTURAL",
+        "DASHPOT1",
+        "DASHPOT2",
+        "B31",
+        "LUMPED",
+        "GENERAL SECTION",
+    ] {
+        assert!(!text.contains(banned), "{banned} in a CalculiX deck");
+    }
+    let mut nodes: HashMap<u64, [f64; 3]> = HashMap::new();
+    let mut elements: HashSet<u64> = HashSet::new();
+    let mut sets: HashMap<String, (String, Vec<Vec<u64>>)> = HashMap::new();
+    let mut density: HashMap<String, f64> = HashMap::new();
+    let mut mass_of_set: Vec<(String, f64)> = Vec::new();
+    let mut area_of_set: Vec<(String, String, f64)> = Vec::new();
+    let (mut keyword, mut set, mut material) = (String::new(), String::new(), String::new());
+    let opt = |k: &str, name: &str| -> String {
+        k.split(&format!("{name}="))
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .next()
+            .unwrap()
+            .trim()
+            .to_string()
+    };
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.starts_with("**") && !l.trim().is_empty());
+    while let Some(line) = lines.next() {
+        if let Some(k) = line.strip_prefix('*') {
+            keyword = k.to_ascii_uppercase();
+            if keyword.starts_with("ELEMENT") {
+                set = opt(&keyword, "ELSET");
+                sets.entry(set.clone())
+                    .or_insert((opt(&keyword, "TYPE"), Vec::new()));
+            } else if keyword.starts_with("MATERIAL") {
+                material = opt(&keyword, "NAME");
+            } else if keyword == "DENSITY" {
+                density.insert(material.clone(), lines.next().unwrap().parse().unwrap());
+            } else if keyword.starts_with("MASS") {
+                mass_of_set.push((
+                    opt(&keyword, "ELSET"),
+                    lines.next().unwrap().parse().unwrap(),
+                ));
+            } else if keyword.starts_with("BEAM SECTION") {
+                assert!(keyword.contains("SECTION=PIPE"), "{keyword}");
+                let d: Vec<f64> = lines
+                    .next()
+                    .unwrap()
+                    .split(',')
+                    .map(|f| f.trim().parse().unwrap())
+                    .collect();
+                let ri = d[0] - d[1];
+                let area = std::f64::consts::PI * (d[0] * d[0] - ri * ri);
+                area_of_set.push((opt(&keyword, "ELSET"), opt(&keyword, "MATERIAL"), area));
+            }
+            continue;
+        }
+        if keyword == "HEADING" {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        for f in &fields {
+            assert!(
+                f.len() <= 20,
+                "field '{f}' longer than 20 characters: {line}"
+            );
+        }
+        if keyword == "NODE" {
+            let id: u64 = fields[0].parse().unwrap();
+            let x = [1, 2, 3].map(|k| fields[k].parse::<f64>().unwrap());
+            assert!(nodes.insert(id, x).is_none(), "node {id} twice");
+        } else if keyword.starts_with("ELEMENT") {
+            let ids: Vec<u64> = fields.iter().map(|f| f.parse().unwrap()).collect();
+            assert!(elements.insert(ids[0]), "element {} twice", ids[0]);
+            sets.get_mut(&set).unwrap().1.push(ids[1..].to_vec());
+        }
+    }
+    let b32r: usize = sets
+        .values()
+        .filter(|(t, _)| t == "B32R")
+        .map(|(_, m)| m.len())
+        .sum();
+    let inertias = mesh
+        .point_masses
+        .iter()
+        .filter(|p| p.inertia.is_some())
+        .count();
+    assert!(inertias > 0);
+    assert_eq!(
+        b32r,
+        divisions * mesh.elements.len() + 6 * inertias,
+        "B32R elements"
+    );
+    for (name, (_, members)) in &sets {
+        for n in members.iter().flatten() {
+            assert!(nodes.contains_key(n), "{name}: node {n} not defined");
+        }
+    }
+    // total mass of the deck
+    let mut deck_mass = 0.0;
+    for (name, m) in &mass_of_set {
+        deck_mass += m * sets[name].1.len() as f64;
+    }
+    for (name, mat, area) in &area_of_set {
+        let rho = density[mat];
+        for e in &sets[name].1 {
+            let (a, b) = (nodes[&e[0]], nodes[e.last().unwrap()]);
+            let l = (0..3).map(|c| (b[c] - a[c]).powi(2)).sum::<f64>().sqrt();
+            deck_mass += rho * area * l;
+        }
+    }
+    let sys = dashpot_fem::assembly::assemble(&mesh).unwrap();
+    let ones_x: Vec<f64> = sys
+        .dofs
+        .dofs()
+        .iter()
+        .map(|d| match d {
+            dashpot_core::Dof::Node {
+                dir: Direction::Ux, ..
+            } => 1.0,
+            _ => 0.0,
+        })
+        .collect();
+    // rigid translation in x: 1ᵀ M 1 = total mass
+    let mut total = 0.0;
+    let m = sys.M.as_ref();
+    for j in 0..m.ncols() {
+        for (i, v) in m.row_idx_of_col(j).zip(m.val_of_col(j)) {
+            total += ones_x[i] * v * ones_x[j];
+        }
+    }
+    let rel = (deck_mass - total).abs() / total;
+    assert!(
+        rel < 1e-6,
+        "deck mass {deck_mass} vs model {total} (relative {rel:e})"
+    );
+}
