@@ -583,9 +583,7 @@ fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
 }
 
 /// A station small enough for several ccx runs: 8 bays, two 6-panel
-/// wings with blanket mass, a docked mass. (No module: with a module on
-/// 1 m struts one module mode of this station differs by 3.3 % — CalculiX
-/// makes the r = 2.1 m pipe's joints rigid over its expanded section.)
+/// wings with blanket mass, a docked mass (no module).
 const MINI_STATION: &str = r#"
 mass = "consistent"
 [station]
