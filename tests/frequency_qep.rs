@@ -22,6 +22,11 @@ fn nearest(dense: &[c64], sigma: f64, count: usize) -> Vec<c64> {
 }
 
 fn check_against_dense(sys: &dashpot_core::SecondOrderSystem, n_modes: usize, tol: f64) {
+    check_against(sys, &dense_qep_eigenvalues(sys), n_modes, tol);
+}
+
+/// As [`check_against_dense`], against a given list of all 2n eigenvalues.
+fn check_against(sys: &dashpot_core::SecondOrderSystem, dense: &[c64], n_modes: usize, tol: f64) {
     let out = damped_modes(
         sys,
         &QepParams {
@@ -32,8 +37,7 @@ fn check_against_dense(sys: &dashpot_core::SecondOrderSystem, n_modes: usize, to
     .unwrap();
     assert_eq!(out.info.status, QepStatus::Converged, "{:?}", out.info);
     assert_eq!(out.modes.len(), n_modes);
-    let dense = dense_qep_eigenvalues(sys);
-    let want = nearest(&dense, out.info.shift, n_modes);
+    let want = nearest(dense, out.info.shift, n_modes);
     for (i, m) in out.modes.iter().enumerate() {
         // every computed eigenvalue is a dense eigenvalue ...
         let err = dense
@@ -203,9 +207,50 @@ fn a_shift_inside_the_band_finds_the_modes_around_it() {
     }
 }
 
-/// The upper size (2,000 DOF: a 4,000×4,000 dense reference
-/// eigenproblem, minutes at the test profile's opt-level); run with
-/// `cargo test --release --test frequency_qep -- --ignored`.
+/// The upper size, 2,000 DOF, with its dense reference computed
+/// block by block: eight decoupled non-proportionally damped grids of 250
+/// DOF (different springs, masses and dashpots), assembled into ONE sparse
+/// 2,000-DOF system. The solver sees a single matrix with eight interleaved
+/// spectra; the dense eigenvalues of its 4,000×4,000 linearization are
+/// exactly the union of the eight 500×500 ones (block-diagonal
+/// linearization), which keeps the reference at a second instead of the
+/// minutes of one 4,000×4,000 nonsymmetric eigensolve.
+#[test]
+fn block_diagonal_2000_dof_matches_dense_linearization_blockwise() {
+    use dashpot_core::{sparse, DofMap, SecondOrderSystem};
+    let blocks: Vec<SecondOrderSystem> = (0..8)
+        .map(|b| {
+            let d = Damping::Discrete(0.01 + 0.005 * b as f64, 1e-5 * (1 + b) as f64);
+            grid(25, 5, d, true, 100 + b as u64)
+        })
+        .collect();
+    let n: usize = blocks.iter().map(|s| s.n()).sum();
+    assert_eq!(n, 2000);
+    let stack = |pick: fn(&SecondOrderSystem) -> &dashpot_core::SparseMat| {
+        let mut t = Vec::new();
+        let mut off = 0;
+        for s in &blocks {
+            t.extend(sparse::entries(pick(s)).map(|(i, j, v)| (i + off, j + off, v)));
+            off += s.n();
+        }
+        sparse::from_triplets(n, n, &t)
+    };
+    let sys = SecondOrderSystem::new(
+        DofMap::scalar_chain(n),
+        stack(|s| &s.M),
+        stack(|s| &s.D),
+        stack(|s| &s.K),
+    );
+    let dense: Vec<c64> = blocks.iter().flat_map(dense_qep_eigenvalues).collect();
+    assert_eq!(dense.len(), 2 * n);
+    check_against(&sys, &dense, 20, 1e-9);
+}
+
+/// The upper size with one coupled 2,000-DOF grid: its 4,000×4,000
+/// dense reference eigensolve takes 5 minutes in the test profile on the
+/// 2-core box (measured: passes, 319 s under load ~10), so it is opt-in:
+/// `cargo test --test frequency_qep -- --ignored`. The block-diagonal test
+/// above covers the size in the default run.
 #[test]
 #[ignore]
 fn nonproportional_damping_matches_dense_linearization_n2000() {

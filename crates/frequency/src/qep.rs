@@ -156,13 +156,15 @@ pub struct DampedMode {
     pub backward_error: f64,
     /// `‖P(λ)φ‖₂` for the unit `φ`.
     pub residual_norm: f64,
-    /// First-order bound of the eigenvalue error (rad/s),
-    /// `‖P(λ)φ‖ / |φᵀP′(λ)φ|`, `P′(λ) = 2λM + D` (the left eigenvector of
-    /// a real symmetric QEP is `φ̄`). On stiff models the residual cannot
-    /// drop below about `ε‖K‖`: an eigenvalue with `|λ|` under this bound
-    /// (typically a rigid-body motion of a free-floating structure) is not
-    /// resolved in double precision, whatever the sign of its real part.
-    pub error_bound: f64,
+    /// Error estimate of λ (rad/s): `|λ − θ⁻¹-Ritz value|`, the distance
+    /// between the two estimates one computed pair gives — the Ritz value
+    /// of the Krylov method and the root of the two-sided Rayleigh
+    /// functional `φᵀP(λ)φ = 0` of its vector (the reported λ; second-order
+    /// accurate in the vector error). It is an estimate, not a bound. When
+    /// `|λ|` is not larger than it (rigid-body clusters of a stiff
+    /// free-floating model, where residuals cannot drop below about
+    /// `ε‖K‖`), the mode is not resolved from `λ = 0` in double precision.
+    pub error_estimate: f64,
     /// Ritz residual of the linearized problem relative to `|θ|`.
     pub ritz_residual: f64,
     /// `a = φᵀ(2λM + D)φ` (no conjugation): the modal normalisation of the
@@ -318,36 +320,73 @@ fn pivot_ratio(f: &SymmetricFactor) -> f64 {
 
 /// `‖P(λ)φ‖₂` for complex λ and φ with six real sparse products.
 pub fn qep_residual(sys: &SecondOrderSystem, lambda: c64, phi: &[c64]) -> f64 {
-    residual_and_derivative(sys, lambda, phi).0
+    Products::of(sys, phi).residual(lambda)
 }
 
-/// `(‖P(λ)φ‖₂, φᵀP′(λ)φ)` with `P′(λ) = 2λM + D` (no conjugation), from
-/// the same six real sparse products.
-fn residual_and_derivative(sys: &SecondOrderSystem, lambda: c64, phi: &[c64]) -> (f64, c64) {
-    let n = sys.n();
-    let re: Vec<f64> = phi.iter().map(|z| z.re).collect();
-    let im: Vec<f64> = phi.iter().map(|z| z.im).collect();
-    let mut out = vec![c64::new(0.0, 0.0); n];
-    let mut yr = vec![0.0; n];
-    let mut yi = vec![0.0; n];
-    let l2 = lambda * lambda;
-    let mut deriv = c64::new(0.0, 0.0);
-    for (a, coef, dcoef) in [
-        (&sys.M, l2, lambda * 2.0),
-        (&sys.D, lambda, c64::new(1.0, 0.0)),
-        (&sys.K, c64::new(1.0, 0.0), c64::new(0.0, 0.0)),
-    ] {
-        sym_matvec(a.as_ref(), &re, &mut yr);
-        sym_matvec(a.as_ref(), &im, &mut yi);
-        let mut quad = c64::new(0.0, 0.0);
-        for ((o, (r, i)), p) in out.iter_mut().zip(yr.iter().zip(&yi)).zip(phi) {
-            let ap = c64::new(*r, *i);
-            *o += coef * ap;
-            quad += p * ap;
+/// `Mφ, Dφ, Kφ` of a complex `φ` (six real sparse products) and the
+/// unconjugated quadratic forms `φᵀMφ, φᵀDφ, φᵀKφ`.
+struct Products {
+    av: [Vec<c64>; 3],
+    quad: [c64; 3],
+}
+
+impl Products {
+    fn of(sys: &SecondOrderSystem, phi: &[c64]) -> Products {
+        let n = sys.n();
+        let re: Vec<f64> = phi.iter().map(|z| z.re).collect();
+        let im: Vec<f64> = phi.iter().map(|z| z.im).collect();
+        let mut yr = vec![0.0; n];
+        let mut yi = vec![0.0; n];
+        let mut one = |a: &dashpot_core::SparseMat| {
+            sym_matvec(a.as_ref(), &re, &mut yr);
+            sym_matvec(a.as_ref(), &im, &mut yi);
+            let v: Vec<c64> = yr.iter().zip(&yi).map(|(r, i)| c64::new(*r, *i)).collect();
+            let q = v.iter().zip(phi).map(|(a, p)| a * p).sum();
+            (v, q)
+        };
+        let (m, qm) = one(&sys.M);
+        let (d, qd) = one(&sys.D);
+        let (k, qk) = one(&sys.K);
+        Products {
+            av: [m, d, k],
+            quad: [qm, qd, qk],
         }
-        deriv += dcoef * quad;
     }
-    (out.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt(), deriv)
+
+    /// `‖(λ²M + λD + K)φ‖₂`.
+    fn residual(&self, lambda: c64) -> f64 {
+        let l2 = lambda * lambda;
+        let [m, d, k] = &self.av;
+        m.iter()
+            .zip(d)
+            .zip(k)
+            .map(|((m, d), k)| (l2 * m + lambda * d + k).norm_sqr())
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// `φᵀP′(λ)φ = 2λ φᵀMφ + φᵀDφ`.
+    fn derivative(&self, lambda: c64) -> c64 {
+        lambda * 2.0 * self.quad[0] + self.quad[1]
+    }
+
+    /// The root nearest `lambda` of the two-sided Rayleigh functional
+    /// `φᵀP(ρ)φ = ρ² φᵀMφ + ρ φᵀDφ + φᵀKφ = 0` (stationary at an
+    /// eigenvector: its error is second order in the vector's), restricted
+    /// to real roots when `real`. `None` when there is no such root.
+    fn rayleigh_functional(&self, lambda: c64, real: bool) -> Option<c64> {
+        let [a, b, c] = self.quad;
+        if a.norm() == 0.0 {
+            return None;
+        }
+        let disc = (b * b - a * c * 4.0).sqrt();
+        let roots = [(-b + disc) / (a * 2.0), (-b - disc) / (a * 2.0)];
+        roots
+            .into_iter()
+            .filter(|r| r.re.is_finite() && r.im.is_finite())
+            .filter(|r| !real || r.im.abs() <= REAL_TOL * r.norm().max(f64::MIN_POSITIVE))
+            .min_by(|x, y| (x - lambda).norm().total_cmp(&(y - lambda).norm()))
+    }
 }
 
 /// The TOAR basis and projected matrix.
@@ -705,7 +744,9 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let factor_seconds = t0.elapsed().as_secs_f64();
     let mut op = ShiftInvert {
         sys,
-        factor,
+        // one right-hand side per step: the sequential triangular solves
+        // beat the parallel ones on a shared machine
+        factor: factor.sequential(),
         sigma,
         gamma: 1.0,
         tmp: vec![0.0; n],
@@ -849,7 +890,21 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     for (cand, mut vector) in cands.iter().zip(vectors) {
         let (lambda, is_real) = (cand.lambda, cand.is_real);
         normalise(&mut vector, is_real);
-        let (residual_norm, a) = residual_and_derivative(sys, lambda, &vector);
+        // the Ritz value and the Rayleigh functional of the Ritz vector: two
+        // estimates of λ from one pair; the functional is reported, their
+        // difference is the error estimate (large where the pair is not
+        // resolved in double precision, e.g. rigid-body clusters)
+        let products = Products::of(sys, &vector);
+        let ritz_lambda = lambda;
+        let lambda = match products.rayleigh_functional(lambda, is_real) {
+            Some(l) if is_real => c64::new(l.re, 0.0),
+            Some(l) if l.im >= 0.0 => l,
+            Some(l) => l.conj(),
+            None => lambda,
+        };
+        let error_estimate = (lambda - ritz_lambda).norm();
+        let residual_norm = products.residual(lambda);
+        let a = products.derivative(lambda);
         let omega = lambda.norm();
         modes.push(DampedMode {
             lambda,
@@ -866,11 +921,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             vector,
             backward_error: residual_norm / pencil.scale_at(omega).max(f64::MIN_POSITIVE),
             residual_norm,
-            error_bound: if a.norm() > 0.0 {
-                residual_norm / a.norm()
-            } else {
-                f64::INFINITY
-            },
+            error_estimate,
             ritz_residual: cand.ritz_residual,
             modal_a: a,
         });

@@ -21,7 +21,7 @@ const RIGID_HZ: f64 = 1e-3;
 /// A rigid-body motion: `|λ|` below 1 mHz, or not resolved from `λ = 0`
 /// in double precision (`|λ|` within the mode's first-order error bound).
 fn is_rigid(m: &dashpot_frequency::DampedMode) -> bool {
-    m.frequency_hz < RIGID_HZ || m.omega <= m.error_bound
+    m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate
 }
 
 /// Runs `dashpot modes --damped`.
@@ -93,7 +93,7 @@ fn kind_name(m: &dashpot_frequency::DampedMode) -> &'static str {
 fn print_table(r: &QepResult) {
     println!(
         "{:>5} {:>14} {:>14} {:>14} {:>14} {:>11} {:>10} {:>10}  kind",
-        "mode", "f [Hz]", "ω [rad/s]", "Re λ", "Im λ", "ζ", "bwd err", "|δλ| ≤"
+        "mode", "f [Hz]", "ω [rad/s]", "Re λ", "Im λ", "ζ", "bwd err", "|δλ| est"
     );
     for (i, m) in r.modes.iter().enumerate() {
         println!(
@@ -105,7 +105,7 @@ fn print_table(r: &QepResult) {
             m.imag,
             m.damping_ratio,
             m.backward_error,
-            m.error_bound,
+            m.error_estimate,
             kind_name(m)
         );
     }
@@ -150,7 +150,7 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
                 "kind": kind_name(m),
                 "residual": m.residual_norm,
                 "backward_error": m.backward_error,
-                "error_bound": m.error_bound,
+                "error_estimate": m.error_estimate,
             })
         })
         .collect();

@@ -182,7 +182,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         // resolved in double precision), is a rigid-body motion the
         // controller does not hold; a real pole is an overdamped
         // (controller) mode
-        let kind = if m.frequency_hz < RIGID_HZ || m.omega <= m.error_bound {
+        let kind = if m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate {
             ModeKind::RigidBody
         } else if m.kind == QepModeKind::Real {
             ModeKind::Overdamped
