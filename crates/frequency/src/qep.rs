@@ -229,7 +229,8 @@ pub struct QepInfo {
     /// Part of `iteration_seconds` in the n×n solves (with the M, D
     /// products of the operator).
     pub solve_seconds: f64,
-    /// Part of `iteration_seconds` orthogonalising against `Q` (n × r).
+    /// Part of `iteration_seconds` expanding the current vector from `Q`
+    /// and orthogonalising against `Q` (n × r).
     pub orthogonalization_seconds: f64,
     /// Part of `iteration_seconds` in the projected (Krylov-size) dense
     /// problems: Schur forms, reordering, Ritz residuals.
@@ -450,23 +451,42 @@ impl Toar {
     }
 
     /// `[a, b] = Q[:, :r] [c1, c2]` in one pass over `Q` (the step is
-    /// memory-bound: `Q` is `n × r`).
+    /// memory-bound: `Q` is `n × r`), by row blocks in parallel: each block
+    /// of `a` and `b` stays in cache while the columns of `Q` stream by.
     fn expand2(&self, c1: &[f64], c2: &[f64], ab: &mut [f64]) {
-        let r = self.r;
-        let mut c = Mat::<f64>::zeros(r, 2);
-        for i in 0..r {
-            c[(i, 0)] = c1[i];
-            c[(i, 1)] = c2[i];
+        use rayon::prelude::*;
+        let (n, r) = (self.n, self.r);
+        let (a, b) = ab.split_at_mut(n);
+        const BLOCK: usize = 2048;
+        let q = self.q.as_ref();
+        let work = |(blk, (ab_a, ab_b)): (usize, (&mut [f64], &mut [f64]))| {
+            let start = blk * BLOCK;
+            ab_a.fill(0.0);
+            ab_b.fill(0.0);
+            for j in 0..r {
+                let col = &q
+                    .col(j)
+                    .try_as_col_major()
+                    .expect("contiguous column")
+                    .as_slice()[start..start + ab_a.len()];
+                let (x, y) = (c1[j], c2[j]);
+                for ((ai, bi), qi) in ab_a.iter_mut().zip(ab_b.iter_mut()).zip(col) {
+                    *ai += x * qi;
+                    *bi += y * qi;
+                }
+            }
+        };
+        if n >= 4096 {
+            a.par_chunks_mut(BLOCK)
+                .zip(b.par_chunks_mut(BLOCK))
+                .enumerate()
+                .for_each(work);
+        } else {
+            a.chunks_mut(BLOCK)
+                .zip(b.chunks_mut(BLOCK))
+                .enumerate()
+                .for_each(work);
         }
-        let om = faer::MatMut::from_column_major_slice_mut(ab, self.n, 2);
-        matmul(
-            om,
-            Accum::Replace,
-            self.q.as_ref().subcols(0, r),
-            c.as_ref(),
-            1.0,
-            self.par(),
-        );
     }
 
     /// One Arnoldi step: appends basis vector `k + 1`.
@@ -476,8 +496,10 @@ impl Toar {
         let c2: Vec<f64> = (0..r).map(|i| self.u2[(i, k)]).collect();
         let mut ab = std::mem::take(&mut self.a);
         let mut x = std::mem::take(&mut self.x);
-        let t0 = Instant::now();
+        let te = Instant::now();
         self.expand2(&c1, &c2, &mut ab);
+        let t0 = Instant::now();
+        self.orth_seconds += (t0 - te).as_secs_f64();
         {
             let (a, b) = ab.split_at(n);
             op.apply(a, b, &mut x);
@@ -941,10 +963,13 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         .map(|m| (m.lambda - sigma).norm())
         .fold(0.0, f64::max);
     let top = modes.iter().map(|m| m.omega).fold(0.0, f64::max);
+    // the Ritz values of the reported modes differ from the reported λ by
+    // the error estimate: stay clear of them when looking for the next one
+    let top_err = modes.last().map_or(0.0, |m| m.error_estimate);
     let next = all_converged
         .iter()
         .copied()
-        .filter(|&w| w > top * (1.0 + 1e-9))
+        .filter(|&w| w > top * (1.0 + 1e-9) + 10.0 * top_err)
         .fold(f64::INFINITY, f64::min);
     let cut = if next.is_finite() {
         (top * next).sqrt()
