@@ -114,6 +114,23 @@ fn modes_json_matches_the_issue_schema_and_is_consistent() {
         assert!((s - 1.0).abs() < 1e-6, "cumulative effective mass {sums:?}");
     }
     assert!(doc["info"]["mechanisms"].as_array().unwrap().is_empty());
+    // the zero modes' rounding floor against the first flexible
+    // eigenvalue (the ill-conditioning warning's numbers), consistent with
+    // the modes listed
+    let cond = &doc["info"]["solver"]["conditioning"];
+    let floor = cond["rounding_floor"].as_f64().unwrap();
+    let first = cond["first_flexible_eigenvalue"].as_f64().unwrap();
+    assert_eq!(first, modes[6]["eigenvalue"].as_f64().unwrap());
+    assert!((cond["ratio"].as_f64().unwrap() - first / floor).abs() <= 1e-9 * first / floor);
+    assert_eq!(
+        cond["ill_conditioned"].as_bool().unwrap(),
+        first / floor < 10.0
+    );
+    let largest = cond["largest_zero_eigenvalue"].as_f64().unwrap();
+    for m in &modes[..6] {
+        assert!(m["eigenvalue"].as_f64().unwrap().abs() <= largest);
+    }
+    assert!(stdout.contains("zero-mode rounding floor"), "{stdout}");
 
     // mode shapes
     let pvd = std::fs::read_to_string(dir.path().join("shape.pvd")).unwrap();

@@ -27,8 +27,9 @@ pub enum ModalEvent {
         below: usize,
         seconds: f64,
     },
-    /// σ lay far below the wanted eigenvalues (`estimate`: Ritz upper
-    /// bound of the last wanted one); the Lanczos shift moves to `to`.
+    /// σ lay far below the wanted eigenvalues, or at the zero modes'
+    /// rounding level (`estimate`: Ritz upper bound of the last wanted
+    /// one); the Lanczos shift moves to `to`.
     Reshift { from: f64, to: f64, estimate: f64 },
     /// One Lanczos restart cycle (Rayleigh–Ritz) at σ.
     Iteration {
@@ -77,7 +78,7 @@ impl fmt::Display for ModalEvent {
             ),
             ModalEvent::Reshift { from, to, estimate } => write!(
                 f,
-                "σ = {from:.4e} lies far below the wanted eigenvalues (Ritz bound {estimate:.4e}); moving the shift to {to:.4e}"
+                "σ = {from:.4e} is badly placed for the wanted eigenvalues (Ritz bound {estimate:.4e}): Lanczos shift moved to {to:.4e}"
             ),
             ModalEvent::Iteration {
                 sigma,

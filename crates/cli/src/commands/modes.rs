@@ -118,7 +118,7 @@ fn spinner_progress(bar: &indicatif::ProgressBar) -> Progress {
             worst_residual,
             ..
         } => bar.set_message(format!(
-            "Lanczos at σ = {sigma:.3e}: basis {basis}, {converged}/{wanted} converged, worst residual {worst_residual:.1e}"
+            "Lanczos σ={sigma:.2e} basis {basis}: {converged}/{wanted} converged, residual {worst_residual:.0e}"
         )),
         ModalEvent::Ordering { dof } => bar.set_message(format!("{dof} DOF: ordering")),
         ModalEvent::Done { .. } => {}
