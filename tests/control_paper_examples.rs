@@ -28,12 +28,12 @@ fn chain(m: &[f64], k: &[f64]) -> SecondOrderSystem {
     }
     let p = Pattern::from_entries(n, e.into_iter());
     let mut kt = Vec::new();
-    for i in 0..n {
-        kt.push((i, i, k[i]));
+    for (i, &ki) in k.iter().enumerate().take(n) {
+        kt.push((i, i, ki));
         if i > 0 {
-            kt.push((i - 1, i - 1, k[i]));
-            kt.push((i - 1, i, -k[i]));
-            kt.push((i, i - 1, -k[i]));
+            kt.push((i - 1, i - 1, ki));
+            kt.push((i - 1, i, -ki));
+            kt.push((i, i - 1, -ki));
         }
     }
     let M = p.assemble((0..n).map(|i| (i, i, m[i])));

@@ -28,15 +28,15 @@ fn chain(m: &[f64], k: &[f64]) -> SecondOrderSystem {
     let n = m.len();
     let mut e = Vec::new();
     let mut kt = Vec::new();
-    for i in 0..n {
+    for (i, &ki) in k.iter().enumerate().take(n) {
         e.push((i, i));
-        kt.push((i, i, k[i]));
+        kt.push((i, i, ki));
         if i > 0 {
             e.push((i - 1, i));
             e.push((i, i - 1));
-            kt.push((i - 1, i - 1, k[i]));
-            kt.push((i - 1, i, -k[i]));
-            kt.push((i, i - 1, -k[i]));
+            kt.push((i - 1, i - 1, ki));
+            kt.push((i - 1, i, -ki));
+            kt.push((i, i - 1, -ki));
         }
     }
     let p = Pattern::from_entries(n, e.into_iter());

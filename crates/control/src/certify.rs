@@ -225,6 +225,9 @@ pub struct DeflationInfo {
     pub consistent: bool,
 }
 
+/// Counts of one matrix and the shift used, or why it could not be counted.
+type OneCount = std::result::Result<(Counts, f64), String>;
+
 fn nu(f: &SymmetricFactor) -> usize {
     f.pivots().iter().filter(|d| **d < 0.0).count()
 }
@@ -513,10 +516,7 @@ pub fn certify_with_rigid_body(
     let mut count = |a: &SparseMat,
                      sigma: f64,
                      floor: f64|
-     -> Result<(
-        std::result::Result<(Counts, f64), String>,
-        Option<DeflationInfo>,
-    )> {
+     -> Result<(OneCount, Option<DeflationInfo>)> {
         let nonzero = a.val().iter().any(|v| *v != 0.0);
         let mut info = None;
         if let Some(cands) = candidates.filter(|_| nonzero) {

@@ -33,8 +33,8 @@
 //!    `C = Mt N` (full column rank r), Haynsworth's inertia additivity and
 //!    Gould's bordered-matrix theorem give
 //!    $$ \nu\begin{bmatrix} A - sM_t & C \\ C^T & 0 \end{bmatrix}
-//!       = \nu(A - sM_t) + \nu(-C^T (A - sM_t)^{-1} C)
-//!       = \nu\big(Z^T (A - sM_t) Z\big) + r, $$
+//!    = \nu(A - sM_t) + \nu(-C^T (A - sM_t)^{-1} C)
+//!    = \nu\big(Z^T (A - sM_t) Z\big) + r, $$
 //!    `Z` spanning `{x : Cᵀ x = 0}`, the `Mt`-orthogonal complement of the
 //!    rigid motions. The first equality is the LDLᵀ of the bordered matrix
 //!    with its r dense rows ordered last (computed here as the sparse LDLᵀ
