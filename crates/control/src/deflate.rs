@@ -44,6 +44,22 @@
 //!    `ν(A − sMt)` gives them, the Schur complement gives the opposite, and
 //!    the sum only counts eigenvalues of `A` on the complement, where the
 //!    spectrum starts at the first flexible mode λ₁.
+//!
+//! ```
+//! use dashpot_control::deflate::null_subspace;
+//! use dashpot_core::sparse::Pattern;
+//! // two unit masses on a spring, free-free: the translation [1, 1] is
+//! // a null vector of K; with a spring to ground it is not
+//! let p = Pattern::from_entries(2, [(0, 1), (1, 0)].into_iter());
+//! let m = p.assemble([(0, 0, 1.0), (1, 1, 1.0)]);
+//! let free = p.assemble([(0, 0, 3.0), (0, 1, -3.0), (1, 0, -3.0), (1, 1, 3.0)]);
+//! let held = p.assemble([(0, 0, 4.0), (0, 1, -3.0), (1, 0, -3.0), (1, 1, 3.0)]);
+//! let t = vec![vec![1.0, 1.0]];
+//! let ns = null_subspace(&free, &m, &t, 1e-12, 1e-6).unwrap();
+//! assert_eq!(ns.vectors.len(), 1);
+//! assert!((ns.vectors[0][0].abs() - 0.5f64.sqrt()).abs() < 1e-15);
+//! assert!(null_subspace(&held, &m, &t, 1e-12, 1e-6).unwrap().vectors.is_empty());
+//! ```
 use dashpot_core::factor::SymmetricFactor;
 use dashpot_core::sparse::{self, SparseMat};
 use faer::{Mat, Side};
