@@ -30,8 +30,8 @@
 //! `negative = ν(A + σR)`, `zero = ν(A − σR) − ν(A + σR)`, where `ν` counts
 //! negative pivots (Sylvester): "zero" means a generalized eigenvalue in
 //! `(−σ, σ)`, with `σ_K = (2π f₀)²` for `Kt` and `σ_D` for `Dt`
-//! ([`CertifyParams`]). For `Mt` the reference is `max_i Mt_ii · I` and
-//! `σ = 1e-12`.
+//! ([`CertifyParams`]). For `Mt` the reference is its diagonal
+//! `diag(max(|Mt_ii|, 1e-12·max_j Mt_jj))` and `σ = 1e-12`.
 //!
 //! **Rigid-body modes.** Computed rigid-body eigenvalues are zero only to
 //! the rounding floor `ε·tr(Kt)/tr(Mt)`, which is not always well below
@@ -495,12 +495,26 @@ pub fn certify_with_rigid_body(
         let t: Vec<(usize, usize, f64)> = (0..n).map(|i| (i, i, s)).collect();
         sparse::from_triplets(n, n, &t)
     };
-    // Mt: direct, shifted against a scaled identity if not clearly definite
-    let (mass, mass_singular) =
-        match counter.counts(&closed.M, &identity, 1e-12, params.pivot_rel)? {
-            Ok((c, _)) => (c, false),
-            Err(_) => (Counts::default(), true),
-        };
+    // Mt: direct, shifted against its own diagonal (scale-invariant: a
+    // mesh with tiny elements has rotary-inertia pivots many decades below
+    // its translational ones) if not clearly definite
+    let jacobi = {
+        let dm = sparse::diagonal(&closed.M);
+        let max = dm
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+            .max(f64::MIN_POSITIVE);
+        let t: Vec<(usize, usize, f64)> = dm
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (i, i, v.abs().max(1e-12 * max)))
+            .collect();
+        sparse::from_triplets(n, n, &t)
+    };
+    let (mass, mass_singular) = match counter.counts(&closed.M, &jacobi, 1e-12, params.pivot_rel)? {
+        Ok((c, _)) => (c, false),
+        Err(_) => (Counts::default(), true),
+    };
     let mass_pd = !mass_singular && mass.positive == n;
     let reference = if mass_pd { &closed.M } else { &identity };
     let tr_ref = trace(reference).max(f64::MIN_POSITIVE);
@@ -691,13 +705,18 @@ pub fn certify_with_rigid_body(
                 damping.zero - deflated(&ddefl)
             ),
         )
-    } else if stiffness.negative > 0 && !k_floor_ok && r_rigid == 0 {
+    } else if stiffness.negative > 0 && !k_floor_ok {
         (
             Verdict::NotCertified,
             Argument::None,
             format!(
-                "Kt has {} negative pivot(s) at the shift −{ks:.1e}, but they may be rounding of rigid-body modes, not a static divergence: stability is not decided",
-                stiffness.negative
+                "Kt has {} negative pivot(s) at the shift −{ks:.1e}, but they may be rounding {}, not a static divergence: stability is not decided",
+                stiffness.negative,
+                if r_rigid == 0 {
+                    "of rigid-body modes"
+                } else {
+                    "of flexible eigenvalues (the rigid-body modes are deflated, but the floor is not well below the shift)"
+                }
             ),
         )
     } else if stiffness.negative > 0 {
@@ -710,7 +729,7 @@ pub fn certify_with_rigid_body(
                 if r_rigid > 0 { " on the complement of its rigid-body modes" } else { "" }
             ),
         )
-    } else if damping.negative > 0 && !d_floor_ok && deflated(&ddefl) == 0 {
+    } else if damping.negative > 0 && !d_floor_ok {
         (
             Verdict::NotCertified,
             Argument::None,
