@@ -62,7 +62,7 @@ fn bench_qep(c: &mut Criterion) {
     );
     for m in &r.modes {
         eprintln!(
-            "  lambda = {:.6e} {:+.6e} i  f = {:.6} Hz  zeta = {:.3e}  backward error {:.1e}  |dlambda| <= {:.1e}",
+            "  lambda = {:.6e} {:+.6e} i  f = {:.6} Hz  zeta = {:.3e}  backward error {:.1e}  |dlambda| est {:.1e}",
             m.real, m.imag, m.frequency_hz, m.damping_ratio, m.backward_error, m.error_estimate
         );
     }
