@@ -60,8 +60,8 @@ pub fn swap_adjacent(t: &mut DMatrix<c64>, z: &mut DMatrix<c64>, j: usize) {
 /// were selected.
 pub fn reorder(t: &mut DMatrix<c64>, z: &mut DMatrix<c64>, select: &[bool]) -> usize {
     let mut ks = 0;
-    for k in 0..select.len() {
-        if select[k] {
+    for (k, &picked) in select.iter().enumerate() {
+        if picked {
             let mut here = k;
             while here > ks {
                 swap_adjacent(t, z, here - 1);

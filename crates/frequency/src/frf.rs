@@ -475,8 +475,8 @@ impl ModalFrf {
             let den = c64::new(sigma, 0.0) - t.lambda;
             for o in 0..no {
                 for i in 0..ni {
-                    for q in 0..3 {
-                        residual[q][o * ni + i] -= (t.out[o][q] * t.inp[i] / den).re;
+                    for (q, res) in residual.iter_mut().enumerate() {
+                        res[o * ni + i] -= (t.out[o][q] * t.inp[i] / den).re;
                     }
                 }
             }

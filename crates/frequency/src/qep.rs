@@ -86,9 +86,10 @@ pub struct QepParams {
     /// counts as one mode.
     pub n_modes: usize,
     /// Real shift σ (rad/s). `None`: σ = 0 when `K` factors as
-    /// nonsingular, otherwise a small positive σ (then `P(σ)` is positive
-    /// definite for `M > 0`, `D, K ≥ 0`; rigid-body modes are found as
-    /// |λ| ≈ 0).
+    /// nonsingular, otherwise a positive σ at the bottom of the wanted band
+    /// placed by undamped Sturm counts (`place_shift`; `P(σ)` is then
+    /// positive definite for `M > 0`, `D, K ≥ 0`; rigid-body modes are
+    /// found as |λ| ≈ 0).
     pub shift: Option<f64>,
     /// Eigenvalue scaling γ (rad/s). `None`: estimated by two steps of
     /// inverse iteration (≈ the lowest |λ|).
@@ -520,8 +521,8 @@ impl Toar {
             matmul(cm.rb_mut(), Accum::Replace, qr.transpose(), xm, 1.0, par);
             let xmm = faer::MatMut::from_column_major_slice_mut(&mut x, n, 1);
             matmul(xmm, Accum::Add, qr, cm.rb(), -1.0, par);
-            for i in 0..r {
-                s[i] += self.coef[(i, 0)];
+            for (i, si) in s.iter_mut().enumerate().take(r) {
+                *si += self.coef[(i, 0)];
             }
             let after = norm(&x);
             if after > std::f64::consts::FRAC_1_SQRT_2 * before {
