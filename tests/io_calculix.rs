@@ -498,17 +498,10 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
     );
 }
 
-/// A clamped pipe cantilever with a tip mass and rotary inertia
-/// J = (1, 1, 2) kg m² about the global axes: the CalculiX deck carries J
-/// by satellite masses on stiff links. Its bending pair splits (Iy ≠ Iz
-/// at the tip) and its torsion mode is set by Jx; with J dropped the
-/// bending frequencies would rise by 4.8 % and 2.4 %, past the gate.
-#[test]
-fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
-    if !have("ccx", &["-v"], "CalculiX") {
-        return;
-    }
-    let (l, ne) = (2.0, 10usize);
+/// An aluminium pipe cantilever (r = 0.1 m, t = 4 mm) of length `l` and
+/// `ne` frame elements along x, section `orientation` vector, clamped at
+/// node 0.
+fn pipe_cantilever(l: f64, ne: usize, orientation: [f64; 3]) -> Mesh {
     let mut m = Mesh::default();
     for i in 0..=ne {
         m.nodes.push(Node {
@@ -530,7 +523,7 @@ fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
         iy,
         iz,
         j,
-        orientation: [0.0, 1.0, 0.0],
+        orientation,
         mass_per_length: 0.0,
         shape,
     });
@@ -546,6 +539,21 @@ fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
         node: 0,
         dirs: Direction::ALL.to_vec(),
     });
+    m
+}
+
+/// A clamped pipe cantilever with a tip mass and rotary inertia
+/// J = (1, 1, 2) kg m² about the global axes: the CalculiX deck carries J
+/// by satellite masses on stiff links. Its bending pair splits (Iy ≠ Iz
+/// at the tip) and its torsion mode is set by Jx; with J dropped the
+/// bending frequencies would rise by 4.8 % and 2.4 %, past the gate.
+#[test]
+fn calculix_rotary_inertia_on_satellites_matches_dashpot_modes() {
+    if !have("ccx", &["-v"], "CalculiX") {
+        return;
+    }
+    let (l, ne) = (2.0, 10usize);
+    let mut m = pipe_cantilever(l, ne, [0.0, 1.0, 0.0]);
     m.point_masses.push(PointMass {
         node: ne,
         mass: 8.0,
@@ -868,43 +876,7 @@ fn calculix_dashpots_on_beam_nodes_leave_the_frequencies_unchanged() {
         return;
     }
     let (l, ne) = (2.0, 10usize);
-    let mut m = Mesh::default();
-    for i in 0..=ne {
-        m.nodes.push(Node {
-            id: i as u64 + 1,
-            x: [l * i as f64 / ne as f64, 0.0, 0.0],
-        });
-    }
-    m.materials.push(Material {
-        name: "AL".into(),
-        youngs_modulus: 70e9,
-        poisson_ratio: 0.33,
-        density: 2700.0,
-    });
-    let shape = BeamShape::Pipe { r: 0.1, t: 0.004 };
-    let (area, iy, iz, j) = shape_properties(&shape).unwrap();
-    m.sections.push(Section::Beam {
-        material: 0,
-        area,
-        iy,
-        iz,
-        j,
-        orientation: [0.0, 0.0, 1.0],
-        mass_per_length: 0.0,
-        shape,
-    });
-    for i in 0..ne {
-        m.elements.push(Element {
-            id: i as u64 + 1,
-            kind: ElementKind::Frame3d2,
-            nodes: [i, i + 1],
-            section: 0,
-        });
-    }
-    m.supports.push(Support {
-        node: 0,
-        dirs: Direction::ALL.to_vec(),
-    });
+    let m = pipe_cantilever(l, ne, [0.0, 0.0, 1.0]);
     let dir = tempfile::tempdir().unwrap();
     let (free, _) = ccx_modes(&m, dir.path(), "beam", 6, 4);
     let mut damped = m.clone();
