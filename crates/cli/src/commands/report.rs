@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use dashpot_control::certify::{certify_design, CertifyParams};
+use dashpot_control::certify::{certify_design_with_rigid_body, CertifyParams};
 use dashpot_control::spec::{load_controller_file, parse_controller, NodeSets};
 use dashpot_control::Controller;
 use dashpot_core::sparse::{self, SparseMat};
@@ -93,10 +93,18 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         Some(path) => load_controller_file(path, &sets)?,
         None => parse_controller(DEFAULT_CONTROLLER, DEFAULT_CONTROLLER_NAME, &sets)?,
     };
+    // the geometry's rigid-body motions, deflated exactly from the
+    // certificate's counts (as `dashpot certify` does)
+    let rigid: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into();
     let (plant, controller) = spec
         .build(plant)
         .context("the controller does not fit the model")?;
-    let (cert, closed) = certify_design(&plant, &controller, &CertifyParams::default())?;
+    let (cert, closed) = certify_design_with_rigid_body(
+        &plant,
+        &controller,
+        Some(&rigid),
+        &CertifyParams::default(),
+    )?;
     timings.push((
         "closed loop and certificate".into(),
         t.elapsed().as_secs_f64(),
