@@ -171,43 +171,15 @@ fn slender_cantilever_first_bending_frequency_matches_calculix() {
     // steel rod, L = 2 m, square 2 cm × 2 cm (CalculiX refuses linear
     // beams of circular section), clamped at x = 0; 20 frames
     let (l, a, ne) = (2.0, 0.02, 20usize);
-    let mut m = Mesh::default();
-    for i in 0..=ne {
-        m.nodes.push(Node {
-            id: i as u64 + 1,
-            x: [l * i as f64 / ne as f64, 0.0, 0.0],
-        });
-    }
-    m.materials.push(Material {
+    let steel = Material {
         name: "STEEL".into(),
         youngs_modulus: 210e9,
         poisson_ratio: 0.3,
         density: 7850.0,
-    });
+    };
     let shape = BeamShape::Rect { a, b: a };
-    let (area, iy, iz, j) = shape_properties(&shape).unwrap();
-    m.sections.push(Section::Beam {
-        material: 0,
-        area,
-        iy,
-        iz,
-        j,
-        orientation: [0.0, 1.0, 0.0],
-        mass_per_length: 0.0,
-        shape,
-    });
-    for i in 0..ne {
-        m.elements.push(Element {
-            id: i as u64 + 1,
-            kind: ElementKind::Frame3d2,
-            nodes: [i, i + 1],
-            section: 0,
-        });
-    }
-    m.supports.push(Support {
-        node: 0,
-        dirs: Direction::ALL.to_vec(),
-    });
+    let (area, iy, _, _) = shape_properties(&shape).unwrap();
+    let m = clamped_cantilever(l, ne, steel, shape, [0.0, 1.0, 0.0]);
     let sys = assemble(&m).unwrap();
     let ours = generalized_eigenvalues(&sys);
     // Euler–Bernoulli: ω1 = (1.875104)² sqrt(EI / (ρ A L⁴)), a double root
@@ -498,10 +470,16 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
     );
 }
 
-/// An aluminium pipe cantilever (r = 0.1 m, t = 4 mm) of length `l` and
-/// `ne` frame elements along x, section `orientation` vector, clamped at
-/// node 0.
-fn pipe_cantilever(l: f64, ne: usize, orientation: [f64; 3]) -> Mesh {
+/// A straight cantilever of length `l` along x: `ne` frame elements of
+/// one `shape` in `material`, section `orientation` vector, clamped at
+/// node 0 (all six DOF).
+fn clamped_cantilever(
+    l: f64,
+    ne: usize,
+    material: Material,
+    shape: BeamShape,
+    orientation: [f64; 3],
+) -> Mesh {
     let mut m = Mesh::default();
     for i in 0..=ne {
         m.nodes.push(Node {
@@ -509,13 +487,7 @@ fn pipe_cantilever(l: f64, ne: usize, orientation: [f64; 3]) -> Mesh {
             x: [l * i as f64 / ne as f64, 0.0, 0.0],
         });
     }
-    m.materials.push(Material {
-        name: "AL".into(),
-        youngs_modulus: 70e9,
-        poisson_ratio: 0.33,
-        density: 2700.0,
-    });
-    let shape = BeamShape::Pipe { r: 0.1, t: 0.004 };
+    m.materials.push(material);
     let (area, iy, iz, j) = shape_properties(&shape).unwrap();
     m.sections.push(Section::Beam {
         material: 0,
@@ -540,6 +512,19 @@ fn pipe_cantilever(l: f64, ne: usize, orientation: [f64; 3]) -> Mesh {
         dirs: Direction::ALL.to_vec(),
     });
     m
+}
+
+/// An aluminium pipe cantilever (r = 0.1 m, t = 4 mm) of length `l` and
+/// `ne` frame elements, section `orientation` vector, clamped at node 0.
+fn pipe_cantilever(l: f64, ne: usize, orientation: [f64; 3]) -> Mesh {
+    let aluminium = Material {
+        name: "AL".into(),
+        youngs_modulus: 70e9,
+        poisson_ratio: 0.33,
+        density: 2700.0,
+    };
+    let shape = BeamShape::Pipe { r: 0.1, t: 0.004 };
+    clamped_cantilever(l, ne, aluminium, shape, orientation)
 }
 
 /// A clamped pipe cantilever with a tip mass and rotary inertia
