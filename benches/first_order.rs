@@ -372,24 +372,17 @@ fn main() {
             )
         })
         .collect();
-    // fit the top half of the dense sizes (the O(n³) regime)
-    let top = |p: &[(f64, f64, f64)]| -> Vec<(f64, f64, f64)> { p[p.len() / 2..].to_vec() };
-    let dt = fit(&top(&dense_pts)
-        .iter()
-        .map(|p| (p.0, p.1))
-        .collect::<Vec<_>>());
-    let dm = fit(&top(&dense_pts)
-        .iter()
-        .map(|p| (p.0, p.2))
-        .collect::<Vec<_>>());
-    let st = fit(&top(&sparse_pts)
-        .iter()
-        .map(|p| (p.0, p.1))
-        .collect::<Vec<_>>());
-    let sm = fit(&top(&sparse_pts)
-        .iter()
-        .map(|p| (p.0, p.2))
-        .collect::<Vec<_>>());
+    // fit the top half of each path's sizes (the dense path's O(n³) regime):
+    // column 1 = time, column 2 = memory
+    let fit_top = |p: &[(f64, f64, f64)], memory: bool| {
+        let pts: Vec<(f64, f64)> = p[p.len() / 2..]
+            .iter()
+            .map(|q| (q.0, if memory { q.2 } else { q.1 }))
+            .collect();
+        fit(&pts)
+    };
+    let (dt, dm) = (fit_top(&dense_pts, false), fit_top(&dense_pts, true));
+    let (st, sm) = (fit_top(&sparse_pts, false), fit_top(&sparse_pts, true));
     let mut md = String::new();
     md.push_str("# Closed-loop stability: second-order sparse vs first-order dense\n\n");
     md.push_str(&format!(
