@@ -55,3 +55,26 @@ pub fn station_ladder() -> Vec<(&'static str, String)> {
         ),
     ]
 }
+
+/// The spec text of a bench model by name: a [`station_ladder`] entry
+/// (`medium_layout_r1`, `large_layout_h2.0`, …) or a bundled model
+/// (`station_medium` → `models/station_medium.toml`).
+pub fn spec_text(name: &str) -> String {
+    if let Some((_, text)) = station_ladder().into_iter().find(|(n, _)| *n == name) {
+        return text;
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join(format!("{name}.toml"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The default size ladder of the per-stage benches, about 10³ to 10⁶ DOF:
+/// the two small ladder stations, the bundled medium station (99,534) and
+/// the bundled large one (1,003,506).
+pub const STAGE_LADDER: [&str; 4] = [
+    "medium_layout_r1",
+    "large_layout_h2.0",
+    "station_medium",
+    "station_large",
+];
