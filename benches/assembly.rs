@@ -1,7 +1,7 @@
 //! Criterion group `assembly`: spec text → mesh → assembled
-//! `SecondOrderSystem` (M, D, K on one pattern) for the space-station
-//! family at about 10³, 10⁴, 10⁵ and 10⁶ DOF (the bundled medium and
-//! large stations are the last two).
+//! `SecondOrderSystem` (M, D, K on one pattern) for the stage ladder of
+//! `benches/common`: 1,002 / 17,748 / 99,534 / 1,003,506 DOF (the bundled
+//! medium and large stations are the last two).
 //!
 //! `cargo bench --bench assembly -- --sample-size 10`
 mod common;
@@ -9,19 +9,10 @@ mod common;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dashpot_fem::{assembly::assemble, spec::parse_spec};
 
-fn spec(refine: usize) -> String {
-    common::bundled_spec_with(
-        "station_medium.toml",
-        "refine",
-        &format!("refine = {refine}"),
-    )
-}
-
 fn bench_assembly(c: &mut Criterion) {
     let mut group = c.benchmark_group("assembly");
-    // refine 1, 5, 43, 427 → 1,002 / 10,386 / 99,534 / 1,000,398 DOF
-    for refine in [1usize, 5, 43, 427] {
-        let text = spec(refine);
+    for name in common::STAGE_LADDER {
+        let text = common::spec_text(name);
         let n = assemble(&parse_spec(&text, "bench.toml").unwrap())
             .unwrap()
             .n();

@@ -1,16 +1,16 @@
 //! Criterion group `control`: instrument a free-free space station with 50
 //! collocated actuators, close the loop with 50 virtual absorbers plus
 //! direct velocity feedback (physical form), and certify it with the
-//! geometry's rigid-body motions deflated exactly — on the bundled
-//! `station_medium` (~1e5 DOF) and `station_large` (~1e6 DOF) specs.
-//! `DASHPOT_BENCH_STATIONS=models/a.toml,models/b.toml` overrides the
-//! list. Each certificate's verdict and time split (numeric
+//! geometry's rigid-body motions deflated exactly — on the stage ladder of
+//! `benches/common` (1,002 / 17,748 / 99,534 / 1,003,506 DOF: the same
+//! layout, so the same 50 ports). `DASHPOT_BENCH_STATIONS=a,b` (ladder or
+//! bundled model names, e.g. `station_medium`) overrides the list. Each certificate's verdict and time split (numeric
 //! factorizations + bordered solves vs the rest: rigid-body null test,
 //! shifted sums, traces) are printed to stderr.
 //! Run the 1e6 case alone under `flock /tmp/dashpot-big.lock`.
 #![allow(non_snake_case)]
 
-use std::path::Path;
+mod common;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dashpot_control::certify::{certify, certify_with_rigid_body, CertifyParams};
@@ -62,12 +62,13 @@ fn network(mesh: &dashpot_fem::Mesh) -> Network {
 }
 
 fn bench_control(c: &mut Criterion) {
-    let list = std::env::var("DASHPOT_BENCH_STATIONS")
-        .unwrap_or_else(|_| "models/station_medium.toml,models/station_large.toml".into());
+    let list =
+        std::env::var("DASHPOT_BENCH_STATIONS").unwrap_or_else(|_| common::STAGE_LADDER.join(","));
     let mut group = c.benchmark_group("control");
     group.sample_size(10);
     for path in list.split(',') {
-        let mesh = dashpot_fem::spec::load_spec_file(Path::new(path)).expect("station spec");
+        let mesh = dashpot_fem::spec::parse_spec(&common::spec_text(path), &format!("{path}.toml"))
+            .expect("station spec");
         let plant = dashpot_fem::assembly::assemble(&mesh).expect("assembly");
         let n = plant.n();
         let rigid: Vec<Vec<f64>> =

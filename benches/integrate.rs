@@ -11,10 +11,15 @@
 //! large parallel triad. A ratio of 1 would mean the step runs at the
 //! memory speed of the machine.
 //!
+//! Models: by default the stage ladder of `benches/common`
+//! (1,002 / 17,748 / 99,534 / 1,003,506 DOF);
 //! `DASHPOT_BENCH_LARGE=0` skips the 1e6-DOF station;
-//! `DASHPOT_BENCH_MODELS=station_large` (a comma list) picks the models.
+//! `DASHPOT_BENCH_MODELS=station_large` (a comma list of ladder or bundled
+//! model names) picks the models.
 //! The tables (medians of single steps) are printed to stderr at the end,
 //! with the load average.
+mod common;
+
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -23,9 +28,8 @@ use dashpot_integrate::{Integrator, LoadCase, NodalLoad, Params, Scheme, TimeFun
 use rayon::prelude::*;
 
 fn station(name: &str) -> SecondOrderSystem {
-    let path = format!("{}/models/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-    let mesh =
-        dashpot_fem::spec::load_spec_file(std::path::Path::new(&path)).expect("station spec");
+    let mesh = dashpot_fem::spec::parse_spec(&common::spec_text(name), &format!("{name}.toml"))
+        .expect("station spec");
     dashpot_fem::assembly::assemble(&mesh).expect("assembly")
 }
 
@@ -119,7 +123,7 @@ fn bench(c: &mut Criterion) {
     // DASHPOT_BENCH_MODELS=station_large runs one model (comma list)
     let mut models: Vec<String> = match std::env::var("DASHPOT_BENCH_MODELS") {
         Ok(list) => list.split(',').map(|s| s.trim().to_string()).collect(),
-        Err(_) => vec!["station_medium".into(), "station_large".into()],
+        Err(_) => common::STAGE_LADDER.iter().map(|s| s.to_string()).collect(),
     };
     if std::env::var("DASHPOT_BENCH_LARGE").is_ok_and(|v| v == "0") {
         models.retain(|m| m != "station_large");

@@ -59,17 +59,25 @@ fn m1(v: f64) -> Mat<f64> {
     Mat::from_fn(1, 1, |_, _| v)
 }
 
-/// Example 1 in matrix form: displacement sensor + force on x1,
-/// Mc = mc, Dc = dc, Kc = kc, Hdc = kc (Eq. 31: u = kc (xc − x)).
-fn example1_matrix(m: f64, k: f64, mc: f64, dc: f64, kc: f64) -> SecondOrderSystem {
+/// A chain plant with a displacement sensor and a force actuator on its
+/// last mass `x{n}`, and the matrix-form virtual absorber of Examples 1
+/// and 2 on it: Mc = mc, Dc = dc, Kc = kc, u = kc (xc − x) (Eq. 31).
+fn absorber_on_last_mass(
+    m: &[f64],
+    k: &[f64],
+    mc: f64,
+    dc: f64,
+    kc: f64,
+) -> (SecondOrderSystem, dashpot_control::Controller) {
+    let x = format!("x{}", m.len());
     let plant = instrument(
-        &chain(&[m], &[k]),
+        &chain(m, k),
         &[Sensor::at(
-            "x1.d",
+            &format!("{x}.d"),
             Quantity::Displacement,
-            DofRef::label("x1"),
+            DofRef::label(&x),
         )],
-        &[Actuator::at("f1", DofRef::label("x1"))],
+        &[Actuator::at(&format!("f{}", m.len()), DofRef::label(&x))],
     )
     .unwrap();
     let mut d = MatrixDesign::new(1);
@@ -78,6 +86,13 @@ fn example1_matrix(m: f64, k: f64, mc: f64, dc: f64, kc: f64) -> SecondOrderSyst
     d.Kc = m1(kc);
     d.displacement.coupling = Coupling::Output(m1(kc));
     let c = design(&plant, &d).unwrap();
+    (plant, c)
+}
+
+/// Example 1 in matrix form: displacement sensor + force on x1,
+/// Mc = mc, Dc = dc, Kc = kc, Hdc = kc (Eq. 31: u = kc (xc − x)).
+fn example1_matrix(m: f64, k: f64, mc: f64, dc: f64, kc: f64) -> SecondOrderSystem {
+    let (plant, c) = absorber_on_last_mass(&[m], &[k], mc, dc, kc);
     // Eq. 31: Bc = kc, G = kc
     assert!((c.G.to_dense()[(0, 0)] - kc).abs() <= 1e-14 * kc);
     assert!((c.Bc.to_dense()[(0, 0)] - kc).abs() <= 1e-14 * kc);
@@ -166,22 +181,8 @@ fn example1_large_kc_limits_eq33_eq35() {
 #[test]
 fn example2_eq37() {
     let (m1_, m2, k1, k2, mc, dc, kc) = (1.5, 0.8, 3.0, 2.0, 0.4, 0.3, 7.0);
-    let plant = instrument(
-        &chain(&[m1_, m2], &[k1, k2]),
-        &[Sensor::at(
-            "x2.d",
-            Quantity::Displacement,
-            DofRef::label("x2"),
-        )],
-        &[Actuator::at("f2", DofRef::label("x2"))],
-    )
-    .unwrap();
-    let mut d = MatrixDesign::new(1);
-    d.Mc = m1(mc);
-    d.Dc = m1(dc);
-    d.Kc = m1(kc);
-    d.displacement.coupling = Coupling::Output(m1(kc));
-    let cl = close_loop(&plant, &design(&plant, &d).unwrap()).unwrap();
+    let (plant, c) = absorber_on_last_mass(&[m1_, m2], &[k1, k2], mc, dc, kc);
+    let cl = close_loop(&plant, &c).unwrap();
     #[rustfmt::skip]
     let kt = DMatrix::from_row_slice(3, 3, &[
         k1 + k2, -k2, 0.0,

@@ -174,21 +174,27 @@ fn average_acceleration_conserves_energy_without_damping() {
     }
 }
 
+/// 10 N at 3 Hz on the free end of an `n`-mass chain (the forcing of the
+/// energy-balance tests).
+fn tip_harmonic(n: usize) -> NodalLoad {
+    NodalLoad {
+        dof: n - 1,
+        scale: 10.0,
+        function: TimeFunction::Harmonic {
+            frequency: 3.0,
+            phase: 0.2,
+            start: 0.0,
+        },
+    }
+}
+
 #[test]
 fn energy_balance_is_exact_with_damping_and_forcing() {
     let n = 40;
     let sys = chain(n, 1.0, 1e4, 2e-3, 0.0);
     let case = LoadCase {
         forces: vec![
-            NodalLoad {
-                dof: n - 1,
-                scale: 10.0,
-                function: TimeFunction::Harmonic {
-                    frequency: 3.0,
-                    phase: 0.2,
-                    start: 0.0,
-                },
-            },
+            tip_harmonic(n),
             NodalLoad {
                 dof: n / 2,
                 scale: 5.0,
@@ -440,15 +446,7 @@ fn energy_balance_closes_for_every_scheme_with_damping_and_forcing() {
     let case = LoadCase {
         x0: Some((0..n).map(|i| 1e-4 * (i as f64).sin()).collect()),
         forces: vec![
-            NodalLoad {
-                dof: n - 1,
-                scale: 10.0,
-                function: TimeFunction::Harmonic {
-                    frequency: 3.0,
-                    phase: 0.2,
-                    start: 0.0,
-                },
-            },
+            tip_harmonic(n),
             NodalLoad {
                 dof: n / 2,
                 scale: 5.0,
