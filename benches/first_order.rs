@@ -17,6 +17,9 @@
 //!
 //! ```text
 //! cargo bench --bench first_order            # writes benches/results/first_order.{csv,md}
+//! FIRST_ORDER_MAX_SPARSE=2000 FIRST_ORDER_MERGE=1 cargo bench --bench first_order
+//!                                              # reruns the sizes up to 2,000 DOF only, merged
+//!                                              # into the committed table by DOF
 //! python3 benches/first_order.py             # plots benches/results/first_order.svg
 //! ```
 //! The lowest damped poles of (a) and (b) are compared where both ran
@@ -349,29 +352,41 @@ fn main() {
                 .unwrap_or_default(),
         ));
     }
-    std::fs::write(results_dir.join("first_order.csv"), &csv).unwrap();
-    // fits and the extrapolation of (b)
-    let dense_pts: Vec<(f64, f64, f64)> = rows
-        .iter()
-        .filter_map(|(_, d)| d.as_ref())
-        .map(|d| {
-            (
-                d["dof"].as_f64().unwrap(),
-                d["answer_s"].as_f64().unwrap(),
-                d["peak_rss_bytes"].as_f64().unwrap(),
-            )
-        })
-        .collect();
-    let sparse_pts: Vec<(f64, f64, f64)> = rows
-        .iter()
-        .map(|(s, _)| {
-            (
-                s["dof"].as_f64().unwrap(),
-                s["answer_s"].as_f64().unwrap(),
-                s["peak_rss_bytes"].as_f64().unwrap(),
-            )
-        })
-        .collect();
+    // FIRST_ORDER_MERGE=1: a partial run (e.g. FIRST_ORDER_MAX_SPARSE=2000
+    // for the small sizes) replaces its rows of the committed CSV by DOF and
+    // keeps the others; the fits below use the merged table
+    let csv_path = results_dir.join("first_order.csv");
+    if std::env::var_os("FIRST_ORDER_MERGE").is_some() {
+        let old = std::fs::read_to_string(&csv_path).unwrap_or_default();
+        let key = |l: &str| l.split(',').next().and_then(|d| d.parse::<u64>().ok());
+        let mut merged: BTreeMap<u64, String> = old
+            .lines()
+            .skip(1)
+            .filter_map(|l| Some((key(l)?, l.to_string())))
+            .collect();
+        for l in csv.lines().skip(1) {
+            merged.insert(key(l).expect("dof column"), l.to_string());
+        }
+        let header = csv.lines().next().unwrap().to_string();
+        csv = std::iter::once(header)
+            .chain(merged.into_values())
+            .map(|l| l + "\n")
+            .collect();
+    }
+    std::fs::write(&csv_path, &csv).unwrap();
+    // fits and the extrapolation of (b), from the table: (dof, s, bytes)
+    let column_pts = |t: usize, mb: usize| -> Vec<(f64, f64, f64)> {
+        csv.lines()
+            .skip(1)
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                let v = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
+                Some((v(0)?, v(t)?, v(mb)? * 1e6))
+            })
+            .collect()
+    };
+    let dense_pts = column_pts(7, 9);
+    let sparse_pts = column_pts(1, 4);
     // fit the top half of each path's sizes (the dense path's O(n³) regime):
     // column 1 = time, column 2 = memory
     let fit_top = |p: &[(f64, f64, f64)], memory: bool| {
