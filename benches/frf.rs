@@ -1,23 +1,69 @@
-//! Criterion group `frf`: 200 log-spaced frequencies (0.01–10 Hz) of the
-//! bundled medium station (~10^5 DOF, Rayleigh D = βK) between 3 inputs
-//! and 3 outputs, by the direct method (one complex sparse LU per
-//! frequency, one symbolic analysis, frequencies parallel over the rayon
-//! threads). The modal-superposition alternative (20 damped modes +
-//! residual correction) is timed too and its error against the direct
-//! result printed.
+//! Criterion group `frf`.
 //!
-//! `cargo bench --bench frf`
+//! - `frf/station_medium/200_direct`: 200 log-spaced frequencies
+//!   (0.01–10 Hz) of the bundled medium station (99,534 DOF, D = 1e-4 K +
+//!   1e-3 M) between 3 inputs and 3 outputs by the direct method — one
+//!   complex-symmetric LDLᵀ of `P(jω)` per frequency on one AMD symbolic
+//!   analysis, frequencies parallel over the rayon threads;
+//! - `frf/station_medium/200_fast`: the same 200 frequencies by the
+//!   second-order Galerkin projection (`dashpot_frequency::projected`):
+//!   the undamped modal solve (rigid-body modes included), the residual
+//!   vectors and the reduced matrices, and 200 small dense solves — the
+//!   whole pipeline a user pays for;
+//! - `frf/point/<model>`: one direct frequency point (ordering + one
+//!   LDLᵀ + solve) on [`common::station_ladder`], 1,002 to 1,003,506 DOF
+//!   (run it under `flock /tmp/dashpot-big.lock`).
+//!
+//! Setup prints, beside criterion's times: nnz(L) of the LDLᵀ, LU
+//! fallbacks, the time per frequency of the LU (COLAMD, partial pivoting)
+//! on 20 of the frequencies for comparison, and the fast method's error
+//! against the direct result.
+//!
+//! `cargo bench --bench frf -- station_medium` and
+//! `flock /tmp/dashpot-big.lock cargo bench --bench frf -- frf/point`
+mod common;
+
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use dashpot_core::Direction;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_frequency::frf::{
-    compare, direct, log_grid_hz, FrfParams, Input, ModalFrf, Output, Quantity,
+    compare, direct, direct_with, log_grid_hz, DirectSolver, Frf, FrfParams, Input, Output,
+    Quantity,
 };
-use dashpot_frequency::qep::{damped_modes, QepParams};
+use dashpot_frequency::projected::{expansion_point, ProjectedFrf, ProjectionParams};
+use dashpot_modal::ModalParams;
 
-fn bench_frf(c: &mut Criterion) {
+/// Modes of the fast method on the medium station: every mode below
+/// 2 × the grid's top frequency would be ~10³; 60 reach ~1 Hz.
+const FAST_MODES: usize = 60;
+
+fn fast(sys: &SecondOrderSystem, params: &FrfParams) -> (Frf, ProjectedFrf) {
+    let modal = dashpot_modal::solve(&sys.K, &sys.M, &ModalParams::lowest(FAST_MODES))
+        .expect("modal solve");
+    let vectors: Vec<&[f64]> = modal.modes.iter().map(|m| &m.vector[..]).collect();
+    let first_flexible = modal
+        .modes
+        .iter()
+        .find(|m| !m.rigid_body)
+        .map_or(0.0, |m| m.omega_rad_s);
+    let shift = modal.info.shifts.last().copied().unwrap_or(0.0);
+    let model = ProjectedFrf::new(
+        sys,
+        &vectors,
+        &params.inputs,
+        &params.outputs,
+        &ProjectionParams {
+            expansion: expansion_point(shift, first_flexible),
+            ..Default::default()
+        },
+    )
+    .expect("projection");
+    (model.response(&params.omegas).expect("response"), model)
+}
+
+fn bench_medium(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_medium.toml");
     let mesh = dashpot_fem::spec::load_spec_file(&path).expect("bundled model");
     let mut sys = dashpot_fem::assembly::assemble(&mesh).expect("assembly");
@@ -43,42 +89,117 @@ fn bench_frf(c: &mut Criterion) {
     };
     let h = direct(&sys, &params).expect("frf");
     eprintln!(
-        "\nfrf/station_medium: n = {}, {} frequencies x {} inputs x {} outputs in {:.2} s on {} threads",
-        h.info.n, h.info.frequencies, h.info.inputs, h.info.outputs, h.info.seconds, h.info.threads
+        "\nfrf/station_medium: n = {}, {} frequencies x {} inputs x {} outputs, complex-symmetric LDLᵀ: \
+         {:.2} s on {} threads ({:.3} s per frequency per thread), nnz(L) = {}, {} LU fallbacks",
+        h.info.n,
+        h.info.frequencies,
+        h.info.inputs,
+        h.info.outputs,
+        h.info.seconds,
+        h.info.threads,
+        h.info.seconds * h.info.threads as f64 / h.info.frequencies as f64,
+        h.info.nnz_l,
+        h.info.lu_fallbacks
     );
-    let modes = damped_modes(
-        &sys,
-        &QepParams {
-            n_modes: 20,
-            ..Default::default()
-        },
-    )
-    .expect("qep");
-    let model = ModalFrf::new(&sys, &modes, &params.inputs, &params.outputs).expect("modal model");
-    let approx = model.response(&params.omegas).expect("modal frf");
+    let sub = FrfParams {
+        omegas: params.omegas.iter().step_by(10).copied().collect(),
+        ..params.clone()
+    };
+    let lu = direct_with(&sys, &sub, DirectSolver::Lu).expect("lu");
+    let ld = direct_with(&sys, &sub, DirectSolver::Ldlt).expect("ldlt");
+    let diff = compare(&ld, &lu).expect("compare");
+    eprintln!(
+        "  same {} frequencies: LU {:.2} s ({:.3} s per frequency per thread), LDLᵀ {:.2} s ({:.3}); \
+         LDLᵀ vs LU: max difference / peak {:.2e}, max pointwise relative {:.2e} at {:.4} Hz",
+        sub.omegas.len(),
+        lu.info.seconds,
+        lu.info.seconds * lu.info.threads as f64 / sub.omegas.len() as f64,
+        ld.info.seconds,
+        ld.info.seconds * ld.info.threads as f64 / sub.omegas.len() as f64,
+        diff.max_relative_to_peak,
+        diff.max_pointwise_relative,
+        diff.worst_omega / (2.0 * std::f64::consts::PI)
+    );
+    let t = Instant::now();
+    let (approx, model) = fast(&sys, &params);
     let cmp = compare(&approx, &h).expect("compare");
     eprintln!(
-        "  modal (20 modes, {} terms, residual correction at sigma = {:.3e}): max error / peak = {:.3e}, \
-         worst pointwise {:.3e} at {:.4} Hz; QEP {:.2} s + evaluation {:.4} s",
-        model.n_terms(),
-        model.sigma,
+        "  fast ({} modes requested, basis r = {}: {} modes + {} residual vectors, s0 = {:.3e} rad/s): \
+         {:.2} s in all (projection {:.2} s); max error / peak = {:.3e}, worst pointwise {:.3e} at {:.4} Hz",
+        FAST_MODES,
+        model.dimension(),
+        model.info.modes_kept,
+        model.info.residual_kept,
+        model.info.expansion,
+        t.elapsed().as_secs_f64(),
+        model.info.seconds,
         cmp.max_relative_to_peak,
         cmp.max_pointwise_relative,
         cmp.worst_omega / (2.0 * std::f64::consts::PI),
-        modes.info.factor_seconds + modes.info.iteration_seconds,
-        approx.info.seconds
     );
     let mut g = c.benchmark_group("frf");
     g.sample_size(10);
-    g.measurement_time(Duration::from_secs(60));
+    g.measurement_time(Duration::from_secs(30));
     g.bench_function("station_medium/200_direct", |b| {
         b.iter(|| direct(&sys, &params).expect("frf"))
     });
-    g.bench_function("station_medium/200_modal_eval", |b| {
-        b.iter(|| model.response(&params.omegas).expect("modal frf"))
+    g.bench_function("station_medium/200_fast", |b| {
+        b.iter(|| fast(&sys, &params).0)
     });
     g.finish();
 }
 
-criterion_group!(benches, bench_frf);
-criterion_main!(benches);
+fn bench_point(c: &mut Criterion) {
+    let mut g = c.benchmark_group("frf");
+    g.sample_size(10);
+    for (name, text) in common::station_ladder() {
+        let sys = dashpot_fem::assembly::assemble(
+            &dashpot_fem::spec::parse_spec(&text, "bench.toml").expect("spec"),
+        )
+        .expect("assembly");
+        let n = sys.n();
+        // first actuator-like input: a unit force on DOF 0; f = 0.1 Hz
+        let params = FrfParams {
+            inputs: vec![Input::Dof(0)],
+            outputs: vec![Output::Dof(0, Quantity::Displacement)],
+            omegas: vec![2.0 * std::f64::consts::PI * 0.1],
+        };
+        let h = direct(&sys, &params).expect("frf point");
+        eprintln!(
+            "frf/point/{name}: n = {n}, nnz(L) = {}, {:.3} s, {} LU fallbacks",
+            h.info.nnz_l, h.info.seconds, h.info.lu_fallbacks
+        );
+        g.bench_with_input(
+            BenchmarkId::new(format!("point/{name}"), n),
+            &sys,
+            |b, sys| b.iter(|| direct(sys, &params).expect("frf point")),
+        );
+    }
+    g.finish();
+}
+
+fn selected(filter: &str) -> bool {
+    // criterion's positional filter; no filter runs everything
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    args.is_empty()
+        || args
+            .iter()
+            .any(|a| filter.contains(a.as_str()) || a.contains(filter))
+}
+
+fn benches(c: &mut Criterion) {
+    // the setups are expensive (10⁶ DOF for the ladder): run only the
+    // selected part's
+    if selected("frf/station_medium") {
+        bench_medium(c);
+    }
+    if selected("frf/point") {
+        bench_point(c);
+    }
+}
+
+criterion_group!(frf, benches);
+criterion_main!(frf);

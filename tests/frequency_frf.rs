@@ -5,10 +5,15 @@
 mod frequency_common;
 
 use dashpot_core::sparse;
+use dashpot_core::sparse::Pattern;
+use dashpot_core::{DofMap, SecondOrderSystem};
 use dashpot_frequency::frf::{
-    compare, direct, log_grid_hz, FrfParams, Input, ModalFrf, Output, Quantity,
+    compare, direct, direct_with, log_grid_hz, DirectSolver, FrfParams, Input, ModalFrf, Output,
+    Quantity,
 };
+use dashpot_frequency::projected::{ProjectedFrf, ProjectionParams};
 use dashpot_frequency::qep::{damped_modes, QepParams};
+use dashpot_modal::{solve as modal_solve, ModalParams};
 use faer::c64;
 use faer::linalg::solvers::Solve;
 use frequency_common::{dense_pencil, grid, Damping};
@@ -37,15 +42,29 @@ fn direct_frf_equals_dense_complex_solve() {
         Output::Dof(33, Quantity::Acceleration),
     ];
     let omegas = vec![0.5, 3.7, 11.0, 42.0];
-    let h = direct(
-        &sys,
-        &FrfParams {
-            inputs: inputs.clone(),
-            outputs: outputs.clone(),
-            omegas: omegas.clone(),
-        },
-    )
-    .unwrap();
+    for solver in [DirectSolver::Ldlt, DirectSolver::Lu] {
+        let h = direct_with(
+            &sys,
+            &FrfParams {
+                inputs: inputs.clone(),
+                outputs: outputs.clone(),
+                omegas: omegas.clone(),
+            },
+            solver,
+        )
+        .unwrap();
+        if solver == DirectSolver::Ldlt {
+            // the complex-symmetric LDLᵀ needed no LU at these frequencies
+            assert_eq!(h.info.lu_fallbacks, 0, "{:?}", h.info);
+            assert!(h.info.nnz_l > 0);
+        }
+        check_against_dense(&sys, &h, &omegas);
+    }
+}
+
+/// Every entry of `h` against a dense complex LU solve of `P(jω)` to 1e-10.
+fn check_against_dense(sys: &SecondOrderSystem, h: &dashpot_frequency::frf::Frf, omegas: &[f64]) {
+    let n = sys.n();
     let bd = sparse::to_dense(&sys.B, 1000).unwrap();
     let (had, hvd, hdd) = (
         sparse::to_dense(&sys.Ha, 1000).unwrap(),
@@ -234,4 +253,172 @@ fn bad_channels_are_typed_errors() {
         },
     );
     assert!(e.unwrap_err().to_string().contains("input DOF 99"));
+}
+
+#[test]
+fn ldlt_zero_pivot_falls_back_to_lu() {
+    // P = K = [[0, 1], [1, 0]] at every ω (M = D = 0): the first pivot of
+    // any symmetric ordering is exactly zero, so LDLᵀ without pivoting
+    // cannot factor it; the guard must send every frequency to the LU
+    let p = Pattern::from_blocks(2, [[0usize, 1]].iter().map(|b| &b[..]));
+    let k = p.assemble([(0, 1, 1.0), (1, 0, 1.0)]);
+    let sys = SecondOrderSystem::new(DofMap::scalar_chain(2), p.zeros(), p.zeros(), k);
+    let h = direct(
+        &sys,
+        &FrfParams {
+            inputs: vec![Input::Dof(0)],
+            outputs: vec![
+                Output::Dof(0, Quantity::Displacement),
+                Output::Dof(1, Quantity::Displacement),
+            ],
+            omegas: vec![1.0, 2.0, 3.0],
+        },
+    )
+    .unwrap();
+    assert_eq!(h.info.lu_fallbacks, 3);
+    for f in 0..3 {
+        // x = K⁻¹ e₀ = e₁
+        assert!(h.get(f, 0, 0).norm() < 1e-15);
+        assert!((h.get(f, 1, 0) - c64::new(1.0, 0.0)).norm() < 1e-15);
+    }
+}
+
+/// The free-floating grid (3 rigid-body modes, K singular) with `q`
+/// virtual absorbers (paper Eq. 30–32): controller DOF `c` of mass `mc`
+/// hangs on plant DOF `port` by a spring `kc` and has a dashpot `dc` to
+/// (virtual) ground. `Kt = [[K + kc, −kc], [−kc, kc]]`, `Mt = diag(M, mc)`,
+/// `Dt = diag(D, dc)`: the rigid motions stay in null(Kt) and `Dt` is not
+/// proportional.
+fn free_grid_with_absorbers(ports: &[usize]) -> SecondOrderSystem {
+    let plant = grid(9, 5, Damping::Rayleigh(0.0, 2e-4), false, 21); // n = 90
+    let (n, q) = (plant.n(), ports.len());
+    let nt = n + q;
+    let (kc, mc, dc) = (300.0, 0.4, 3.0);
+    let mut entries: Vec<(usize, usize)> = Vec::new();
+    let mut km: Vec<(usize, usize, f64)> = sparse::entries(&plant.K).collect();
+    let mut mm: Vec<(usize, usize, f64)> = sparse::entries(&plant.M).collect();
+    let mut dm: Vec<(usize, usize, f64)> = sparse::entries(&plant.D).collect();
+    for (c, &port) in ports.iter().enumerate() {
+        let x = n + c;
+        km.extend([(port, port, kc), (port, x, -kc), (x, port, -kc), (x, x, kc)]);
+        mm.push((x, x, mc));
+        dm.push((x, x, dc));
+    }
+    for t in km.iter().chain(&mm).chain(&dm) {
+        entries.push((t.0, t.1));
+    }
+    let pattern = Pattern::from_entries(nt, entries.into_iter());
+    SecondOrderSystem::new(
+        DofMap::scalar_chain(nt),
+        pattern.assemble(mm),
+        pattern.assemble(dm),
+        pattern.assemble(km),
+    )
+}
+
+#[test]
+fn projected_frf_on_a_free_floating_closed_loop_matches_direct() {
+    let sys = free_grid_with_absorbers(&[88, 89, 45, 1]);
+    let n = sys.n();
+    let inputs = vec![Input::Dof(88), Input::Dof(40)];
+    let outputs = vec![
+        Output::Dof(89, Quantity::Displacement),
+        Output::Dof(88, Quantity::Acceleration),
+        Output::Dof(n - 1, Quantity::Velocity),
+    ];
+    // undamped modes of (Kt, Mt): the 3 rigid-body modes and 15 flexible
+    let modal = modal_solve(&sys.K, &sys.M, &ModalParams::lowest(18)).unwrap();
+    let rigid = modal.modes.iter().filter(|m| m.rigid_body).count();
+    assert_eq!(rigid, 3, "free-floating grid: 3 rigid-body modes");
+    let modes: Vec<&[f64]> = modal.modes.iter().map(|m| &m.vector[..]).collect();
+    let w_first = modal.modes[rigid].omega_rad_s;
+    let w_last = modal.modes.last().unwrap().omega_rad_s;
+    // the band: from a tenth of the first flexible mode to half the last kept
+    let omegas: Vec<f64> = (0..150)
+        .map(|i| (0.1 * w_first) * (5.0 * w_last / w_first).powf(i as f64 / 149.0))
+        .collect();
+    let reference = direct(
+        &sys,
+        &FrfParams {
+            inputs: inputs.clone(),
+            outputs: outputs.clone(),
+            omegas: omegas.clone(),
+        },
+    )
+    .unwrap();
+    let s0 = 0.5 * w_first;
+    let controller_dofs: Vec<usize> = (90..n).collect();
+    let build = |residual_vectors: bool, keep_dofs: &[usize]| {
+        ProjectedFrf::new(
+            &sys,
+            &modes,
+            &inputs,
+            &outputs,
+            &ProjectionParams {
+                expansion: s0,
+                residual_vectors,
+                keep_dofs: keep_dofs.to_vec(),
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let error = |m: &ProjectedFrf| {
+        compare(&m.response(&omegas).unwrap(), &reference)
+            .unwrap()
+            .max_relative_to_peak
+    };
+    let with = build(true, &controller_dofs);
+    assert_eq!(with.info.modes_kept, 18);
+    assert_eq!(with.info.dofs_kept, 4);
+    // 2 inputs + 3 outputs offered; the acceleration output at DOF 88 is
+    // the input at DOF 88 again: dropped by rank
+    assert_eq!(with.info.residual_offered, 5);
+    assert_eq!(with.info.residual_kept, 4);
+    assert_eq!(with.dimension(), 26);
+    let err_with = error(&with);
+    let err_no_residual = error(&build(false, &controller_dofs));
+    let err_no_controller = error(&build(true, &[]));
+    eprintln!(
+        "max |error| / peak: full basis {err_with:.3e}, without residual vectors {err_no_residual:.3e}, \
+         without the controller DOFs {err_no_controller:.3e}"
+    );
+    // measured: 9.2e-4, 6.8e-2 (?), 2.7e-2
+    const TOL: f64 = 2e-3;
+    assert!(err_with < TOL, "{err_with:e}");
+    // the residual vectors matter, and so do the controller DOFs
+    assert!(err_no_residual > 10.0 * TOL, "{err_no_residual:e}");
+    assert!(err_no_controller > 5.0 * TOL, "{err_no_controller:e}");
+    // exact at the expansion point s0 (real s): against a dense solve
+    let s = c64::new(s0, 0.0);
+    let h0 = with.eval(s).unwrap();
+    let x = frequency_common::dense_pencil(&sys, s).partial_piv_lu();
+    let mut b = faer::Mat::<c64>::zeros(n, 2);
+    b[(88, 0)] = c64::new(1.0, 0.0);
+    b[(40, 1)] = c64::new(1.0, 0.0);
+    let x = x.solve(&b);
+    for i in 0..2 {
+        let want = [x[(89, i)], s * s * x[(88, i)], s * x[(n - 1, i)]];
+        for (o, w) in want.iter().enumerate() {
+            let got = h0[o * 2 + i];
+            assert!(
+                (got - w).norm() <= 1e-10 * w.norm().max(1e-300),
+                "H[{o}][{i}]({s0}) = {got} vs dense {w}"
+            );
+        }
+    }
+}
+
+#[test]
+fn projection_with_s0_zero_on_a_free_structure_is_a_typed_error() {
+    let sys = free_grid_with_absorbers(&[10]);
+    let e = ProjectedFrf::new(
+        &sys,
+        &[],
+        &[Input::Dof(3)],
+        &[Output::Dof(3, Quantity::Displacement)],
+        &ProjectionParams::default(),
+    );
+    let msg = e.unwrap_err().to_string();
+    assert!(msg.contains("s0"), "{msg}");
 }

@@ -7,13 +7,19 @@
 //! and outputs (sensor rows of `Ha, Hv, Hd`, or a DOF's displacement,
 //! velocity or acceleration), on a frequency grid.
 //!
-//! Two methods:
-//! - [`direct`]: a complex sparse LU of `P(jω)` per frequency (`P(jω)` is
-//!   complex symmetric, not Hermitian, so core's real LDLᵀ does not apply);
-//!   one symbolic analysis (COLAMD ordering, elimination structure) serves
-//!   every frequency, and the frequencies run in parallel over the rayon
-//!   threads, each thread owning a sequential numeric factorization and its
-//!   workspace;
+//! Methods:
+//! - [`direct`]: one sparse factorization of `P(jω)` per frequency, one
+//!   symbolic analysis for all, the frequencies in parallel over the rayon
+//!   threads (each thread owns its numeric factor and workspace). The
+//!   factorization is the complex-symmetric LDLᵀ of [`crate::csym`] on the
+//!   AMD structure (`P(jω)` is complex symmetric, not Hermitian), guarded:
+//!   a tiny pivot or a backward error above [`BACKWARD_TOL`] sends that
+//!   frequency to faer's pivoting sparse LU (COLAMD), and it is counted;
+//!   [`direct_with`] chooses the LU throughout;
+//! - [`crate::projected::ProjectedFrf`]: the fast method — second-order
+//!   Galerkin projection on the undamped modes (rigid-body modes included)
+//!   plus residual correction vectors; works on free-floating structures
+//!   and with any `D`;
 //! - [`ModalFrf`]: damped modal superposition from the QEP modes
 //!   ([`crate::qep`]) — the exact expansion of the resolvent of a symmetric
 //!   quadratic pencil with semisimple eigenvalues,
@@ -21,8 +27,10 @@
 //!   over the kept modes and their conjugates, plus the residual (static)
 //!   correction `R = P(σ)⁻¹ − Σ_kept φφᵀ/(a(σ − λ))` at the real shift σ of
 //!   the modal solve (σ = 0 for a grounded structure: the classical static
-//!   correction). Exact at `s = σ`; its error against [`direct`] is
-//!   measured by [`compare`].
+//!   correction). Exact at `s = σ`. It needs `a ≠ 0`, so it fails on an
+//!   undamped rigid-body mode (free-floating stations): use
+//!   [`crate::projected`] there. Errors against [`direct`] are measured by
+//!   [`compare`].
 //!
 //! ```
 //! use dashpot_core::{sparse::Pattern, DofMap, SecondOrderSystem};
@@ -40,6 +48,8 @@
 //! // at ω = 2: X/F = 1/(0.2 j) = −5 j
 //! assert!((h.get(0, 0, 0).im + 5.0).abs() < 1e-12);
 //! ```
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use dashpot_core::factor::{SymbolicFactor, SymmetricFactor};
@@ -53,6 +63,7 @@ use num_complex::Complex64 as c64;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::csym::{CsymLdlt, CsymSymbolic};
 use crate::error::{FrequencyError, Result};
 use crate::pencil::Pencil;
 use crate::qep::{ModeKind, QepResult};
@@ -110,6 +121,8 @@ pub fn log_grid_hz(f_lo: f64, f_hi: f64, count: usize) -> Vec<f64> {
 pub enum FrfMethod {
     Direct,
     Modal,
+    /// Second-order Galerkin projection ([`crate::projected`]).
+    Projected,
 }
 
 /// Counters and timings.
@@ -120,8 +133,16 @@ pub struct FrfInfo {
     pub frequencies: usize,
     pub inputs: usize,
     pub outputs: usize,
-    /// Modes in the superposition (conjugates counted), modal method only.
+    /// Modes in the superposition (conjugates counted), modal method only;
+    /// the dimension of the reduced system for the projected method.
     pub modes: usize,
+    /// The factorization of the direct method (`None` otherwise).
+    pub solver: Option<DirectSolver>,
+    /// Entries of the complex-symmetric factor `L` (direct LDLᵀ only).
+    pub nnz_l: usize,
+    /// Frequencies factored by the pivoting LU (all of them for
+    /// [`DirectSolver::Lu`]; the guarded fallbacks for LDLᵀ).
+    pub lu_fallbacks: usize,
     pub threads: usize,
     pub seconds: f64,
 }
@@ -154,12 +175,16 @@ impl Frf {
 
 /// The inputs as dense `n × p` columns and the outputs as sparse rows of
 /// `(dof, [c_a, c_v, c_d])`: `y_o(s) = Σ (s² c_a + s c_v + c_d) x_dof`.
-struct Selection {
-    bin: Mat<f64>,
-    rows: Vec<Vec<(usize, [f64; 3])>>,
+pub(crate) struct Selection {
+    pub(crate) bin: Mat<f64>,
+    pub(crate) rows: Vec<Vec<(usize, [f64; 3])>>,
 }
 
-fn selection(sys: &SecondOrderSystem, inputs: &[Input], outputs: &[Output]) -> Result<Selection> {
+pub(crate) fn selection(
+    sys: &SecondOrderSystem,
+    inputs: &[Input],
+    outputs: &[Output],
+) -> Result<Selection> {
     let n = sys.n();
     let mut bin = Mat::<f64>::zeros(n, inputs.len());
     for (c, inp) in inputs.iter().enumerate() {
@@ -257,7 +282,7 @@ fn selection(sys: &SecondOrderSystem, inputs: &[Input], outputs: &[Output]) -> R
     Ok(Selection { bin, rows })
 }
 
-fn check_omegas(omegas: &[f64]) -> Result<()> {
+pub(crate) fn check_omegas(omegas: &[f64]) -> Result<()> {
     if let Some(w) = omegas.iter().find(|w| !w.is_finite()) {
         return Err(FrequencyError::Parameter {
             name: "omegas".into(),
@@ -267,64 +292,204 @@ fn check_omegas(omegas: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// Direct frequency response: one complex sparse LU per frequency, the
-/// symbolic analysis shared, frequencies in parallel (module docs).
+/// The sparse factorization [`direct_with`] uses per frequency.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+pub enum DirectSolver {
+    /// Complex-symmetric LDLᵀ on the AMD structure ([`crate::csym`]), with
+    /// a pivoting LU for any frequency whose pivot guard or backward-error
+    /// check fails (counted in [`FrfInfo::lu_fallbacks`]).
+    #[default]
+    Ldlt,
+    /// faer's sparse LU with COLAMD ordering and partial pivoting, at
+    /// every frequency.
+    Lu,
+}
+
+/// A pivot of the complex-symmetric LDLᵀ below this fraction of its
+/// column's 2-norm sends the frequency to the LU.
+pub const PIVOT_TOL: f64 = 1e-12;
+/// The LDLᵀ solution is accepted when its backward error
+/// `‖P x − b‖∞ / (‖P‖∞ ‖x‖∞ + ‖b‖∞)` is at most this; otherwise the
+/// frequency is redone by the LU.
+pub const BACKWARD_TOL: f64 = 1e-10;
+
+/// Direct frequency response with the default solver
+/// ([`DirectSolver::Ldlt`]): see [`direct_with`].
+///
+/// # Errors
+/// As [`direct_with`].
+pub fn direct(sys: &SecondOrderSystem, params: &FrfParams) -> Result<Frf> {
+    direct_with(sys, params, DirectSolver::Ldlt)
+}
+
+/// The pivoting LU of faer, built on first use (only when some frequency
+/// needs it).
+struct LuPath {
+    symbolic: SymbolicLu<usize>,
+    scratch: StackReq,
+}
+
+impl LuPath {
+    fn new(pencil: &Pencil, ni: usize) -> Result<LuPath> {
+        let symbolic: SymbolicLu<usize> =
+            factorize_symbolic_lu(pencil.pattern().symbolic().as_ref(), Default::default())
+                .map_err(|e| FrequencyError::Factorization {
+                    at: "symbolic analysis".into(),
+                    reason: format!("{e:?}"),
+                })?;
+        let scratch = StackReq::any_of(&[
+            symbolic.factorize_numeric_lu_scratch::<c64>(Par::Seq, Default::default()),
+            symbolic.solve_in_place_scratch::<c64>(ni.max(1), Par::Seq),
+        ]);
+        Ok(LuPath { symbolic, scratch })
+    }
+
+    /// Factors `P` (values `vals`) and solves for every column of `rhs`.
+    fn solve(
+        &self,
+        lu: &mut NumericLu<usize, c64>,
+        buf: &mut Option<MemBuffer>,
+        pattern: &dashpot_core::sparse::Pattern,
+        vals: &[c64],
+        rhs: &mut Mat<c64>,
+        w: f64,
+    ) -> Result<()> {
+        let buf = buf.get_or_insert_with(|| MemBuffer::new(self.scratch));
+        let a = SparseColMatRef::new(pattern.symbolic().as_ref(), vals);
+        let lu_ref = self
+            .symbolic
+            .factorize_numeric_lu(lu, a, Par::Seq, MemStack::new(buf), Default::default())
+            .map_err(|e| FrequencyError::Factorization {
+                at: format!("omega = {w:e} rad/s"),
+                reason: format!("{e:?}"),
+            })?;
+        lu_ref.solve_in_place_with_conj(Conj::No, rhs.as_mut(), Par::Seq, MemStack::new(buf));
+        Ok(())
+    }
+}
+
+/// `max_i |(P x − b)_i| / (‖P‖∞ ‖x‖∞ + ‖b‖∞)` for one column.
+fn backward_error(
+    pattern: &dashpot_core::sparse::Pattern,
+    vals: &[c64],
+    x: &[c64],
+    b: &[c64],
+) -> f64 {
+    let sym = pattern.symbolic();
+    let mut r: Vec<c64> = b.to_vec();
+    let mut norm_p = 0.0f64;
+    for (j, &xj) in x.iter().enumerate() {
+        let (s, e) = (sym.col_ptr()[j], sym.col_ptr()[j + 1]);
+        let mut col = 0.0;
+        for (&i, v) in sym.row_idx()[s..e].iter().zip(&vals[s..e]) {
+            r[i] -= *v * xj;
+            col += v.norm();
+        }
+        // P is symmetric: the column sums are the row sums
+        norm_p = norm_p.max(col);
+    }
+    let inf = |v: &[c64]| v.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let den = norm_p * inf(x) + inf(b);
+    if den > 0.0 {
+        inf(&r) / den
+    } else {
+        0.0
+    }
+}
+
+/// Direct frequency response: one sparse factorization of
+/// `P(jω) = K − ω²M + jωD` per frequency, its symbolic analysis shared,
+/// frequencies in parallel over the rayon threads (each thread owns its
+/// numeric factor and workspace).
+///
+/// With [`DirectSolver::Ldlt`] every frequency is first factored by the
+/// complex-symmetric LDLᵀ ([`crate::csym`]); a frequency whose pivot guard
+/// ([`PIVOT_TOL`]) or backward-error check ([`BACKWARD_TOL`]) fails is
+/// redone by the pivoting LU, and counted.
 ///
 /// # Errors
 /// Bad input/output indices, non-finite frequencies, or a singular
 /// `P(jω)` (an undamped resonance exactly on the grid) named by its ω.
-pub fn direct(sys: &SecondOrderSystem, params: &FrfParams) -> Result<Frf> {
+pub fn direct_with(
+    sys: &SecondOrderSystem,
+    params: &FrfParams,
+    solver: DirectSolver,
+) -> Result<Frf> {
     sys.validate_structure()?;
     check_omegas(&params.omegas)?;
     let t0 = Instant::now();
     let sel = selection(sys, &params.inputs, &params.outputs)?;
     let pencil = Pencil::new(sys);
-    let symbolic: SymbolicLu<usize> =
-        factorize_symbolic_lu(pencil.pattern().symbolic().as_ref(), Default::default()).map_err(
-            |e| FrequencyError::Factorization {
-                at: "symbolic analysis".into(),
-                reason: format!("{e:?}"),
-            },
-        )?;
     let (n, ni, no) = (sys.n(), params.inputs.len(), params.outputs.len());
     let nnz = pencil.pattern().nnz();
-    let scratch = StackReq::any_of(&[
-        symbolic.factorize_numeric_lu_scratch::<c64>(Par::Seq, Default::default()),
-        symbolic.solve_in_place_scratch::<c64>(ni.max(1), Par::Seq),
-    ]);
+    let csym = match solver {
+        DirectSolver::Ldlt => Some(CsymSymbolic::new(pencil.pattern())?),
+        DirectSolver::Lu => None,
+    };
+    let lu_path: OnceLock<Result<LuPath>> = OnceLock::new();
+    if solver == DirectSolver::Lu {
+        lu_path.get_or_init(|| LuPath::new(&pencil, ni));
+    }
+    let fallbacks = AtomicUsize::new(0);
     let per_freq: Vec<Result<Vec<c64>>> = params
         .omegas
         .par_iter()
         .map_init(
             || {
                 (
+                    csym.as_ref().map(CsymLdlt::new),
                     NumericLu::<usize, c64>::new(),
-                    MemBuffer::new(scratch),
+                    None::<MemBuffer>,
                     vec![c64::new(0.0, 0.0); nnz],
                     Mat::<c64>::zeros(n, ni),
+                    vec![c64::new(0.0, 0.0); n],
                 )
             },
-            |(lu, buf, vals, rhs), &w| {
+            |(ldlt, lu, buf, vals, rhs, col), &w| {
                 let s = c64::new(0.0, w);
                 pencil.complex_values_into(s, vals);
-                let a = SparseColMatRef::new(pencil.pattern().symbolic().as_ref(), &vals[..]);
-                let lu_ref = symbolic
-                    .factorize_numeric_lu(lu, a, Par::Seq, MemStack::new(buf), Default::default())
-                    .map_err(|e| FrequencyError::Factorization {
-                        at: format!("omega = {w:e} rad/s"),
-                        reason: format!("{e:?}"),
-                    })?;
                 for j in 0..ni {
                     for i in 0..n {
                         rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
                     }
                 }
-                lu_ref.solve_in_place_with_conj(
-                    Conj::No,
-                    rhs.as_mut(),
-                    Par::Seq,
-                    MemStack::new(buf),
-                );
+                let mut done = false;
+                if let Some(f) = ldlt.as_mut() {
+                    if f.factor(vals, PIVOT_TOL).is_ok() {
+                        done = true;
+                        for j in 0..ni {
+                            for i in 0..n {
+                                col[i] = rhs[(i, j)];
+                            }
+                            f.solve_in_place(col);
+                            let b: Vec<c64> = (0..n).map(|i| rhs[(i, j)]).collect();
+                            let be = backward_error(pencil.pattern(), vals, col, &b);
+                            if be.is_nan() || be > BACKWARD_TOL {
+                                done = false;
+                                break;
+                            }
+                            for i in 0..n {
+                                rhs[(i, j)] = col[i];
+                            }
+                        }
+                    }
+                    if !done {
+                        fallbacks.fetch_add(1, Ordering::Relaxed);
+                        for j in 0..ni {
+                            for i in 0..n {
+                                rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
+                            }
+                        }
+                    }
+                }
+                if !done {
+                    let path = lu_path.get_or_init(|| LuPath::new(&pencil, ni));
+                    let path = path.as_ref().map_err(|e| FrequencyError::Factorization {
+                        at: "symbolic analysis".into(),
+                        reason: e.to_string(),
+                    })?;
+                    path.solve(lu, buf, pencil.pattern(), vals, rhs, w)?;
+                }
                 let mut out = vec![c64::new(0.0, 0.0); no * ni];
                 let (s2, s1) = (s * s, s);
                 for (o, row) in sel.rows.iter().enumerate() {
@@ -363,6 +528,12 @@ pub fn direct(sys: &SecondOrderSystem, params: &FrfParams) -> Result<Frf> {
             inputs: ni,
             outputs: no,
             modes: 0,
+            solver: Some(solver),
+            nnz_l: csym.as_ref().map_or(0, |c| c.nnz_l()),
+            lu_fallbacks: match solver {
+                DirectSolver::Ldlt => fallbacks.load(Ordering::Relaxed),
+                DirectSolver::Lu => params.omegas.len(),
+            },
             threads: rayon::current_num_threads(),
             seconds: t0.elapsed().as_secs_f64(),
         },
@@ -535,6 +706,9 @@ impl ModalFrf {
                 inputs: self.inputs.len(),
                 outputs: self.outputs.len(),
                 modes: self.terms.len(),
+                solver: None,
+                nnz_l: 0,
+                lu_fallbacks: 0,
                 threads: 1,
                 seconds: t0.elapsed().as_secs_f64(),
             },

@@ -8,9 +8,11 @@
 //!   TOAR shift-invert in second-order form (one n×n LDLᵀ of
 //!   `P(σ) = σ²M + σD + K`, never a 2n×2n factorization);
 //! - [`frf`]: frequency responses `H(jω) = Hout(jω) P(jω)⁻¹ Bin` on a grid,
-//!   by direct complex sparse LU (one symbolic analysis, parallel over
-//!   frequencies) or by damped modal superposition with a static residual
-//!   correction;
+//!   by direct complex-symmetric sparse LDLᵀ ([`csym`], LU fallback; one
+//!   symbolic analysis, parallel over frequencies), by second-order
+//!   Galerkin projection on modes plus residual vectors ([`projected`],
+//!   free-floating structures included), or by damped modal superposition
+//!   with a static residual correction;
 //! - [`absorber`]: tuning of a one-DOF virtual vibration absorber (paper
 //!   Example 1, Case 3) to minimise the peak receptance over a band.
 //!
@@ -26,10 +28,12 @@
 #![allow(non_snake_case)]
 
 pub mod absorber;
+pub mod csym;
 pub mod dense;
 pub mod error;
 pub mod frf;
 pub mod pencil;
+pub mod projected;
 pub mod qep;
 
 pub use error::{FrequencyError, Result};
