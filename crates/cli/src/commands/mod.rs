@@ -5,6 +5,7 @@ pub mod batch;
 pub mod certify;
 pub mod damped;
 pub mod export;
+pub mod frf;
 pub mod generate;
 pub mod info;
 pub mod modes;
@@ -48,6 +49,8 @@ pub enum Command {
     Certify(certify::CertifyArgs),
     /// Write K, M, D (and B) as PETSc binary matrices (for SLEPc) or Matrix Market.
     Export(export::ExportArgs),
+    /// Frequency response H(jω) between chosen inputs and outputs, direct (sparse LDLᵀ per frequency) or fast (modes + residual vectors).
+    Frf(frf::FrfArgs),
     /// Build a model and write it as .inp, .vtu or a directory of .mtx files.
     Generate(generate::GenerateArgs),
     /// Nodes, elements, DOF, nnz, mass, centre of mass, supports of a model.
@@ -66,6 +69,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Batch(a) => batch::run(&a),
         Command::Certify(a) => certify::run(&a),
         Command::Export(a) => export::run(&a),
+        Command::Frf(a) => frf::run(&a),
         Command::Generate(a) => generate::run(&a),
         Command::Info(a) => info::run(&a),
         Command::Modes(a) => modes::run(&a),

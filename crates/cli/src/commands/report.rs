@@ -331,7 +331,10 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
 /// The closed loop with the plant's actuator and sensor matrices padded by
 /// zero rows/columns for the controller DOFs, so an FRF of the closed loop
 /// is taken between the same physical channels.
-fn with_plant_channels(closed: &SecondOrderSystem, plant: &SecondOrderSystem) -> SecondOrderSystem {
+pub(crate) fn with_plant_channels(
+    closed: &SecondOrderSystem,
+    plant: &SecondOrderSystem,
+) -> SecondOrderSystem {
     let n = closed.n();
     let pad_b = |b: &SparseMat| -> SparseMat {
         let t: Vec<_> = sparse::entries(b).collect();

@@ -1,0 +1,462 @@
+//! `dashpot frf MODEL [--controller C] --input … --output … [--from HZ --to HZ
+//! --points N] [--method direct|fast|both] [--csv F] [--json F]`: frequency
+//! responses `H(jω) = H_out(jω) (K − ω²M + jωD)⁻¹ B_in` of the plant, or
+//! of the closed loop `(Mt, Dt, Kt)` with a controller, between the chosen
+//! physical channels, on a log grid (`dashpot_frequency::frf`,
+//! `dashpot_frequency::projected`).
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use clap::{Args, ValueEnum};
+use dashpot_control::spec::load_controller_file;
+use dashpot_core::{Direction, SecondOrderSystem};
+use dashpot_fem::Mesh;
+use dashpot_frequency::frf::{self, Frf, FrfComparison, FrfParams, Input, Output, Quantity};
+use dashpot_frequency::projected::{
+    expansion_point, ProjectedFrf, ProjectionInfo, ProjectionParams,
+};
+use dashpot_modal::ModalParams;
+use serde_json::json;
+
+/// Which method(s) compute the response.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// One sparse complex-symmetric LDLᵀ of P(jω) per frequency (exact to rounding).
+    Direct,
+    /// Modal superposition with residual correction (second-order Galerkin projection).
+    Fast,
+    /// Both, and the fast method's error against the direct one.
+    Both,
+}
+
+/// Arguments of `dashpot frf`.
+#[derive(Debug, Args)]
+#[command(after_long_help = "\
+CHANNELS
+  --input  NODE:DIR            unit force (moment) on a node's DOF, DIR = ux uy uz rx ry rz
+  --input  actuator:J | LABEL  column J (0-based) of the controller's B, or its label
+  --output NODE:DIR[:disp|vel|acc]  displacement (default), velocity or acceleration
+  --output sensor:J | LABEL    row J (0-based) of s²Ha + sHv + Hd, or its label
+  NODE is the node number of the model file. Repeat --input/--output for a
+  matrix of responses; every output is computed for every input.
+
+METHODS
+  direct  P(jω) = K − ω²M + jωD factored per frequency (complex-symmetric
+          LDLᵀ without pivoting on the AMD ordering; a frequency that fails
+          its pivot or backward-error check is redone by a pivoting LU and
+          counted). Exact to rounding; cost ∝ points.
+  fast    the lowest --modes undamped modes of (K, M) (rigid-body modes
+          included), plus the static residual vectors P(s0)⁻¹[B, Hᵀ] and, with
+          a controller, its virtual DOFs: V; then (VᵀMV, VᵀDV, VᵀKV) is solved
+          densely per frequency. One modal solve, then each point is nearly
+          free. Accurate well below the highest kept mode: check with both.
+  both    runs both and prints max |H_fast − H_direct| / max |H_direct|.
+
+EXAMPLES
+  dashpot frf models/station_small.toml --input 101:uz --output 101:uz --output 205:uy:acc
+  dashpot frf models/station_medium.toml --controller models/controllers/station.toml \\
+      --input actuator:0 --output sensor:0 --from 0.02 --to 2 --points 300 --method both --csv h.csv")]
+pub struct FrfArgs {
+    /// The plant (.toml spec or .inp deck).
+    pub model: PathBuf,
+    /// Close the loop with this controller spec; the channels stay the plant's.
+    #[arg(long, value_name = "CTRL.toml")]
+    pub controller: Option<PathBuf>,
+    /// An excitation: NODE:DIR, actuator:J, or an actuator label (repeatable).
+    #[arg(long = "input", value_name = "CHANNEL", required = true)]
+    pub inputs: Vec<String>,
+    /// A response: NODE:DIR[:disp|vel|acc], sensor:J, or a sensor label (repeatable).
+    #[arg(long = "output", value_name = "CHANNEL", required = true)]
+    pub outputs: Vec<String>,
+    /// Lowest frequency of the log grid (Hz).
+    #[arg(long, value_name = "HZ", default_value_t = 0.01)]
+    pub from: f64,
+    /// Highest frequency of the log grid (Hz).
+    #[arg(long, value_name = "HZ", default_value_t = 10.0)]
+    pub to: f64,
+    /// Number of frequencies.
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub points: usize,
+    /// How to compute the response.
+    #[arg(long, value_enum, default_value_t = Method::Direct)]
+    pub method: Method,
+    /// Undamped modes in the fast method's basis (rigid-body modes count).
+    #[arg(long, value_name = "N", default_value_t = 40)]
+    pub modes: usize,
+    /// Write the response as CSV: f, ω, then re/im/abs per method and channel pair.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Write the response and run information as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// The fast method's model and how it was built.
+pub(crate) struct FastResult {
+    pub frf: Frf,
+    pub projection: ProjectionInfo,
+    pub modal_seconds: f64,
+    pub highest_mode_hz: f64,
+}
+
+/// The fast FRF of `sys` on `params`: the `modes` lowest undamped modes
+/// of `(K, M)`, residual vectors at `s₀` from the modal shift, and the
+/// DOFs `keep_dofs` (a controller's virtual DOFs) as unit vectors.
+pub(crate) fn fast_response(
+    sys: &SecondOrderSystem,
+    params: &FrfParams,
+    modes: usize,
+    keep_dofs: Vec<usize>,
+) -> anyhow::Result<FastResult> {
+    let t = Instant::now();
+    let modal = dashpot_modal::solve(&sys.K, &sys.M, &ModalParams::lowest(modes))
+        .context("undamped modal solve for the fast FRF")?;
+    let modal_seconds = t.elapsed().as_secs_f64();
+    let vectors: Vec<&[f64]> = modal.modes.iter().map(|m| &m.vector[..]).collect();
+    let first_flexible = modal
+        .modes
+        .iter()
+        .find(|m| !m.rigid_body)
+        .map_or(0.0, |m| m.omega_rad_s);
+    let shift = modal.info.shifts.last().copied().unwrap_or(0.0);
+    let model = ProjectedFrf::new(
+        sys,
+        &vectors,
+        &params.inputs,
+        &params.outputs,
+        &ProjectionParams {
+            expansion: expansion_point(shift, first_flexible),
+            keep_dofs,
+            ..Default::default()
+        },
+    )
+    .context("building the projected (fast) model")?;
+    let frf = model.response(&params.omegas)?;
+    Ok(FastResult {
+        frf,
+        projection: model.info.clone(),
+        modal_seconds,
+        highest_mode_hz: modal.modes.last().map_or(0.0, |m| m.frequency_hz),
+    })
+}
+
+/// A node's DOF from `NODE:DIR`, with errors that name what is missing.
+fn node_dof(
+    mesh: &Mesh,
+    sys: &SecondOrderSystem,
+    node: &str,
+    dir: &str,
+    what: &str,
+) -> anyhow::Result<usize> {
+    let id: u64 = node
+        .trim()
+        .parse()
+        .with_context(|| format!("{what}: '{node}' is not a node number"))?;
+    let dir = Direction::parse(dir)
+        .with_context(|| format!("{what}: '{dir}' is not a direction (ux uy uz rx ry rz)"))?;
+    if !mesh.nodes.iter().any(|n| n.id == id) {
+        bail!("{what}: node {id} does not exist in the model");
+    }
+    sys.dofs.index_of(id, dir).with_context(|| {
+        format!(
+            "{what}: node {id} has no free {dir} DOF (constrained, or the element type has none)"
+        )
+    })
+}
+
+fn parse_input(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Input> {
+    let what = format!("--input {spec}");
+    let parts: Vec<&str> = spec.split(':').collect();
+    match parts.as_slice() {
+        ["actuator", j] => {
+            let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
+            if j >= sys.p() {
+                bail!("{what}: actuator {j} does not exist (the controller has {})", sys.p());
+            }
+            Ok(Input::Actuator(j))
+        }
+        [node, dir] => Ok(Input::Dof(node_dof(mesh, sys, node, dir, &what)?)),
+        [label] => match sys.actuators.iter().position(|a| a.label == *label) {
+            Some(j) => Ok(Input::Actuator(j)),
+            None => bail!(
+                "{what}: no actuator is labelled '{label}' (write NODE:DIR for a unit force; {} actuators)",
+                sys.p()
+            ),
+        },
+        _ => bail!("{what}: expected NODE:DIR, actuator:J or an actuator label"),
+    }
+}
+
+fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Output> {
+    let what = format!("--output {spec}");
+    let parts: Vec<&str> = spec.split(':').collect();
+    let quantity = |q: &str| -> anyhow::Result<Quantity> {
+        match q {
+            "disp" | "d" | "displacement" => Ok(Quantity::Displacement),
+            "vel" | "v" | "velocity" => Ok(Quantity::Velocity),
+            "acc" | "a" | "acceleration" => Ok(Quantity::Acceleration),
+            _ => bail!("{what}: '{q}' is not a quantity (disp, vel, acc)"),
+        }
+    };
+    match parts.as_slice() {
+        ["sensor", j] => {
+            let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
+            if j >= sys.m() {
+                bail!("{what}: sensor {j} does not exist (the controller has {})", sys.m());
+            }
+            Ok(Output::Sensor(j))
+        }
+        [node, dir] => Ok(Output::Dof(
+            node_dof(mesh, sys, node, dir, &what)?,
+            Quantity::Displacement,
+        )),
+        [node, dir, q] => Ok(Output::Dof(node_dof(mesh, sys, node, dir, &what)?, quantity(q)?)),
+        [label] => match sys.sensors.iter().position(|s| s.label == *label) {
+            Some(j) => Ok(Output::Sensor(j)),
+            None => bail!(
+                "{what}: no sensor is labelled '{label}' (write NODE:DIR[:disp|vel|acc] for a DOF; {} sensors)",
+                sys.m()
+            ),
+        },
+        _ => bail!("{what}: expected NODE:DIR[:disp|vel|acc], sensor:J or a sensor label"),
+    }
+}
+
+/// Runs `dashpot frf`.
+pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
+    if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
+        bail!(
+            "--from {} --to {}: need 0 < from < to (Hz)",
+            args.from,
+            args.to
+        );
+    }
+    if args.points == 0 {
+        bail!("--points must be at least 1");
+    }
+    if args.modes == 0 {
+        bail!("--modes must be at least 1");
+    }
+    let t = Instant::now();
+    let (mesh, plant) = crate::model::load_system(&args.model, None)?;
+    plant
+        .validate_structure()
+        .with_context(|| format!("{}: invalid system", args.model.display()))?;
+    let (plant, sys, keep_dofs) = match &args.controller {
+        None => {
+            let sys = plant.clone();
+            (plant, sys, Vec::new())
+        }
+        Some(path) => {
+            let sets = crate::model::node_sets(&mesh);
+            let spec = load_controller_file(path, &sets)?;
+            let (plant, controller) = spec.build(plant).with_context(|| {
+                format!(
+                    "{}: controller does not fit {}",
+                    path.display(),
+                    args.model.display()
+                )
+            })?;
+            let closed = dashpot_control::close_loop(&plant, &controller)
+                .with_context(|| format!("{}: cannot close the loop", path.display()))?;
+            let closed = super::report::with_plant_channels(&closed, &plant);
+            let keep: Vec<usize> = (plant.n()..closed.n()).collect();
+            (plant, closed, keep)
+        }
+    };
+    let inputs = args
+        .inputs
+        .iter()
+        .map(|s| parse_input(s, &mesh, &plant))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let outputs = args
+        .outputs
+        .iter()
+        .map(|s| parse_output(s, &mesh, &plant))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    drop(mesh);
+    tracing::info!(
+        "frf: {} DOF{}, {} inputs x {} outputs, {} frequencies {}–{} Hz; model in {:.2} s",
+        sys.n(),
+        if keep_dofs.is_empty() {
+            ""
+        } else {
+            " (closed loop)"
+        },
+        inputs.len(),
+        outputs.len(),
+        args.points,
+        args.from,
+        args.to,
+        t.elapsed().as_secs_f64()
+    );
+    let params = FrfParams {
+        inputs,
+        outputs,
+        omegas: frf::log_grid_hz(args.from, args.to, args.points),
+    };
+    let direct = if args.method != Method::Fast {
+        tracing::info!(
+            "frf: direct, one LDLᵀ of P(jω) per frequency on {} threads…",
+            rayon::current_num_threads()
+        );
+        let h = frf::direct(&sys, &params).context("direct frequency response")?;
+        tracing::info!(
+            "frf: direct done in {:.2} s (nnz(L) = {}, {} frequencies redone by LU)",
+            h.info.seconds,
+            h.info.nnz_l,
+            h.info.lu_fallbacks
+        );
+        Some(h)
+    } else {
+        None
+    };
+    let fast = if args.method != Method::Direct {
+        tracing::info!(
+            "frf: fast, {} undamped modes + residual vectors…",
+            args.modes
+        );
+        let f = fast_response(&sys, &params, args.modes, keep_dofs)?;
+        tracing::info!(
+            "frf: fast done: modal solve {:.2} s (highest mode {:.4} Hz), basis r = {}, projection {:.2} s",
+            f.modal_seconds,
+            f.highest_mode_hz,
+            f.projection.dimension,
+            f.projection.seconds
+        );
+        if args.to > f.highest_mode_hz {
+            tracing::warn!(
+                "frf: the grid reaches {} Hz, above the highest kept mode ({:.4} Hz): the fast result is not accurate there (raise --modes, or check with --method both)",
+                args.to,
+                f.highest_mode_hz
+            );
+        }
+        Some(f)
+    } else {
+        None
+    };
+    let comparison = match (&direct, &fast) {
+        (Some(d), Some(f)) => Some(frf::compare(&f.frf, d)?),
+        _ => None,
+    };
+    print_summary(
+        &args.inputs,
+        &args.outputs,
+        direct.as_ref().or(fast.as_ref().map(|f| &f.frf)),
+    );
+    if let Some(c) = &comparison {
+        println!(
+            "fast vs direct: max |H_fast − H_direct| / max |H_direct| = {:.3e}; worst pointwise relative error {:.3e} at {:.5} Hz",
+            c.max_relative_to_peak,
+            c.max_pointwise_relative,
+            c.worst_omega / (2.0 * std::f64::consts::PI)
+        );
+    }
+    let labels = |specs: &[String]| specs.to_vec();
+    let runs: Vec<(&str, &Frf)> = [
+        ("direct", direct.as_ref()),
+        ("fast", fast.as_ref().map(|f| &f.frf)),
+    ]
+    .into_iter()
+    .filter_map(|(n, h)| h.map(|h| (n, h)))
+    .collect();
+    if let Some(path) = &args.csv {
+        write_csv(path, &args.inputs, &args.outputs, &params.omegas, &runs)?;
+    }
+    if let Some(path) = &args.json {
+        let mut doc = json!({
+            "model": args.model.display().to_string(),
+            "controller": args.controller.as_ref().map(|p| p.display().to_string()),
+            "dof": sys.n(),
+            "inputs": labels(&args.inputs),
+            "outputs": labels(&args.outputs),
+            "frequency_hz": params.omegas.iter().map(|w| w / (2.0 * std::f64::consts::PI)).collect::<Vec<_>>(),
+        });
+        for (name, h) in &runs {
+            doc[name] = json!({
+                "info": h.info,
+                // [frequency][output][input] = [re, im]
+                "values": (0..h.omegas.len()).map(|f| {
+                    (0..h.outputs.len()).map(|o| {
+                        (0..h.inputs.len()).map(|i| { let z = h.get(f, o, i); [z.re, z.im] }).collect::<Vec<_>>()
+                    }).collect::<Vec<_>>()
+                }).collect::<Vec<_>>(),
+            });
+        }
+        if let Some(f) = &fast {
+            doc["fast"]["projection"] = json!(f.projection);
+            doc["fast"]["modal_seconds"] = json!(f.modal_seconds);
+            doc["fast"]["highest_mode_hz"] = json!(f.highest_mode_hz);
+        }
+        if let Some(c) = &comparison {
+            doc["fast_vs_direct"] = json!(c as &FrfComparison);
+        }
+        dashpot_core::atomic::write_atomic(path, |w| {
+            serde_json::to_writer_pretty(w, &doc).map_err(std::io::Error::other)
+        })
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Peak `|H|` and where, per channel pair.
+fn print_summary(inputs: &[String], outputs: &[String], h: Option<&Frf>) {
+    let Some(h) = h else { return };
+    println!(
+        "{:<28} {:<28} {:>14} {:>12}",
+        "output", "input", "peak |H|", "at f [Hz]"
+    );
+    for (o, out) in outputs.iter().enumerate() {
+        for (i, inp) in inputs.iter().enumerate() {
+            let mag = h.magnitude(o, i);
+            let (k, peak) =
+                mag.iter().enumerate().fold(
+                    (0, 0.0f64),
+                    |(bk, bv), (k, v)| if *v > bv { (k, *v) } else { (bk, bv) },
+                );
+            println!(
+                "{:<28} {:<28} {:>14.6e} {:>12.6}",
+                out,
+                inp,
+                peak,
+                h.omegas[k] / (2.0 * std::f64::consts::PI)
+            );
+        }
+    }
+}
+
+fn write_csv(
+    path: &Path,
+    inputs: &[String],
+    outputs: &[String],
+    omegas: &[f64],
+    runs: &[(&str, &Frf)],
+) -> anyhow::Result<()> {
+    let mut text = String::from("frequency_hz,omega_rad_s");
+    for (name, _) in runs {
+        for out in outputs {
+            for inp in inputs {
+                for part in ["re", "im", "abs"] {
+                    let _ = write!(text, ",{name} {out} / {inp} {part}");
+                }
+            }
+        }
+    }
+    text.push('\n');
+    for (f, w) in omegas.iter().enumerate() {
+        let _ = write!(text, "{:.12e},{:.12e}", w / (2.0 * std::f64::consts::PI), w);
+        for (_, h) in runs {
+            for o in 0..outputs.len() {
+                for i in 0..inputs.len() {
+                    let z = h.get(f, o, i);
+                    let _ = write!(text, ",{:.12e},{:.12e},{:.12e}", z.re, z.im, z.norm());
+                }
+            }
+        }
+        text.push('\n');
+    }
+    dashpot_core::atomic::write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))
+        .with_context(|| format!("{}: cannot write", path.display()))
+}

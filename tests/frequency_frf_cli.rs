@@ -1,0 +1,183 @@
+//! `dashpot frf` through the binary on the bundled small station
+//! (1,842 DOF): the response obeys Maxwell–Betti reciprocity
+//! (`P(jω)` symmetric ⇒ `H_ij = H_ji`) and `a = −ω² x`; `--method both`
+//! states the fast method's error against direct, which is small inside
+//! the kept modes' band; the closed loop runs between actuator and sensor
+//! channels; user errors name the node or DOF and leave no file behind.
+use std::process::Command;
+
+fn dashpot(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_dashpot"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn small() -> String {
+    format!("{}/models/station_small.toml", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn value(doc: &serde_json::Value, method: &str, f: usize, o: usize, i: usize) -> (f64, f64) {
+    let z = &doc[method]["values"][f][o][i];
+    (z[0].as_f64().unwrap(), z[1].as_f64().unwrap())
+}
+
+#[test]
+fn frf_is_reciprocal_and_the_fast_method_states_its_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = small();
+    let out = dashpot(
+        dir.path(),
+        &[
+            "--quiet", "frf", &model, "--input", "1:uz", "--input", "5:uy", "--output", "1:uz",
+            "--output", "5:uy", "--output", "5:uy:acc", "--from", "0.05", "--to", "0.3",
+            "--points", "40", "--method", "both", "--json", "h.json", "--csv", "h.csv",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("fast vs direct: max |H_fast − H_direct| / max |H_direct| = "),
+        "{stdout}"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("h.json")).unwrap()).unwrap();
+    let hz: Vec<f64> = doc["frequency_hz"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(hz.len(), 40);
+    assert!((hz[0] - 0.05).abs() < 1e-12 && (hz[39] - 0.3).abs() < 1e-12);
+    for (f, fz) in hz.iter().enumerate() {
+        let w2 = (2.0 * std::f64::consts::PI * fz).powi(2);
+        // reciprocity: H(5uy ← 1uz) = H(1uz ← 5uy)
+        let (a, b) = (
+            value(&doc, "direct", f, 1, 0),
+            value(&doc, "direct", f, 0, 1),
+        );
+        let scale = a.0.hypot(a.1);
+        assert!(
+            (a.0 - b.0).hypot(a.1 - b.1) <= 1e-9 * scale,
+            "f = {fz}: {a:?} vs {b:?}"
+        );
+        // acceleration = −ω² displacement
+        let (x, acc) = (
+            value(&doc, "direct", f, 1, 1),
+            value(&doc, "direct", f, 2, 1),
+        );
+        assert!((acc.0 + w2 * x.0).hypot(acc.1 + w2 * x.1) <= 1e-12 * w2 * x.0.hypot(x.1));
+    }
+    // the fast method below its highest kept mode (40 modes reach 1.25 Hz)
+    let err = doc["fast_vs_direct"]["max_relative_to_peak"]
+        .as_f64()
+        .unwrap();
+    assert!(err < 1e-4, "fast error {err:e}");
+    assert!(doc["fast"]["projection"]["residual_kept"].as_u64().unwrap() >= 2);
+    let csv = std::fs::read_to_string(dir.path().join("h.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 41);
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("frequency_hz,omega_rad_s,direct 1:uz / 1:uz re"));
+}
+
+#[test]
+fn closed_loop_frf_between_actuator_and_sensor() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = small();
+    let ctrl = format!(
+        "{}/models/controllers/station.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let out = dashpot(
+        dir.path(),
+        &[
+            "--quiet",
+            "frf",
+            &model,
+            "--controller",
+            &ctrl,
+            "--input",
+            "actuator:0",
+            "--output",
+            "sensor:0",
+            "--from",
+            "0.05",
+            "--to",
+            "0.3",
+            "--points",
+            "30",
+            "--method",
+            "both",
+            "--json",
+            "h.json",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("h.json")).unwrap()).unwrap();
+    // the closed loop has the controller DOFs; the fast basis keeps them
+    let dof = doc["dof"].as_u64().unwrap();
+    assert!(dof > 1842, "{dof}");
+    assert_eq!(
+        doc["fast"]["projection"]["dofs_kept"].as_u64().unwrap(),
+        dof - 1842
+    );
+    let err = doc["fast_vs_direct"]["max_relative_to_peak"]
+        .as_f64()
+        .unwrap();
+    assert!(err < 1e-3, "closed-loop fast error {err:e}");
+    assert_eq!(doc["direct"]["info"]["lu_fallbacks"].as_u64().unwrap(), 0);
+}
+
+#[test]
+fn channel_errors_name_the_node_or_dof_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = small();
+    for (args, needle) in [
+        (
+            vec!["--input", "999999:uz", "--output", "1:uz"],
+            "node 999999 does not exist",
+        ),
+        (
+            vec!["--input", "1:uq", "--output", "1:uz"],
+            "'uq' is not a direction",
+        ),
+        (
+            vec!["--input", "1:uz", "--output", "1:uz:jerk"],
+            "'jerk' is not a quantity",
+        ),
+        (
+            vec!["--input", "actuator:0", "--output", "1:uz"],
+            "actuator 0 does not exist",
+        ),
+        (
+            vec![
+                "--input", "1:uz", "--output", "1:uz", "--from", "2", "--to", "1",
+            ],
+            "need 0 < from < to",
+        ),
+    ] {
+        let mut all = vec!["frf", model.as_str()];
+        all.extend(args.iter().copied());
+        all.extend(["--csv", "h.csv", "--json", "h.json"]);
+        let out = dashpot(dir.path(), &all);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(!dir.path().join("h.csv").exists() && !dir.path().join("h.json").exists());
+    }
+}
