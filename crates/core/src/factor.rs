@@ -126,6 +126,10 @@ pub struct SymmetricFactor {
     par: Par,
     scratch: MemBuffer,
     scratch_cols: usize,
+    /// The fill-reducing permutation (cached by the block solve).
+    perm: Vec<usize>,
+    /// Row-major staging of the block solve.
+    rows: Vec<f64>,
 }
 
 impl std::fmt::Debug for SymmetricFactor {
@@ -148,6 +152,8 @@ impl SymmetricFactor {
             par: Par::rayon(0),
             scratch: MemBuffer::new(faer::dyn_stack::StackReq::empty()),
             scratch_cols: 0,
+            perm: Vec::new(),
+            rows: Vec::new(),
         };
         f.refactor(a)?;
         Ok(f)
@@ -288,9 +294,122 @@ impl SymmetricFactor {
         );
     }
 
+    /// Solves `A X = B` in place for a block of `b` right-hand sides
+    /// stored column-major in `rhs` (`n × b`), reading the factor once for
+    /// all columns.
+    ///
+    /// On the simplicial path the block is staged row-major in pivot order,
+    /// `x̂_{i,c} = B_{p(i),c}` (one gather that also applies the
+    /// fill-reducing permutation), so every entry `l_{ij}` of L updates `b`
+    /// contiguous values: the forward sweep `ŷ_i −= l_{ij} ŷ_j` (unit L),
+    /// the scaling `ŷ_j /= d_j` and the backward sweep
+    /// `x̂_j −= Σ_i l_{ij} x̂_i` each stream L once, instead of once per
+    /// column (or per four columns) as the column-major solve does. The
+    /// arithmetic per entry is the same substitution. A supernodal factor
+    /// uses [`solve_in_place`](Self::solve_in_place).
+    pub fn solve_block_in_place(&mut self, rhs: &mut [f64], b: usize) {
+        let n = self.symbolic.n();
+        assert_eq!(rhs.len(), n * b, "rhs must be n × b");
+        let SymbolicCholeskyRaw::Simplicial(s) = self.symbolic.inner.raw() else {
+            self.solve_in_place(MatMut::from_column_major_slice_mut(rhs, n, b));
+            return;
+        };
+        if b == 0 {
+            return;
+        }
+        if self.perm.len() != n {
+            self.perm = self.symbolic.permutation();
+        }
+        let mut x = std::mem::take(&mut self.rows);
+        x.resize(n * b, 0.0);
+        for (i, &p) in self.perm.iter().enumerate() {
+            for c in 0..b {
+                x[i * b + c] = rhs[p + c * n];
+            }
+        }
+        let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
+        match b {
+            1 => block_ldlt_sweeps::<1>(cp, ri, lv, &mut x),
+            2 => block_ldlt_sweeps::<2>(cp, ri, lv, &mut x),
+            3 => block_ldlt_sweeps::<3>(cp, ri, lv, &mut x),
+            4 => block_ldlt_sweeps::<4>(cp, ri, lv, &mut x),
+            5 => block_ldlt_sweeps::<5>(cp, ri, lv, &mut x),
+            6 => block_ldlt_sweeps::<6>(cp, ri, lv, &mut x),
+            7 => block_ldlt_sweeps::<7>(cp, ri, lv, &mut x),
+            8 => block_ldlt_sweeps::<8>(cp, ri, lv, &mut x),
+            _ => block_ldlt_sweeps_dyn(cp, ri, lv, &mut x, b),
+        }
+        for (i, &p) in self.perm.iter().enumerate() {
+            for c in 0..b {
+                rhs[p + c * n] = x[i * b + c];
+            }
+        }
+        self.rows = x;
+    }
+
     /// Solves `A x = b` in place for one vector.
     pub fn solve_vec(&mut self, x: &mut [f64]) {
         let n = x.len();
         self.solve_in_place(MatMut::from_column_major_slice_mut(x, n, 1));
+    }
+}
+
+/// `x ← L⁻ᵀ D⁻¹ L⁻¹ x` for a simplicial LDLᵀ factor in compressed columns
+/// (`d_j` stored first in column `j`, then the entries of the unit lower
+/// L) and a row-major block `x` of `B` columns in pivot order.
+fn block_ldlt_sweeps<const B: usize>(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64]) {
+    let n = cp.len() - 1;
+    for j in 0..n {
+        let xj: [f64; B] = x[j * B..(j + 1) * B].try_into().expect("B values");
+        for k in cp[j] + 1..cp[j + 1] {
+            let (i, l) = (ri[k], lv[k]);
+            let xi = &mut x[i * B..(i + 1) * B];
+            for c in 0..B {
+                xi[c] -= l * xj[c];
+            }
+        }
+    }
+    for j in (0..n).rev() {
+        let d = 1.0 / lv[cp[j]];
+        let mut acc = [0.0f64; B];
+        for k in cp[j] + 1..cp[j + 1] {
+            let (i, l) = (ri[k], lv[k]);
+            let xi = &x[i * B..(i + 1) * B];
+            for c in 0..B {
+                acc[c] += l * xi[c];
+            }
+        }
+        let xj = &mut x[j * B..(j + 1) * B];
+        for c in 0..B {
+            xj[c] = xj[c] * d - acc[c];
+        }
+    }
+}
+
+/// [`block_ldlt_sweeps`] for a block width known only at run time.
+fn block_ldlt_sweeps_dyn(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64], b: usize) {
+    let n = cp.len() - 1;
+    let mut tmp = vec![0.0f64; b];
+    for j in 0..n {
+        tmp.copy_from_slice(&x[j * b..(j + 1) * b]);
+        for k in cp[j] + 1..cp[j + 1] {
+            let (i, l) = (ri[k], lv[k]);
+            for (xi, xj) in x[i * b..(i + 1) * b].iter_mut().zip(&tmp) {
+                *xi -= l * xj;
+            }
+        }
+    }
+    for j in (0..n).rev() {
+        let d = 1.0 / lv[cp[j]];
+        tmp.fill(0.0);
+        for k in cp[j] + 1..cp[j + 1] {
+            let (i, l) = (ri[k], lv[k]);
+            for (a, xi) in tmp.iter_mut().zip(&x[i * b..(i + 1) * b]) {
+                *a += l * xi;
+            }
+        }
+        for (xj, a) in x[j * b..(j + 1) * b].iter_mut().zip(&tmp) {
+            *xj = *xj * d - a;
+        }
     }
 }

@@ -97,3 +97,68 @@ fn exact_zero_pivot_is_reported_with_its_dof() {
         other => panic!("expected a zero pivot, got {other:?}"),
     }
 }
+
+/// 5-point Laplacian of an `nx × ny` grid (fill under AMD, a non-trivial
+/// permutation) shifted by `sigma`.
+fn grid(nx: usize, ny: usize, sigma: f64) -> sparse::SparseMat {
+    let n = nx * ny;
+    let id = |x: usize, y: usize| x + nx * y;
+    let mut blocks = Vec::new();
+    let mut t = Vec::new();
+    for y in 0..ny {
+        for x in 0..nx {
+            t.push((id(x, y), id(x, y), 4.0 - sigma));
+            for (a, b) in [(x + 1, y), (x, y + 1)] {
+                if a < nx && b < ny {
+                    blocks.push([id(x, y), id(a, b)]);
+                    t.push((id(x, y), id(a, b), -1.0));
+                    t.push((id(a, b), id(x, y), -1.0));
+                }
+            }
+        }
+    }
+    Pattern::from_blocks(n, blocks.iter().map(|b| &b[..])).assemble(t)
+}
+
+#[test]
+fn row_major_block_solve_matches_the_column_solve_on_indefinite_matrices() {
+    // σ = 1.3 lies inside the spectrum (0, 8): LDLᵀ with negative pivots
+    let mut simplicial = 0;
+    for (nx, ny, sigma) in [(23, 17, 1.3), (40, 40, -0.5), (7, 3, 2.2)] {
+        let a = grid(nx, ny, sigma);
+        let n = nx * ny;
+        let sym = SymbolicFactor::analyze(&a).unwrap();
+        let mut f = SymmetricFactor::ldlt(&sym, &a).unwrap();
+        assert!(sym.permutation().iter().enumerate().any(|(i, &p)| i != p));
+        simplicial += usize::from(!sym.is_supernodal());
+        for cols in [1usize, 2, 3, 5, 6, 8, 11] {
+            let b: Vec<f64> = (0..n * cols)
+                .map(|i| ((i * 7919 + 13) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let mut x = b.clone();
+            f.solve_block_in_place(&mut x, cols);
+            let mut y = b.clone();
+            f.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut y, n, cols));
+            let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (p, q) in x.iter().zip(&y) {
+                assert!(
+                    (p - q).abs() <= 1e-12 * scale,
+                    "{nx}x{ny} b={cols}: {p} vs {q}"
+                );
+            }
+            // and the residual of A X = B itself
+            for c in 0..cols {
+                let mut r = vec![0.0; n];
+                sparse::sym_matvec(a.as_ref(), &x[c * n..(c + 1) * n], &mut r);
+                let err = r
+                    .iter()
+                    .zip(&b[c * n..(c + 1) * n])
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0f64, f64::max);
+                assert!(err < 1e-10 * scale.max(1.0), "residual {err}");
+            }
+        }
+    }
+    // the row-major sweeps (not the supernodal fallback) were exercised
+    assert!(simplicial > 0);
+}
