@@ -16,69 +16,146 @@ const PAR_MIN_ROWS: usize = 4096;
 /// `X` is first staged row-major, so each entry of `A` reads `b`
 /// contiguous values (one cache line for `b ≤ 8`) instead of `b` values
 /// `n` apart. `scratch` is resized to `2 n b` values (row-major staging of
-/// `X` and of the result for the parallel pass).
+/// `X` and of the result).
 pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
-    let n = a.ncols();
-    assert_eq!(x.len(), n * b);
-    assert_eq!(y.len(), n * b);
     if b == 1 {
         dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
         return;
     }
+    block_product::<false>(a, x, y, b, scratch)
+}
+
+/// `Y = |A| |X|` (entrywise absolute values), the block form of the
+/// rounding-level estimate `ε ‖|A||x|‖`; layout as [`sym_matmat`].
+pub fn abs_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
+    block_product::<true>(a, x, y, b, scratch)
+}
+
+fn block_product<const ABS: bool>(
+    a: &SparseMat,
+    x: &[f64],
+    y: &mut [f64],
+    b: usize,
+    scratch: &mut Vec<f64>,
+) {
+    let n = a.ncols();
+    assert_eq!(x.len(), n * b);
+    assert_eq!(y.len(), n * b);
+    if b == 0 {
+        return;
+    }
     scratch.resize(2 * n * b, 0.0);
     let (xr, out_r) = scratch.split_at_mut(n * b);
-    let col_ptr = a.symbolic().col_ptr();
-    let row_idx = a.symbolic().row_idx();
-    let val = a.val();
-    let stage = |(i, r): (usize, &mut [f64])| {
-        for (c, v) in r.iter_mut().enumerate() {
-            *v = x[i + c * n];
+    let csc = Csc {
+        cp: a.symbolic().col_ptr(),
+        ri: a.symbolic().row_idx(),
+        val: a.val(),
+    };
+    let rows = |(r0, r): (usize, &mut [f64])| {
+        let i0 = r0 * STAGE_ROWS;
+        for (i, row) in r.chunks_mut(b).enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                let xv = x[i0 + i + c * n];
+                *v = if ABS { xv.abs() } else { xv };
+            }
         }
     };
-    let xr_ref: &[f64];
+    let chunk = STAGE_ROWS * b;
     if n < PAR_MIN_ROWS {
-        xr.chunks_mut(b).enumerate().for_each(stage);
-        xr_ref = xr;
-        let row = |j: usize, out: &mut [f64]| {
-            out.fill(0.0);
-            for k in col_ptr[j]..col_ptr[j + 1] {
-                let (i, v) = (row_idx[k], val[k]);
-                for (o, xv) in out.iter_mut().zip(&xr_ref[i * b..(i + 1) * b]) {
-                    *o += v * xv;
-                }
-            }
-        };
-        for (j, out) in out_r.chunks_mut(b).enumerate() {
-            row(j, out);
-        }
+        xr.chunks_mut(chunk).enumerate().for_each(rows);
     } else {
-        xr.par_chunks_mut(b)
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(stage);
-        xr_ref = xr;
-        let row = |j: usize, out: &mut [f64]| {
-            out.fill(0.0);
-            for k in col_ptr[j]..col_ptr[j + 1] {
-                let (i, v) = (row_idx[k], val[k]);
-                for (o, xv) in out.iter_mut().zip(&xr_ref[i * b..(i + 1) * b]) {
-                    *o += v * xv;
-                }
-            }
-        };
-        out_r
-            .par_chunks_mut(b)
-            .with_min_len(512)
-            .enumerate()
-            .for_each(|(j, out)| row(j, out));
+        xr.par_chunks_mut(chunk).enumerate().for_each(rows);
     }
-    // transpose the row-major staging into the column-major result
+    let xr = &*xr;
+    let prod = |(r0, out): (usize, &mut [f64])| {
+        let j0 = r0 * STAGE_ROWS;
+        match b {
+            2 => product_rows::<2, ABS>(csc, xr, out, j0),
+            3 => product_rows::<3, ABS>(csc, xr, out, j0),
+            4 => product_rows::<4, ABS>(csc, xr, out, j0),
+            5 => product_rows::<5, ABS>(csc, xr, out, j0),
+            6 => product_rows::<6, ABS>(csc, xr, out, j0),
+            7 => product_rows::<7, ABS>(csc, xr, out, j0),
+            8 => product_rows::<8, ABS>(csc, xr, out, j0),
+            _ => product_rows_dyn::<ABS>(csc, xr, out, j0, b),
+        }
+    };
+    if n < PAR_MIN_ROWS {
+        out_r.chunks_mut(chunk).enumerate().for_each(prod);
+    } else {
+        out_r.par_chunks_mut(chunk).enumerate().for_each(prod);
+    }
+    // transpose the row-major result into the column-major `y`
     let out_r = &*out_r;
-    y.par_chunks_mut(n).enumerate().for_each(|(c, yc)| {
+    let back = |(c, yc): (usize, &mut [f64])| {
         for (j, v) in yc.iter_mut().enumerate() {
             *v = out_r[j * b + c];
         }
-    });
+    };
+    if n < PAR_MIN_ROWS {
+        y.chunks_mut(n).enumerate().for_each(back);
+    } else {
+        y.par_chunks_mut(n).enumerate().for_each(back);
+    }
+}
+
+/// Rows per parallel task of the block products (large tasks: few
+/// synchronisations on a loaded machine).
+const STAGE_ROWS: usize = 16384;
+
+/// The compressed columns of a symmetric matrix (both triangles: column
+/// `j` is also row `j`).
+#[derive(Clone, Copy)]
+struct Csc<'a> {
+    cp: &'a [usize],
+    ri: &'a [usize],
+    val: &'a [f64],
+}
+
+impl Csc<'_> {
+    /// Entry `k`: its row and value (`|value|` with `ABS`).
+    #[inline]
+    fn entry<const ABS: bool>(&self, k: usize) -> (usize, f64) {
+        let v = self.val[k];
+        (self.ri[k], if ABS { v.abs() } else { v })
+    }
+}
+
+/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out`.
+#[inline]
+fn product_rows<const B: usize, const ABS: bool>(
+    a: Csc<'_>,
+    xr: &[f64],
+    out: &mut [f64],
+    j0: usize,
+) {
+    for (jj, o) in out.chunks_exact_mut(B).enumerate() {
+        let j = j0 + jj;
+        let mut acc = [0.0f64; B];
+        for k in a.cp[j]..a.cp[j + 1] {
+            let (i, v) = a.entry::<ABS>(k);
+            let xi: &[f64; B] = xr[i * B..(i + 1) * B].try_into().expect("B values");
+            for c in 0..B {
+                acc[c] += v * xi[c];
+            }
+        }
+        o.copy_from_slice(&acc);
+    }
+}
+
+/// [`product_rows`] for a width known only at run time.
+#[inline]
+fn product_rows_dyn<const ABS: bool>(a: Csc<'_>, xr: &[f64], out: &mut [f64], j0: usize, b: usize) {
+    for (jj, o) in out.chunks_exact_mut(b).enumerate() {
+        let j = j0 + jj;
+        o.fill(0.0);
+        for k in a.cp[j]..a.cp[j + 1] {
+            let (i, v) = a.entry::<ABS>(k);
+            for (oc, xc) in o.iter_mut().zip(&xr[i * b..(i + 1) * b]) {
+                *oc += v * xc;
+            }
+        }
+    }
 }
 
 /// Column-major view of the first `cols` columns of an `n`-row buffer.
@@ -250,5 +327,77 @@ impl SplitMix64 {
     /// Fills `x` with uniform values in `[-1, 1)`.
     pub fn fill(&mut self, x: &mut [f64]) {
         x.iter_mut().for_each(|v| *v = self.next_f64());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dashpot_core::sparse::Pattern;
+
+    /// A symmetric banded matrix with mixed signs (both triangles stored).
+    fn banded(n: usize) -> SparseMat {
+        let mut blocks = Vec::new();
+        let mut t = Vec::new();
+        let mut rng = SplitMix64::new(7);
+        for i in 0..n {
+            t.push((i, i, 3.0 + rng.next_f64()));
+            for d in [1usize, 7, 50] {
+                if i + d < n {
+                    let v = rng.next_f64();
+                    blocks.push([i, i + d]);
+                    t.push((i, i + d, v));
+                    t.push((i + d, i, v));
+                }
+            }
+        }
+        Pattern::from_blocks(n, blocks.iter().map(|b| &b[..])).assemble(t)
+    }
+
+    fn abs_of(a: &SparseMat) -> SparseMat {
+        let n = a.nrows();
+        let mut t = Vec::new();
+        for j in 0..n {
+            for (&i, v) in a
+                .symbolic()
+                .row_idx_of_col_raw(j)
+                .iter()
+                .zip(a.val_of_col(j))
+            {
+                t.push((i, j, v.abs()));
+            }
+        }
+        Pattern::of(a).assemble(t)
+    }
+
+    #[test]
+    fn block_products_equal_column_by_column_products() {
+        // below and above the parallel threshold
+        for n in [300usize, 3 * STAGE_ROWS + 17] {
+            let a = banded(n);
+            let abs_a = abs_of(&a);
+            let mut rng = SplitMix64::new(n as u64);
+            let mut scratch = Vec::new();
+            for b in [1usize, 2, 3, 6, 8, 11] {
+                let mut x = vec![0.0; n * b];
+                rng.fill(&mut x);
+                let (mut y, mut ya) = (vec![0.0; n * b], vec![0.0; n * b]);
+                sym_matmat(&a, &x, &mut y, b, &mut scratch);
+                abs_matmat(&a, &x, &mut ya, b, &mut scratch);
+                for c in 0..b {
+                    let col = c * n..(c + 1) * n;
+                    let xa: Vec<f64> = x[col.clone()].iter().map(|v| v.abs()).collect();
+                    let (mut r, mut ra) = (vec![0.0; n], vec![0.0; n]);
+                    dashpot_core::sparse::sym_matvec(a.as_ref(), &x[col.clone()], &mut r);
+                    dashpot_core::sparse::sym_matvec(abs_a.as_ref(), &xa, &mut ra);
+                    for ((p, q), (pa, qa)) in
+                        y[col.clone()].iter().zip(&r).zip(ya[col].iter().zip(&ra))
+                    {
+                        assert!((p - q).abs() <= 1e-13 * (1.0 + q.abs()), "n={n} b={b}");
+                        assert!((pa - qa).abs() <= 1e-13 * (1.0 + qa.abs()), "n={n} b={b}");
+                    }
+                }
+            }
+        }
     }
 }

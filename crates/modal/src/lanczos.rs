@@ -22,6 +22,15 @@
 //! random vectors `OP r` orthogonalized against everything, so the block
 //! never shrinks until the whole space is exhausted.
 //!
+//! Cost per block step (what the layout is for): `M V` and `M Y` are kept
+//! beside `V` and `Y`, so the `M` inner products with the basis are one
+//! gemm `(MV)ᵀ W`, the update `W ← W − V H` another, and a step needs a
+//! single sparse `M` product (of the orthogonalized block; its
+//! normalized columns are the next step's operator input `M v`). The
+//! block is normalized by Cholesky–QR twice (two `b × b` Gram matrices,
+//! four passes over the block), falling back to modified Gram–Schmidt
+//! with the deflation test when a column is (nearly) dependent.
+//!
 //! Every vector entering the basis is an `OP` image, so for a singular `M`
 //! the basis stays in `range(OP)`, where the `M` semi-inner product is an
 //! inner product (for `K ⪰ 0` with no common null vector of `K` and `M`).
@@ -48,6 +57,37 @@ const NEAR_SHIFT: f64 = 1e-3;
 /// this fraction of a column's `M`-norm (Daniel–Gragg–Kaufman–Stewart).
 const DGKS: f64 = 0.5;
 
+/// The Cholesky–QR fast path of the block normalization needs every
+/// column to keep this fraction of its `M`-norm against the preceding
+/// columns of its block (else modified Gram–Schmidt with the deflation
+/// test runs).
+const CHOLQR_MIN: f64 = 1e-3;
+
+/// `R` upper triangular with `G = Rᵀ R` (`G` symmetrized), or `None` when
+/// `G` is not numerically positive definite.
+fn chol_upper(g: &Mat<f64>) -> Option<Mat<f64>> {
+    let k = g.nrows();
+    let gs = Mat::from_fn(k, k, |i, j| 0.5 * (g[(i, j)] + g[(j, i)]));
+    let llt = gs.llt(faer::Side::Lower).ok()?;
+    let r = llt.L().transpose().to_owned();
+    (0..k).all(|c| r[(c, c)] > 0.0).then_some(r)
+}
+
+/// `R⁻¹` of a small upper-triangular `R` with a positive diagonal (back
+/// substitution, column by column).
+fn upper_inverse(r: &Mat<f64>) -> Mat<f64> {
+    let k = r.nrows();
+    let mut x = Mat::<f64>::zeros(k, k);
+    for c in 0..k {
+        for i in (0..=c).rev() {
+            let rhs = if i == c { 1.0 } else { 0.0 };
+            let s: f64 = (i + 1..=c).map(|l| r[(i, l)] * x[(l, c)]).sum();
+            x[(i, c)] = (rhs - s) / r[(i, i)];
+        }
+    }
+    x
+}
+
 /// Counters and timers accumulated over a whole modal solve.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Stats {
@@ -64,6 +104,8 @@ pub(crate) struct Stats {
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Locked {
     pub vecs: Vec<f64>,
+    /// `M Y`, kept beside `Y` (same layout).
+    pub mvecs: Vec<f64>,
     pub lambda: Vec<f64>,
     /// `|λ|` at or below this is rounding noise for that vector (set by
     /// the purification step; 0 until then).
@@ -129,13 +171,20 @@ struct Work<'a> {
     n: usize,
     b: usize,
     M: &'a SparseMat,
+    /// The basis `V` (`n × cap`, column-major, `Vᵀ M V = I`).
     v: Vec<f64>,
+    /// `M V`, kept beside `V`: the `M` inner products with the basis are
+    /// `(MV)ᵀ w` (no `M` product of `w` needed), and the last block's
+    /// columns are the operator input `M v` of the next step.
+    mv: Vec<f64>,
     t: Mat<f64>,
     w: Vec<f64>,
     mw: Vec<f64>,
-    /// `M` times the last (unprocessed) block.
-    mvb: Vec<f64>,
     scratch: Vec<f64>,
+    /// Per column of `w`: the squared `M`-norm removed against `V` so far
+    /// (the reference norm of the deflation test is
+    /// `ν0² = ‖w_final‖²_M + removed`: `w` without its locked part).
+    removed: Vec<f64>,
     nu0: Vec<f64>,
 }
 
@@ -154,25 +203,18 @@ impl<'a> Work<'a> {
     }
 
     /// One classical Gram–Schmidt pass of `w` (first `bb` columns) against
-    /// the locked `Y` and `V[0..nv)` in the `M` inner product (`mw` must
-    /// hold `M w`; it is stale afterwards). The
-    /// coefficients against `V` are added to `T[0..nv, col0..col0+bb)` when
-    /// `col0` is given.
-    fn orth_pass(&mut self, locked: &Locked, nv: usize, bb: usize, col0: Option<usize>) {
-        self.orth_pass_ref(locked, 0, nv, bb, col0, false)
-    }
-
-    /// [`orth_pass`](Self::orth_pass); with `reduce_ref` (first pass, right
-    /// after [`record_norms`](Self::record_norms)) the reference norms of
-    /// the deflation test become those of `w` without its locked part,
-    /// `ν0² = ‖w‖²_M − ‖Yᵀ M w‖²` (`Y` is `M`-orthonormal).
+    /// the locked `Y` and `V[from..nv)` in the `M` inner product: the
+    /// coefficients are `(MY)ᵀ w` and `(MV)ᵀ w` (stored images, so no `M`
+    /// product of `w`; `mw` is stale afterwards). The coefficients against
+    /// `V` are added to `T[from..nv, col0..col0+bb)` when `col0` is given,
+    /// and their squares to `removed`. Returns, per column, the squared
+    /// norm of all coefficients of the pass (locked ones included).
     ///
-    /// Why without the locked part: the test asks whether `w` depends on
-    /// the Krylov basis `V`; `OP` amplifies the locked directions by their
-    /// θ, so measured against `‖OP v‖_M` a column with a usable new part
-    /// could look deflated. The subtraction of squares loses accuracy only
-    /// when `ν0 ≲ √ε ‖w‖_M`; it then overestimates `ν0` (a stricter test,
-    /// never a false acceptance).
+    /// The locked part is left out of `removed` on purpose: the deflation
+    /// test asks whether `w` depends on the Krylov basis `V`; `OP`
+    /// amplifies the locked directions by their θ, so measured against
+    /// the whole `‖OP v‖_M` a column with a usable new part could look
+    /// deflated.
     ///
     /// Not cured by this: the same amplification of large-θ directions
     /// already in `V` (zero modes not yet locked). With σ at the rounding
@@ -182,78 +224,121 @@ impl<'a> Work<'a> {
     /// breakdown (fewer vectors than the rank bound), never as an
     /// exhausted space; the driver keeps the ratio moderate by placing σ
     /// from the Ritz estimate of the wanted eigenvalues (`far_check`).
-    ///
-    /// Only `V[from..nv)` is used (`from > 0`: the local first pass of
-    /// [`expand`](Self::expand)).
-    fn orth_pass_ref(
+    fn orth_pass(
         &mut self,
         locked: &Locked,
         from: usize,
         nv: usize,
         bb: usize,
         col0: Option<usize>,
-        reduce_ref: bool,
-    ) {
+    ) -> Vec<f64> {
         let n = self.n;
         let par = par_for(n);
         let ny = locked.len();
+        let mut sq = vec![0.0; bb];
         if ny > 0 {
-            let y = view(&locked.vecs, n, ny);
             let mut g = Mat::<f64>::zeros(ny, bb);
-            kernels::inner(y, view(&self.mw, n, bb), g.as_mut(), par);
-            kernels::subtract(y, g.as_ref(), view_mut(&mut self.w, n, bb), par);
-            if reduce_ref {
-                for c in 0..bb {
-                    let g2: f64 = (0..ny).map(|i| g[(i, c)] * g[(i, c)]).sum();
-                    self.nu0[c] = (self.nu0[c] * self.nu0[c] - g2).max(0.0).sqrt();
-                }
+            kernels::inner(
+                view(&locked.mvecs, n, ny),
+                view(&self.w, n, bb),
+                g.as_mut(),
+                par,
+            );
+            kernels::subtract(
+                view(&locked.vecs, n, ny),
+                g.as_ref(),
+                view_mut(&mut self.w, n, bb),
+                par,
+            );
+            for (c, s) in sq.iter_mut().enumerate() {
+                *s += (0..ny).map(|i| g[(i, c)] * g[(i, c)]).sum::<f64>();
             }
         }
         if nv > from {
             let k = nv - from;
             let v = MatRef::from_column_major_slice(&self.v[from * n..nv * n], n, k);
+            let mv = MatRef::from_column_major_slice(&self.mv[from * n..nv * n], n, k);
             let mut h = Mat::<f64>::zeros(k, bb);
-            kernels::inner(v, view(&self.mw, n, bb), h.as_mut(), par);
+            kernels::inner(mv, view(&self.w, n, bb), h.as_mut(), par);
             kernels::subtract(v, h.as_ref(), view_mut(&mut self.w, n, bb), par);
-            if let Some(c0) = col0 {
-                for c in 0..bb {
+            for c in 0..bb {
+                let h2: f64 = (0..k).map(|i| h[(i, c)] * h[(i, c)]).sum();
+                sq[c] += h2;
+                self.removed[c] += h2;
+                if let Some(c0) = col0 {
                     for i in 0..k {
                         self.t[(from + i, c0 + c)] += h[(i, c)];
                     }
                 }
             }
         }
+        sq
+    }
+
+    /// Orthogonalizes the `bb` columns of `w` (fresh `OP` images) against
+    /// `Y` and `V[0..nv)`: a first classical Gram–Schmidt pass against `Y`
+    /// and `V[local_from..nv)`, then one full pass against `Y` and
+    /// `V[0..nv)` as the reorthogonalization, and a third (full) one only
+    /// where the second still removed more than half of a column's norm
+    /// (the Daniel–Gragg–Kaufman–Stewart criterion, "twice is enough").
+    /// Ends with `mw = M w` (the one `M` product of a step) and the
+    /// reference norms `ν0`.
+    ///
+    /// The norm before the second pass needs no `M` product: by
+    /// Pythagoras (`V`, `Y` `M`-orthonormal) it is
+    /// `‖w_after‖² + ‖h₂‖²`, a sum of positive terms.
+    #[allow(clippy::too_many_arguments)]
+    fn orthogonalize(
+        &mut self,
+        locked: &Locked,
+        local_from: usize,
+        nv: usize,
+        bb: usize,
+        col0: Option<usize>,
+        stats: &mut Stats,
+    ) {
+        self.removed.clear();
+        self.removed.resize(bb, 0.0);
+        self.orth_pass(locked, local_from, nv, bb, col0);
+        let h2 = self.orth_pass(locked, 0, nv, bb, col0);
+        self.m_times_w(bb, stats);
+        let after = self.col_norms(bb);
+        if after
+            .iter()
+            .zip(&h2)
+            .any(|(a, h)| a * a < DGKS * DGKS * (a * a + h))
+        {
+            self.orth_pass(locked, 0, nv, bb, col0);
+            self.m_times_w(bb, stats);
+        }
+        let after = self.col_norms(bb);
+        self.nu0 = after
+            .iter()
+            .zip(&self.removed)
+            .map(|(a, r)| (a * a + r).sqrt())
+            .collect();
     }
 
     /// `M`-normalizes the `bb` columns of `w` one by one (modified
     /// Gram–Schmidt, twice, against the columns this call has already
     /// accepted, starting after `acc0` accepted ones), appending the
-    /// accepted ones to `V` at `start + acc` and their `M` images to `mvb`.
-    /// When `col0` is given the triangular factor goes to
-    /// `T[start.., col0..]`. Returns the new accepted count.
-    fn normalize(
-        &mut self,
-        start: usize,
-        acc0: usize,
-        bb: usize,
-        col0: Option<usize>,
-        mw_fresh: bool,
-        stats: &mut Stats,
-    ) -> usize {
-        let n = self.n;
-        if !mw_fresh {
-            self.m_times_w(bb, stats);
+    /// accepted ones to `V` at `start + acc` and their `M` images to `MV`.
+    /// `mw` must hold `M w`. When `col0` is given the triangular factor
+    /// goes to `T[start.., col0..]`. Returns the new accepted count.
+    fn normalize(&mut self, start: usize, acc0: usize, bb: usize, col0: Option<usize>) -> usize {
+        if let Some(acc) = self.normalize_block(start, acc0, bb, col0) {
+            return acc;
         }
+        let n = self.n;
         let mut acc = acc0;
         for c in 0..bb {
             let (wc, mwc) = (c * n..(c + 1) * n, c * n..(c + 1) * n);
             for _pass in 0..2 {
                 for a in 0..acc {
                     let qa = (start + a) * n..(start + a + 1) * n;
-                    let mqa = a * n..(a + 1) * n;
-                    let r = kernels::dot(&self.mvb[mqa.clone()], &self.w[wc.clone()]);
-                    kernels::axpy(-r, &self.v[qa], &mut self.w[wc.clone()]);
-                    kernels::axpy(-r, &self.mvb[mqa], &mut self.mw[mwc.clone()]);
+                    let r = kernels::dot(&self.mv[qa.clone()], &self.w[wc.clone()]);
+                    kernels::axpy(-r, &self.v[qa.clone()], &mut self.w[wc.clone()]);
+                    kernels::axpy(-r, &self.mv[qa], &mut self.mw[mwc.clone()]);
                     if let Some(c0) = col0 {
                         self.t[(start + a, c0 + c)] += r;
                     }
@@ -262,14 +347,11 @@ impl<'a> Work<'a> {
             let nu2 = kernels::dot(&self.w[wc.clone()], &self.mw[mwc.clone()]);
             let nu = nu2.max(0.0).sqrt();
             if nu > DEFLATION * self.nu0[c] && nu > 0.0 {
-                let dst = (start + acc) * n;
-                for (d, s) in self.v[dst..dst + n].iter_mut().zip(&self.w[wc.clone()]) {
+                let dst = (start + acc) * n..(start + acc + 1) * n;
+                for (d, s) in self.v[dst.clone()].iter_mut().zip(&self.w[wc.clone()]) {
                     *d = s / nu;
                 }
-                for (d, s) in self.mvb[acc * n..(acc + 1) * n]
-                    .iter_mut()
-                    .zip(&self.mw[mwc.clone()])
-                {
+                for (d, s) in self.mv[dst].iter_mut().zip(&self.mw[mwc.clone()]) {
                     *d = s / nu;
                 }
                 if let Some(c0) = col0 {
@@ -279,6 +361,87 @@ impl<'a> Work<'a> {
             }
         }
         acc
+    }
+
+    /// The fast path of [`normalize`](Self::normalize) for a block with
+    /// no (near-)dependent column: Cholesky–QR twice in the `M` inner
+    /// product, `G = Wᵀ M W = R₁ᵀ R₁`, `Q₁ = W R₁⁻¹`, then the same for
+    /// `Q₁` (`R₂`), so `W = Q R` with `R = R₂ R₁` upper triangular (the
+    /// factor MGS would give) and `M Q = (M W) R⁻¹`. Four passes over the
+    /// `n × bb` block instead of the `O(bb²)` level-1 passes of MGS.
+    ///
+    /// Taken only when every column keeps at least `CHOLQR_MIN` of its
+    /// norm against the preceding ones (`R₁[c,c] ≥ CHOLQR_MIN ‖w_c‖_M`:
+    /// `κ(W)` moderate, so one Cholesky–QR already orthogonalizes to
+    /// `ε κ²` and the second to `ε`) and none is deflated
+    /// (`R₁[c,c] > DEFLATION · ν0_c`); otherwise `None`, and the caller
+    /// runs MGS with the deflation test on the untouched `w`, `mw`.
+    fn normalize_block(
+        &mut self,
+        start: usize,
+        acc0: usize,
+        bb: usize,
+        col0: Option<usize>,
+    ) -> Option<usize> {
+        let n = self.n;
+        let par = par_for(n);
+        let s = start + acc0;
+        let gram = |x: &[f64], mx: &[f64]| {
+            let mut g = Mat::<f64>::zeros(bb, bb);
+            kernels::inner(view(x, n, bb), view(mx, n, bb), g.as_mut(), par);
+            g
+        };
+        let g = gram(&self.w, &self.mw);
+        let r1 = chol_upper(&g)?;
+        for c in 0..bb {
+            if !(r1[(c, c)] >= CHOLQR_MIN * g[(c, c)].max(0.0).sqrt()
+                && r1[(c, c)] > DEFLATION * self.nu0[c])
+            {
+                return None;
+            }
+        }
+        let r1i = upper_inverse(&r1);
+        let (vs, ve) = (s * n, (s + bb) * n);
+        kernels::combine(
+            view(&self.w, n, bb),
+            r1i.as_ref(),
+            view_mut(&mut self.v[vs..ve], n, bb),
+            par,
+        );
+        kernels::combine(
+            view(&self.mw, n, bb),
+            r1i.as_ref(),
+            view_mut(&mut self.mv[vs..ve], n, bb),
+            par,
+        );
+        let g2 = gram(&self.v[vs..ve], &self.mv[vs..ve]);
+        // w, mw are still intact: MGS can take over
+        let r2 = chol_upper(&g2)?;
+        let r2i = upper_inverse(&r2);
+        kernels::combine(
+            view(&self.v[vs..ve], n, bb),
+            r2i.as_ref(),
+            view_mut(&mut self.w, n, bb),
+            par,
+        );
+        self.v[vs..ve].copy_from_slice(&self.w[..n * bb]);
+        kernels::combine(
+            view(&self.mv[vs..ve], n, bb),
+            r2i.as_ref(),
+            view_mut(&mut self.mw, n, bb),
+            par,
+        );
+        self.mv[vs..ve].copy_from_slice(&self.mw[..n * bb]);
+        if let Some(c0) = col0 {
+            let r = &r2 * &r1;
+            for c in 0..bb {
+                for a in 0..c {
+                    self.t[(s + a, c0 + c)] += r[(a, c)];
+                }
+                self.t[(s + c, c0 + c)] = r[(c, c)];
+            }
+        }
+        Some(acc0 + bb)
     }
 
     /// `‖w_c‖_M` of the first `bb` columns (needs `mw = M w`).
@@ -292,18 +455,6 @@ impl<'a> Work<'a> {
                     .sqrt()
             })
             .collect()
-    }
-
-    /// Records `ν0_c = ‖w_c‖_M` (needs `mw = M w`).
-    fn record_norms(&mut self, bb: usize) {
-        let n = self.n;
-        self.nu0.resize(bb, 0.0);
-        for c in 0..bb {
-            let r = c * n..(c + 1) * n;
-            self.nu0[c] = kernels::dot(&self.w[r.clone()], &self.mw[r])
-                .max(0.0)
-                .sqrt();
-        }
     }
 
     /// Fills the block at `start + acc0 ..` up to `b` columns with fresh
@@ -333,30 +484,20 @@ impl<'a> Work<'a> {
         stats.solve_columns += k;
         stats.block_solves += 1;
         let t = Instant::now();
-        self.m_times_w(k, stats);
-        self.record_norms(k);
         let nv = start + acc0;
-        self.orth_pass_ref(locked, 0, nv, k, None, true);
-        self.m_times_w(k, stats);
-        self.orth_pass(locked, nv, k, None);
-        let acc = self.normalize(start, acc0, k, None, false, stats);
+        self.orthogonalize(locked, 0, nv, k, None, stats);
+        let acc = self.normalize(start, acc0, k, None);
         stats.orth_seconds += t.elapsed().as_secs_f64();
         acc
     }
 
-    /// One block step: `W = OP V[j0..j1)` (`mvb` holds `M V[j0..j1)`),
-    /// orthogonalized against `Y` and `V[0..j1)`, normalized and appended
-    /// at `j1`. Returns the number of columns appended (0 = exhausted).
-    ///
-    /// Orthogonalization: a first classical Gram–Schmidt pass against `Y`
-    /// and only the blocks `V[local_from..j1)` the recurrence couples `W`
-    /// to (the previous and current block; after a thick restart, all of
-    /// `V`: the arrowhead), then one full pass against `Y` and `V[0..j1)`
-    /// as the reorthogonalization, and a third (full) one only where that
-    /// pass still removed more than half of a column's norm (the DGKS
-    /// criterion, "twice is enough"). In exact arithmetic `W` is already
-    /// orthogonal to the distant blocks after the first pass, so the
-    /// full pass is the second pass of CGS2 at the cost of one.
+    /// One block step: `W = OP V[j0..j1)` (the operator input
+    /// `M V[j0..j1)` is `MV[j0..j1)`), orthogonalized against `Y` and
+    /// `V[0..j1)` ([`orthogonalize`](Self::orthogonalize): the first pass
+    /// only against the blocks `V[local_from..j1)` the recurrence couples
+    /// `W` to — the previous and current block; after a thick restart,
+    /// all of `V`, the arrowhead), normalized and appended at `j1`.
+    /// Returns the number of columns appended (0 = exhausted).
     #[allow(clippy::too_many_arguments)]
     fn expand(
         &mut self,
@@ -370,26 +511,15 @@ impl<'a> Work<'a> {
     ) -> usize {
         let n = self.n;
         let bb = j1 - j0;
-        self.w[..n * bb].copy_from_slice(&self.mvb[..n * bb]);
+        self.w[..n * bb].copy_from_slice(&self.mv[j0 * n..j1 * n]);
         let t = Instant::now();
         op.solve_block(&mut self.w, n, bb);
         stats.solve_seconds += t.elapsed().as_secs_f64();
         stats.solve_columns += bb;
         stats.block_solves += 1;
         let t = Instant::now();
-        self.m_times_w(bb, stats);
-        self.record_norms(bb);
-        self.orth_pass_ref(locked, local_from, j1, bb, Some(j0), true);
-        self.m_times_w(bb, stats);
-        let before = self.col_norms(bb);
-        self.orth_pass(locked, j1, bb, Some(j0));
-        self.m_times_w(bb, stats);
-        let after = self.col_norms(bb);
-        if before.iter().zip(&after).any(|(b, a)| *a < DGKS * b) {
-            self.orth_pass(locked, j1, bb, Some(j0));
-            self.m_times_w(bb, stats);
-        }
-        let acc = self.normalize(j1, 0, bb, Some(j0), true, stats);
+        self.orthogonalize(locked, local_from, j1, bb, Some(j0), stats);
+        let acc = self.normalize(j1, 0, bb, Some(j0));
         stats.orth_seconds += t.elapsed().as_secs_f64();
         if acc < self.b {
             self.top_up(op, locked, j1, acc, rng, stats)
@@ -422,11 +552,12 @@ pub(crate) fn run(
         b,
         M,
         v: vec![0.0; n * cap],
+        mv: vec![0.0; n * cap],
         t: Mat::zeros(cap, cap),
         w: vec![0.0; n * b],
         mw: vec![0.0; n * b],
-        mvb: vec![0.0; n * b],
         scratch: Vec::new(),
+        removed: Vec::new(),
         nu0: Vec::new(),
     };
     let mut tmp = vec![0.0; n * m];
@@ -552,10 +683,17 @@ pub(crate) fn run(
             let s = Mat::from_fn(nt, lock.len(), |k, c| u[(k, lock[c])]);
             let old = locked.len();
             locked.vecs.resize(n * (old + lock.len()), 0.0);
+            locked.mvecs.resize(n * (old + lock.len()), 0.0);
             kernels::combine(
                 view(&work.v, n, nt),
                 s.as_ref(),
                 view_mut(&mut locked.vecs[n * old..], n, lock.len()),
+                par,
+            );
+            kernels::combine(
+                view(&work.mv, n, nt),
+                s.as_ref(),
+                view_mut(&mut locked.mvecs[n * old..], n, lock.len()),
                 par,
             );
             for &i in &lock {
@@ -595,20 +733,23 @@ pub(crate) fn run(
         let keep = &keep_idx[..p];
         let t = Instant::now();
         let s = Mat::from_fn(nt, p, |k, c| u[(k, keep[c])]);
-        kernels::combine(
-            view(&work.v, n, nt),
-            s.as_ref(),
-            view_mut(&mut tmp, n, p),
-            par,
-        );
+        // V ← [V S, V_last] and the same for MV (MV S = M (V S))
+        for basis in [&mut work.v, &mut work.mv] {
+            kernels::combine(
+                view(basis, n, nt),
+                s.as_ref(),
+                view_mut(&mut tmp, n, p),
+                par,
+            );
+            basis.copy_within(nt * n..cols * n, p * n);
+            basis[..p * n].copy_from_slice(&tmp[..p * n]);
+        }
         // coupling of the last block to the kept vectors: C S
         let cs = Mat::from_fn(bl, p, |r, c| {
             (0..nt)
                 .map(|k| work.t[(nt + r, k)] * s[(k, c)])
                 .sum::<f64>()
         });
-        work.v.copy_within(nt * n..cols * n, p * n);
-        work.v[..p * n].copy_from_slice(&tmp[..p * n]);
         work.t.fill(0.0);
         for (c, &i) in keep.iter().enumerate() {
             work.t[(c, c)] = theta[i];

@@ -16,7 +16,6 @@ use std::time::Instant;
 
 use dashpot_core::factor::{Inertia, SymbolicFactor, SymmetricFactor};
 use dashpot_core::{CoreError, Pattern, SparseMat};
-use faer::MatMut;
 
 use crate::error::Result;
 
@@ -173,13 +172,10 @@ impl ShiftInvert {
 
     /// Solves `(K − σM) X = B` in place for a block (`n × cols`,
     /// column-major). `OP x` is this solve applied to `M x`.
+    /// One read of the factor serves all columns
+    /// ([`SymmetricFactor::solve_block_in_place`]).
     pub fn solve_block(&mut self, rhs: &mut [f64], n: usize, cols: usize) {
-        self.factor
-            .solve_in_place(MatMut::from_column_major_slice_mut(
-                &mut rhs[..n * cols],
-                n,
-                cols,
-            ));
+        self.factor.solve_block_in_place(&mut rhs[..n * cols], cols);
     }
 
     /// `λ = σ + 1/θ`.

@@ -458,60 +458,69 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     };
     let (nk, nm) = (norm1(K), norm1(M));
     let mut modes = Vec::with_capacity(idx.len());
-    let mut kphi = vec![0.0; n];
-    let mut mphi = vec![0.0; n];
-    let mut abs_k = vec![0.0; n];
-    let mut abs_m = vec![0.0; n];
     // zero modes: max ε‖|K||φ|‖/‖Mφ‖ and max |λ|
     let mut zero_floor: Option<(f64, f64)> = None;
-    for (r, &i) in idx.iter().enumerate() {
-        let phi = locked.vecs[i * n..(i + 1) * n].to_vec();
-        dashpot_core::sparse::sym_matvec(K.as_ref(), &phi, &mut kphi);
-        dashpot_core::sparse::sym_matvec(M.as_ref(), &phi, &mut mphi);
-        let lambda = locked.lambda[i];
-        let gm = kernels::dot(&phi, &mphi);
-        let res: Vec<f64> = kphi
-            .iter()
-            .zip(&mphi)
-            .map(|(k, m)| k - lambda * m)
-            .collect();
-        abs_product(K, &phi, &mut abs_k);
-        abs_product(M, &phi, &mut abs_m);
-        let rigid = lambda.abs() * kernels::norm2(&mphi)
-            <= params.rigid_tol * f64::EPSILON * kernels::norm2(&abs_k);
-        if rigid {
-            let level = f64::EPSILON * kernels::norm2(&abs_k) / kernels::norm2(&mphi);
-            let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
-            zero_floor = Some((f.max(level), l.max(lambda.abs())));
+    // K Φ, M Φ, |K||Φ|, |M||Φ| for blocks of modes: one pass over K or M
+    // per block instead of one per mode
+    const CHUNK: usize = 8;
+    let mut scratch = Vec::new();
+    let mut prods = vec![vec![0.0; n * CHUNK.min(idx.len())]; 4];
+    for (chunk_no, chunk) in idx.chunks(CHUNK).enumerate() {
+        let k = chunk.len();
+        let mut phis = Vec::with_capacity(n * k);
+        for &i in chunk {
+            phis.extend_from_slice(&locked.vecs[i * n..(i + 1) * n]);
         }
-        let sum: Vec<f64> = abs_k
-            .iter()
-            .zip(&abs_m)
-            .map(|(k, m)| k + lambda.abs() * m)
-            .collect();
-        let rounding_floor = if rigid {
-            f64::EPSILON
-        } else {
-            f64::EPSILON * kernels::norm2(&sum)
-                / (kernels::norm2(&kphi) + lambda.abs() * kernels::norm2(&mphi))
+        let [kp, mp, ak, am] = &mut prods[..] else {
+            unreachable!("four products")
         };
-        let residual = if rigid {
-            kernels::norm2(&res) / ((nk + lambda.abs() * nm) * kernels::norm2(&phi))
-        } else {
-            kernels::norm2(&res) / (kernels::norm2(&kphi) + lambda.abs() * kernels::norm2(&mphi))
-        };
-        let omega = lambda.max(0.0).sqrt();
-        modes.push(Mode {
-            index: r + 1,
-            eigenvalue: lambda,
-            omega_rad_s: omega,
-            frequency_hz: omega / two_pi,
-            rigid_body: rigid,
-            generalized_mass: gm,
-            residual,
-            rounding_floor,
-            vector: phi,
-        });
+        kernels::sym_matmat(K, &phis, &mut kp[..n * k], k, &mut scratch);
+        kernels::sym_matmat(M, &phis, &mut mp[..n * k], k, &mut scratch);
+        kernels::abs_matmat(K, &phis, &mut ak[..n * k], k, &mut scratch);
+        kernels::abs_matmat(M, &phis, &mut am[..n * k], k, &mut scratch);
+        for (c, &i) in chunk.iter().enumerate() {
+            let col = c * n..(c + 1) * n;
+            let (phi, kphi, mphi) = (&phis[col.clone()], &kp[col.clone()], &mp[col.clone()]);
+            let (abs_k, abs_m) = (&ak[col.clone()], &am[col]);
+            let lambda = locked.lambda[i];
+            let gm = kernels::dot(phi, mphi);
+            let res: Vec<f64> = kphi.iter().zip(mphi).map(|(k, m)| k - lambda * m).collect();
+            let rigid = lambda.abs() * kernels::norm2(mphi)
+                <= params.rigid_tol * f64::EPSILON * kernels::norm2(abs_k);
+            if rigid {
+                let level = f64::EPSILON * kernels::norm2(abs_k) / kernels::norm2(mphi);
+                let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
+                zero_floor = Some((f.max(level), l.max(lambda.abs())));
+            }
+            let sum: Vec<f64> = abs_k
+                .iter()
+                .zip(abs_m)
+                .map(|(k, m)| k + lambda.abs() * m)
+                .collect();
+            let rounding_floor = if rigid {
+                f64::EPSILON
+            } else {
+                f64::EPSILON * kernels::norm2(&sum)
+                    / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
+            };
+            let residual = if rigid {
+                kernels::norm2(&res) / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
+            } else {
+                kernels::norm2(&res) / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
+            };
+            let omega = lambda.max(0.0).sqrt();
+            modes.push(Mode {
+                index: chunk_no * CHUNK + c + 1,
+                eigenvalue: lambda,
+                omega_rad_s: omega,
+                frequency_hz: omega / two_pi,
+                rigid_body: rigid,
+                generalized_mass: gm,
+                residual,
+                rounding_floor,
+                vector: phi.to_vec(),
+            });
+        }
     }
     if let Some(bad) = modes.iter().find(|m| {
         m.residual.is_nan() || m.residual > params.residual_tol.max(10.0 * m.rounding_floor)
@@ -593,22 +602,6 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     })
 }
 
-/// `y = |A| |x|` for a symmetric `A` stored with both triangles.
-fn abs_product(a: &SparseMat, x: &[f64], y: &mut [f64]) {
-    use rayon::prelude::*;
-    let cp = a.symbolic().col_ptr();
-    let ri = a.symbolic().row_idx();
-    let v = a.val();
-    y.par_iter_mut()
-        .with_min_len(4096)
-        .enumerate()
-        .for_each(|(j, yj)| {
-            *yj = (cp[j]..cp[j + 1])
-                .map(|k| v[k].abs() * x[ri[k]].abs())
-                .sum();
-        });
-}
-
 fn check_params(p: &ModalParams) -> Result<()> {
     let bad = |m: String| Err(ModalError::Params(m));
     if p.count == Some(0) && p.max_freq.is_none() {
@@ -686,11 +679,9 @@ fn purify(
     }
     let par = par_for(n);
     let t = Instant::now();
-    let y = &locked.vecs[from * n..];
-    let mut phi = vec![0.0; n * k];
+    // OP Y = (K − σM)⁻¹ (M Y), with M Y kept beside Y
+    let mut phi = locked.mvecs[from * n..].to_vec();
     let mut scratch = Vec::new();
-    kernels::sym_matmat(M, y, &mut phi, k, &mut scratch);
-    stats.matvec_columns += k;
     let ts = Instant::now();
     op.solve_block(&mut phi, n, k);
     let solve_seconds = ts.elapsed().as_secs_f64();
@@ -718,16 +709,21 @@ fn purify(
                 view_mut(&mut locked.vecs[from * n..], n, k),
                 par,
             );
+            // M Φ U: the images stay consistent with the refined vectors
+            kernels::combine(
+                view(&mp, n, k),
+                u.as_ref(),
+                view_mut(&mut locked.mvecs[from * n..], n, k),
+                par,
+            );
             locked.lambda[from..].copy_from_slice(&mu);
             // zero level of each refined vector: rigid_tol·ε‖|K||φ|‖/‖Mφ‖
-            let mut ak = vec![0.0; n];
-            let mut mv = vec![0.0; n];
+            // (|K||Φ| into the buffer of K Φ, no longer needed)
+            kernels::abs_matmat(K, &locked.vecs[from * n..], &mut kp, k, &mut scratch);
             for c in 0..k {
-                let phi = &locked.vecs[(from + c) * n..(from + c + 1) * n];
-                abs_product(K, phi, &mut ak);
-                dashpot_core::sparse::sym_matvec(M.as_ref(), phi, &mut mv);
-                locked.zero_level[from + c] =
-                    rigid_tol * f64::EPSILON * kernels::norm2(&ak) / kernels::norm2(&mv);
+                let col = c * n..(c + 1) * n;
+                locked.zero_level[from + c] = rigid_tol * f64::EPSILON * kernels::norm2(&kp[col])
+                    / kernels::norm2(&locked.mvecs[(from + c) * n..(from + c + 1) * n]);
             }
         }
         None => {
