@@ -257,3 +257,238 @@ fn nonproportional_damping_matches_dense_linearization_n2000() {
     let sys = grid(50, 20, Damping::Discrete(0.02, 2e-5), true, 7); // n = 2000
     check_against_dense(&sys, 20, 1e-9);
 }
+
+/// A bare free-free truss-frame backbone (4 bays, 120 DOF) with Rayleigh
+/// damping `alpha M + beta K`.
+fn free_backbone(alpha: f64, beta: f64) -> (dashpot_fem::Mesh, dashpot_core::SecondOrderSystem) {
+    let spec = format!(
+        "mass = \"consistent\"\n[rayleigh]\nalpha = {alpha:e}\nbeta = {beta:e}\n\
+         [station]\nbays = 4\nbay_length = 2.5\nwidth = 2.5\nrefine = 1\n"
+    );
+    let mesh = dashpot_fem::spec::parse_spec(&spec, "free_backbone.toml").unwrap();
+    let sys = dashpot_fem::assembly::assemble(&mesh).unwrap();
+    (mesh, sys)
+}
+
+/// The geometry's rigid motions accepted as null vectors of `sys.K` (and
+/// extended over trailing controller DOFs), as `dashpot modes --damped`
+/// takes them.
+fn rigid_null_vectors(
+    mesh: &dashpot_fem::Mesh,
+    plant: &dashpot_core::SecondOrderSystem,
+    sys: &dashpot_core::SecondOrderSystem,
+) -> Vec<Vec<f64>> {
+    dashpot_cli::commands::damped::rigid_null_vectors(mesh, &plant.dofs, sys).unwrap()
+}
+
+/// Checks a deflated run against the dense eigenvalues of the
+/// linearization: every elastic (and Krylov-found) eigenvalue is a dense
+/// one to `1e-8`, no mode has `Re λ > 0`, every backward error is small, and
+/// the dense spectrum has as many eigenvalues near each rigid pole as the
+/// run reports there. Returns the modes.
+fn check_deflated(
+    sys: &dashpot_core::SecondOrderSystem,
+    rigid: Vec<Vec<f64>>,
+    n_modes: usize,
+) -> dashpot_frequency::QepResult {
+    let out = damped_modes(
+        sys,
+        &QepParams {
+            n_modes,
+            rigid_body: rigid,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(out.info.status, QepStatus::Converged, "{:?}", out.info);
+    assert_eq!(out.modes.len(), n_modes);
+    let dense = dense_qep_eigenvalues(sys);
+    let scale = dense.iter().map(|l| l.norm()).fold(0.0, f64::max);
+    for (i, m) in out.modes.iter().enumerate() {
+        assert!(
+            m.real <= 1e-12 * m.omega,
+            "mode {i}: spurious Re λ = {:e} > 0 ({})",
+            m.real,
+            m.lambda
+        );
+        assert!(
+            m.backward_error < 1e-11,
+            "mode {i} ({}) backward error {:e}",
+            m.lambda,
+            m.backward_error
+        );
+        let r = qep_residual(sys, m.lambda, &m.vector);
+        assert!((r - m.residual_norm).abs() <= 1e-12 * (1.0 + r));
+        if m.lambda.norm() == 0.0 {
+            // the dense λ = 0 cluster: rounding-level, not resolved better
+            // than about sqrt(ε)·scale by the dense solver
+            continue;
+        }
+        let err = dense
+            .iter()
+            .map(|l| (l - m.lambda).norm())
+            .fold(f64::INFINITY, f64::min);
+        // a sixfold rigid pole (−α) is resolved by the dense solver only to
+        // ~1e-8 here (measured 9.2e-9 at −0.05); ours is exact to rounding
+        // (checked by the callers against the closed form)
+        let tol = if m.rigid_body {
+            1e-7 * m.lambda.norm().max(1.0)
+        } else {
+            1e-8 * m.lambda.norm()
+        };
+        assert!(
+            err < tol,
+            "mode {i}: lambda {} off dense by {err:e}",
+            m.lambda
+        );
+    }
+    // nothing skipped: the dense eigenvalues (Im λ ≥ 0) outside the zero
+    // cluster and inside the claimed search disk |λ − σ| < radius are as
+    // many as the reported ones there
+    let zero_cut = 1e-5 * scale.sqrt();
+    let sigma = out.info.shift;
+    let radius = out.info.completeness.search_radius * 0.999;
+    let inside = |l: c64| l.im >= 0.0 && l.norm() > zero_cut && (l - sigma).norm() < radius;
+    // (the dense solver may split a multiple real eigenvalue into a pair
+    // λ ± iδ with δ ~ 1e-8 |λ|: both count, as the real eigenvalues they are)
+    let dense_inside: Vec<c64> = dense
+        .iter()
+        .map(|l| {
+            if l.im.abs() < 1e-6 * l.norm() {
+                c64::new(l.re, 0.0)
+            } else {
+                *l
+            }
+        })
+        .filter(|l| inside(*l))
+        .collect();
+    let ours_inside: Vec<c64> = out
+        .modes
+        .iter()
+        .map(|m| m.lambda)
+        .filter(|l| inside(*l))
+        .collect();
+    assert_eq!(
+        dense_inside.len(),
+        ours_inside.len(),
+        "modes skipped in |λ − {sigma}| < {radius}: dense {dense_inside:?}, ours {ours_inside:?}"
+    );
+    // the dense solver sees the deflated zeros as a cluster at rounding level
+    let zeros = out.modes.iter().filter(|m| m.lambda.norm() == 0.0).count();
+    let double = out.info.deflation.as_ref().is_some_and(|d| !d.coupled)
+        && out
+            .modes
+            .iter()
+            .filter(|m| m.rigid_body)
+            .all(|m| m.lambda.norm() == 0.0);
+    let dense_zeros = dense
+        .iter()
+        .filter(|l| l.norm() < 1e-5 * scale.sqrt())
+        .count();
+    assert_eq!(dense_zeros, if double { 2 * zeros } else { zeros });
+    out
+}
+
+/// Free-free backbone with the station controller's pattern (at both end
+/// faces: an absorber on every port, 56 N s/m from the absorber mass and
+/// 200 N s/m from the port to virtual ground): the dashpots to ground
+/// couple the rigid motions to the elastic ones. λ = 0 is deflated six
+/// times exactly, the six damped partners and the elastic modes come from
+/// the deflated Krylov iteration and match the dense eigenvalues, and no
+/// mode has a positive real part.
+#[test]
+fn free_free_closed_loop_deflates_rigid_motions_without_spurious_unstable_poles() {
+    use dashpot_control::instrument::{instrument, DofRef};
+    use dashpot_control::network::{Element, ElementKind, Network, Port, VirtualMass, GROUND};
+    use dashpot_core::Direction;
+    let (mesh, plant) = free_backbone(0.0, 1e-4);
+    let mut net = Network::default();
+    for set in ["backbone_end_a", "backbone_end_b"] {
+        for &i in &mesh.node_sets[set] {
+            for d in [Direction::Ux, Direction::Uy, Direction::Uz] {
+                let name = format!("{set}.{}.{d}", mesh.nodes[i].id);
+                net.ports
+                    .push(Port::at(&name, DofRef::node(mesh.nodes[i].id, d)));
+                let mc = format!("{name}.mc");
+                net.masses.push(VirtualMass {
+                    name: mc.clone(),
+                    mass: 100.0,
+                    relative_to: None,
+                });
+                net.elements
+                    .push(Element::new(ElementKind::Spring, &name, &mc, 355.0));
+                net.elements
+                    .push(Element::new(ElementKind::Dashpot, &mc, GROUND, 56.0));
+                net.elements
+                    .push(Element::new(ElementKind::Dashpot, &name, GROUND, 200.0));
+            }
+        }
+    }
+    let r = net.realize().unwrap();
+    let inst = instrument(&plant, &r.sensors, &r.actuators).unwrap();
+    let closed = dashpot_control::close_loop(&inst, &r.controller).unwrap();
+    assert_eq!(closed.n(), 144);
+    let rigid = rigid_null_vectors(&mesh, &inst, &closed);
+    assert_eq!(rigid.len(), 6);
+    let out = check_deflated(&closed, rigid, 24);
+    let d = out.info.deflation.as_ref().unwrap();
+    assert!(d.coupled && d.motions == 6, "{d:?}");
+    assert!(d.stiffness_residual < 1e-12, "{d:?}");
+    let zeros: Vec<_> = out
+        .modes
+        .iter()
+        .filter(|m| m.lambda.norm() == 0.0)
+        .collect();
+    assert_eq!(zeros.len(), 6);
+    assert!(zeros
+        .iter()
+        .all(|m| m.rigid_body && m.backward_error < 1e-14));
+    // the damped partners within reach (the three translations, decaying
+    // at ≈ 1.12 1/s through the dashpots to ground): real, negative, mostly
+    // rigid, found by the Krylov iteration (checked against dense above)
+    let partners: Vec<_> = out
+        .modes
+        .iter()
+        .filter(|m| m.rigid_body && m.lambda.norm() > 0.0)
+        .collect();
+    assert_eq!(partners.len(), 3);
+    assert!(partners
+        .iter()
+        .all(|m| m.lambda.im == 0.0 && m.lambda.re < 0.0 && m.rigid_fraction > 0.99));
+}
+
+/// Free-free backbone alone: with `D = αM + βK` the rigid poles are exactly
+/// `λ = 0` and `λ = −α` (six each, from the projected problem on span(R));
+/// with `α = 0` they are `λ = 0` twice, reported once per motion. The
+/// elastic modes match the dense eigenvalues either way.
+#[test]
+fn rayleigh_damped_free_free_rigid_poles_are_zero_and_minus_alpha_exactly() {
+    for alpha in [0.05, 0.0] {
+        let (mesh, plant) = free_backbone(alpha, 1e-4);
+        let rigid = rigid_null_vectors(&mesh, &plant, &plant);
+        assert_eq!(rigid.len(), 6);
+        let out = check_deflated(&plant, rigid, 20);
+        let d = out.info.deflation.as_ref().unwrap();
+        assert!(!d.coupled && d.motions == 6, "{d:?}");
+        let rig: Vec<_> = out.modes.iter().filter(|m| m.rigid_body).collect();
+        let zeros = rig.iter().filter(|m| m.lambda.norm() == 0.0).count();
+        assert_eq!(zeros, 6, "alpha = {alpha}");
+        let minus_alpha = rig
+            .iter()
+            .filter(|m| m.lambda.norm() > 0.0)
+            .filter(|m| (m.lambda.re + alpha).abs() <= 1e-11 * alpha && m.lambda.im == 0.0)
+            .count();
+        assert_eq!(
+            minus_alpha,
+            if alpha > 0.0 { 6 } else { 0 },
+            "alpha = {alpha}"
+        );
+        assert_eq!(rig.len(), zeros + minus_alpha);
+        // and no elastic mode is taken for a rigid one
+        assert!(out
+            .modes
+            .iter()
+            .filter(|m| !m.rigid_body)
+            .all(|m| m.omega > 1.0));
+    }
+}

@@ -50,6 +50,48 @@
 //! away from clusters; overdamped modes can break it (documented in the
 //! statement).
 //!
+//! # Rigid-body motions ([`QepParams::rigid_body`])
+//! A free-floating structure has `K R = 0` for its rigid motions `R`, but
+//! the assembled `K` holds them only to rounding: the linearization then
+//! has a (nearly defective) cluster of eigenvalues around 0 that double
+//! precision does not resolve — Ritz values scatter to ~1e-2 rad/s on the
+//! medium station, with either sign of the real part. Given `R` (the
+//! geometry's motions, extended over the controller DOFs and accepted as
+//! rounding-level null vectors of `Kt` by `dashpot_control::deflate`), the
+//! solver deflates them exactly:
+//!
+//! - `[R; 0]` is an exact invariant subspace of the linearization
+//!   (`λ = 0`, `P(0) R = K R = 0`) whatever `D` is. `R` (Euclidean
+//!   orthonormalised) becomes the first columns of `Q`, and every Krylov
+//!   vector is kept orthogonal to `[R; 0]` (its top coefficients on `R` are
+//!   zero): the iteration runs with `(I − VVᵀ) S` on `V^⊥`, whose
+//!   eigenvalues are **exactly** those of `S` without the deflated ones
+//!   (Schur deflation of an invariant subspace; no approximation).
+//! - When `D R ⊂ span(M R)` (`D = αM + βK`, or no damping on the rigid
+//!   motions; tested as ‖(I − Π_{MR}) D R‖ ≤ 1e-9 ‖D‖‖R‖), `[0; R]` is in
+//!   the invariant subspace too and is deflated as well; the projected
+//!   QEP on `span(R)`, `λ² I + λ C = 0` with `C = L⁻¹RᵀDRL⁻ᵀ`,
+//!   `RᵀMR = LLᵀ`, gives both rigid poles of each motion, **exactly**:
+//!   `λ = 0` and `λ = −c_i` (`λ = 0` twice, reported once, for a free
+//!   undamped motion; `λ = −α` for Rayleigh damping).
+//! - When `D` couples them (a dashpot to ground: `D R ⊄ span(M R)`), only
+//!   `λ = 0` (one per motion, exact) is deflated and reported from
+//!   `span(R)`. The damped partners are genuine eigenvalues of the deflated
+//!   operator, computed by the Krylov iteration like any other mode (no
+//!   approximation either) and labelled rigid body when real with more
+//!   than half their `M`-norm in `span(R)` ([`DampedMode::rigid_fraction`]).
+//!   The Galerkin value `−c_i` of the projected problem would only be an
+//!   approximation here, so it is not used.
+//! - The eigenvectors of the deflated operator lack their `span(R)` part:
+//!   `φ = φ_⊥ + R a`, with `a` the exact minimiser of
+//!   `‖P(λ)(φ_⊥ + R a)‖₂` (an r-column least-squares problem). The
+//!   reported residuals are those of the full QEP.
+//!
+//! What rests on `R`: `K R` is zero only to rounding (reported as
+//! [`RigidDeflation::stiffness_residual`]); deflating `R` is exact for a
+//! `K` perturbed at that level. Without `R` the rigid cluster is solved
+//! like the rest and its modes carry large [`DampedMode::error_estimate`]s.
+//!
 //! ```
 //! use dashpot_core::{sparse::Pattern, DofMap, SecondOrderSystem};
 //! use dashpot_frequency::qep::{damped_modes, QepParams};
@@ -105,6 +147,12 @@ pub struct QepParams {
     pub seed: u64,
     /// Run the undamped Sturm-count cross-check (one more LDLᵀ).
     pub sturm_check: bool,
+    /// Known exact null vectors of `K` (length n, any scaling), e.g. the
+    /// geometry's rigid-body motions extended over the controller DOFs and
+    /// accepted by `dashpot_control::deflate::null_subspace`. They are
+    /// deflated exactly (see the module docs, *Rigid-body motions*); empty:
+    /// no deflation.
+    pub rigid_body: Vec<Vec<f64>>,
 }
 
 impl Default for QepParams {
@@ -118,6 +166,7 @@ impl Default for QepParams {
             max_restarts: 200,
             seed: 0x5eed_da5b_0a7d,
             sturm_check: true,
+            rigid_body: Vec::new(),
         }
     }
 }
@@ -172,6 +221,15 @@ pub struct DampedMode {
     /// expansion `P(s)⁻¹ = Σ φφᵀ / (a (s − λ))` over all eigenvalues.
     #[serde(skip)]
     pub modal_a: c64,
+    /// A rigid-body pole from the deflated subspace `span(R)`
+    /// ([`QepParams::rigid_body`]), or a real mode whose vector lies mostly
+    /// (`rigid_fraction > 1/2`) in it (the damped partner of a rigid motion
+    /// held by a dashpot to ground).
+    pub rigid_body: bool,
+    /// `‖Π φ‖²_M / ‖φ‖²_M` with `Π` the `M`-orthogonal projector onto
+    /// `span(R)`: the share of the mode's kinetic-energy norm in the rigid
+    /// motions (0 without deflation).
+    pub rigid_fraction: f64,
 }
 
 /// Why the iteration stopped.
@@ -241,6 +299,29 @@ pub struct QepInfo {
     /// Time for the mode vectors, residuals and completeness check.
     pub postprocess_seconds: f64,
     pub completeness: Completeness,
+    /// What the rigid-body deflation did (`None`: no vectors given).
+    pub deflation: Option<RigidDeflation>,
+}
+
+/// The exact deflation of known rigid-body motions (module docs).
+#[derive(Clone, Debug, Serialize)]
+pub struct RigidDeflation {
+    /// Independent motions deflated (rank of [`QepParams::rigid_body`]).
+    pub motions: usize,
+    /// `‖K R‖_F / (‖K‖ ‖R‖_F)` of the orthonormalised vectors (rounding
+    /// level for true null vectors).
+    pub stiffness_residual: f64,
+    /// `‖(I − Π_{MR}) D R‖_F / (‖D‖ ‖R‖_F)`: how far `D R` is from
+    /// `span(M R)` (0 for Rayleigh damping `αM + βK`).
+    pub coupling: f64,
+    /// `coupling > 1e-9`: `D` couples the rigid motions to the elastic
+    /// ones (e.g. a dashpot to ground), so only `λ = 0` (eigenvectors
+    /// `[R; 0]`) is deflated and the damped partners are computed by the
+    /// Krylov iteration; otherwise both rigid eigenvalues of each motion
+    /// come from the projected problem on `span(R)`.
+    pub coupled: bool,
+    /// Rigid-body poles reported (entries of [`QepResult::modes`]).
+    pub poles: usize,
 }
 
 /// Modes (sorted by ω) and what was done to get them.
@@ -408,6 +489,12 @@ struct Toar {
     coef: Mat<f64>,
     solve_seconds: f64,
     orth_seconds: f64,
+    /// The first `locked` columns of `Q` are the deflated rigid motions
+    /// `R` (Euclidean orthonormal): every basis vector is kept orthogonal
+    /// to `[R; 0]` (its top coefficients on them are zero), and to
+    /// `[0; R]` too when `lock_bottom`.
+    locked: usize,
+    lock_bottom: bool,
 }
 
 enum Step {
@@ -416,19 +503,36 @@ enum Step {
 }
 
 impl Toar {
-    fn new(n: usize, kmax: usize, start: &[f64]) -> Toar {
-        let rmax = kmax + 2;
+    /// A basis with the start vector (made orthogonal to the locked
+    /// vectors `rigid`, orthonormal) as its first Krylov vector.
+    fn new(n: usize, kmax: usize, start: &[f64], rigid: &[Vec<f64>], lock_bottom: bool) -> Toar {
+        let locked = rigid.len();
+        let rmax = kmax + 2 + locked;
         let mut q = Mat::<f64>::zeros(n, rmax);
-        let nrm = norm(start);
-        for (qi, s) in q.col_as_slice_mut(0).iter_mut().zip(start) {
+        for (j, v) in rigid.iter().enumerate() {
+            q.col_as_slice_mut(j).copy_from_slice(v);
+        }
+        let mut x = start.to_vec();
+        for _ in 0..2 {
+            for v in rigid {
+                let c: f64 = v.iter().zip(&x).map(|(a, b)| a * b).sum();
+                for (xi, vi) in x.iter_mut().zip(v) {
+                    *xi -= c * vi;
+                }
+            }
+        }
+        let nrm = norm(&x);
+        for (qi, s) in q.col_as_slice_mut(locked).iter_mut().zip(&x) {
             *qi = s / nrm;
         }
         let mut u1 = DMatrix::zeros(rmax, kmax + 1);
-        u1[(0, 0)] = 1.0;
+        u1[(locked, 0)] = 1.0;
         Toar {
+            locked,
+            lock_bottom,
             n,
             q,
-            r: 1,
+            r: locked + 1,
             u1,
             u2: DMatrix::zeros(rmax, kmax + 1),
             g: DMatrix::zeros(kmax + 1, kmax),
@@ -552,6 +656,15 @@ impl Toar {
         let mut t1 = DVector::from_iterator(r_new, s.iter().copied().take(r_new));
         let mut t2 = DVector::from_fn(r_new, |i, _| if i < r { c1[i] } else { 0.0 });
         t2 += &t1 * sigma_s;
+        // deflation: the 2n-vector [Q t1; Q t2] made orthogonal to the
+        // exactly invariant [R; 0] (and [0; R]): zero its coefficients on
+        // the locked columns of Q
+        for i in 0..self.locked {
+            t1[i] = 0.0;
+            if self.lock_bottom {
+                t2[i] = 0.0;
+            }
+        }
         let tn0 = (t1.norm_squared() + t2.norm_squared()).sqrt();
         let mut h = DVector::<f64>::zeros(k + 1);
         for _ in 0..2 {
@@ -601,17 +714,25 @@ impl Toar {
             c[(i, p)] = self.u1[(i, k)];
             c[(i, 2 * p + 1)] = self.u2[(i, k)];
         }
-        let x = dense::orthonormal_range(&c, 1e-14);
-        let rn = x.ncols();
-        let coeffs = x.transpose() * &c; // rn × 2(p+1)
-                                         // Q ← Q X, in row blocks
-        let xf = Mat::<f64>::from_fn(r, rn, |i, j| x[(i, j)]);
+        // the locked columns of Q stay; the others are recompressed:
+        // Q[:, l..] ← Q[:, l..] X with X an orthonormal basis of the range
+        // of the coefficient rows l..r
+        let l = self.locked;
+        let c_free = c.rows(l, r - l).into_owned();
+        let x = dense::orthonormal_range(&c_free, 1e-14);
+        let rn = l + x.ncols();
+        let mut coeffs = DMatrix::<f64>::zeros(rn, c.ncols());
+        coeffs.rows_mut(0, l).copy_from(&c.rows(0, l));
+        coeffs
+            .rows_mut(l, rn - l)
+            .copy_from(&(x.transpose() * &c_free));
+        let xf = Mat::<f64>::from_fn(r - l, rn - l, |i, j| x[(i, j)]);
         let block = 2048;
-        let mut tmp = Mat::<f64>::zeros(block, rn);
+        let mut tmp = Mat::<f64>::zeros(block, rn - l);
         let mut start = 0;
         while start < self.n {
             let len = block.min(self.n - start);
-            let src = self.q.as_ref().submatrix(start, 0, len, r);
+            let src = self.q.as_ref().submatrix(start, l, len, r - l);
             let mut dst = tmp.as_mut().subrows_mut(0, len);
             matmul(
                 dst.rb_mut(),
@@ -623,7 +744,7 @@ impl Toar {
             );
             self.q
                 .as_mut()
-                .submatrix_mut(start, 0, len, rn)
+                .submatrix_mut(start, l, len, rn - l)
                 .copy_from(dst.rb());
             start += len;
         }
@@ -747,6 +868,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     }
     let t0 = Instant::now();
     let pencil = Pencil::new(sys);
+    let mut rigid = Rigid::prepare(sys, &pencil, &params.rigid_body)?;
     let sym = SymbolicFactor::analyze(&pencil.real(0.0))?;
     let (sigma, factor) = match params.shift {
         Some(s) if !s.is_finite() => {
@@ -783,7 +905,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
                 reason: format!("{g} is not a positive number"),
             })
         }
-        None => estimate_scale(&mut op, sys, params.seed),
+        None => estimate_scale(&mut op, sys, params.seed, &rigid.r),
     };
     op.gamma = gamma;
     let sigma_s = sigma / gamma;
@@ -793,16 +915,23 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         sym.nnz_l()
     );
 
+    // rigid-body poles from span(R); the Krylov iteration looks for the
+    // remaining modes
+    let rigid_zero = 1e3 * f64::EPSILON * pencil.norm_d / pencil.norm_m.max(f64::MIN_POSITIVE);
+    let rigid_poles = rigid.poles(rigid_zero);
+    rigid.info.poles = rigid_poles.len();
+    let krylov_modes = params.n_modes.saturating_sub(rigid_poles.len()).max(1);
+
     let t1 = Instant::now();
     let n_eig_max = 2 * n;
-    let nev = (2 * params.n_modes).min(n_eig_max);
+    let nev = (2 * krylov_modes).min(n_eig_max);
     let kmax = params
         .max_dim
         .unwrap_or(2 * nev + nev.max(20))
         .max(nev + 2)
         .min(n_eig_max);
     let start = pseudo_random(n, params.seed);
-    let mut toar = Toar::new(n, kmax, &start);
+    let mut toar = Toar::new(n, kmax, &start, &rigid.r, !rigid.info.coupled);
     let mut restarts = 0;
     let mut applications = 0;
     let mut projected_seconds = 0.0;
@@ -820,7 +949,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         }
         let tp = Instant::now();
         let rz = ritz(&toar);
-        let (count, enough) = wanted_count(&rz, params.n_modes, toar.k);
+        let (count, enough) = wanted_count(&rz, krylov_modes, toar.k);
         let converged = (0..count).all(|p| rz.residual[rz.order[p]] <= params.tol);
         projected_seconds += tp.elapsed().as_secs_f64();
         tracing::debug!(
@@ -912,6 +1041,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let mut modes = Vec::new();
     for (cand, mut vector) in cands.iter().zip(vectors) {
         let (lambda, is_real) = (cand.lambda, cand.is_real);
+        rigid.complete(sys, lambda, &mut vector);
         normalise(&mut vector, is_real);
         // the Ritz value and the Rayleigh functional of the Ritz vector: two
         // estimates of λ from one pair; the functional is reported, their
@@ -929,7 +1059,10 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         let residual_norm = products.residual(lambda);
         let a = products.derivative(lambda);
         let omega = lambda.norm();
+        let rigid_fraction = rigid.fraction(&vector, &products.av[0]);
         modes.push(DampedMode {
+            rigid_body: is_real && rigid_fraction > 0.5,
+            rigid_fraction,
             lambda,
             real: lambda.re,
             imag: lambda.im,
@@ -949,16 +1082,51 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             modal_a: a,
         });
     }
+    // the rigid-body poles of span(R)
+    for (lambda, v) in &rigid_poles {
+        let mut vector: Vec<c64> = v.iter().map(|x| c64::new(*x, 0.0)).collect();
+        normalise(&mut vector, true);
+        let lambda = c64::new(*lambda, 0.0);
+        let products = Products::of(sys, &vector);
+        let residual_norm = products.residual(lambda);
+        let omega = lambda.norm();
+        modes.push(DampedMode {
+            lambda,
+            real: lambda.re,
+            imag: 0.0,
+            omega,
+            frequency_hz: omega / (2.0 * std::f64::consts::PI),
+            damping_ratio: if omega > 0.0 { 1.0 } else { 0.0 },
+            kind: ModeKind::Real,
+            backward_error: residual_norm / pencil.scale_at(omega).max(f64::MIN_POSITIVE),
+            residual_norm,
+            error_estimate: 0.0,
+            ritz_residual: 0.0,
+            modal_a: products.derivative(lambda),
+            rigid_body: true,
+            rigid_fraction: rigid.fraction(&vector, &products.av[0]),
+            vector,
+        });
+    }
     modes.sort_by(|a, b| a.omega.total_cmp(&b.omega));
     modes.truncate(params.n_modes);
 
     // --- completeness
-    let all_converged: Vec<f64> = rz
+    let mut all_converged: Vec<f64> = rz
         .order
         .iter()
         .filter(|&&i| rz.residual[i] <= params.tol || status == QepStatus::Exhausted)
         .map(|&i| (c64::new(sigma_s, 0.0) + rz.t[(i, i)].inv()).norm() * gamma)
         .collect();
+    // the deflated eigenvalues: λ = 0 once per motion, and when decoupled
+    // its partner (−c_i, or the second λ = 0) too
+    for (lambda, _) in &rigid_poles {
+        all_converged.push(lambda.abs());
+    }
+    if !rigid.info.coupled {
+        let partners = rigid_poles.iter().filter(|(l, _)| *l != 0.0).count();
+        all_converged.extend(std::iter::repeat_n(0.0, rigid.len() - partners));
+    }
     let search_radius = modes
         .iter()
         .map(|m| (m.lambda - sigma).norm())
@@ -987,7 +1155,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         None
     };
     let consistent = undamped_below.map(|u| 2 * u == eigenvalues_below);
-    let statement = completeness_statement(
+    let mut statement = completeness_statement(
         status,
         modes.len(),
         sigma,
@@ -997,6 +1165,24 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         eigenvalues_below,
         undamped_below,
     );
+    if rigid.len() > 0 {
+        let d = &rigid.info;
+        statement.push_str(&format!(
+            " {} rigid-body motions were deflated exactly (||K R|| / (||K|| ||R||) = {:.1e}): \
+             lambda = 0 for each{}.",
+            d.motions,
+            d.stiffness_residual,
+            if d.coupled {
+                format!(
+                    "; D couples them to the elastic modes (||(I - P_MR) D R|| / (||D|| ||R||) = {:.1e}), \
+                     so their damped partners come from the Krylov iteration on the deflated operator",
+                    d.coupling
+                )
+            } else {
+                " and its partner -c from the projected problem on span(R) (D R lies in span(M R))".into()
+            }
+        ));
+    }
     tracing::info!(
         "qep: {status:?}, {} modes, {applications} solves, {restarts} restarts, rank {}; \
          iteration {iteration_seconds:.2} s (solves {:.2}, orthogonalization {:.2}, projected {:.2}, \
@@ -1037,6 +1223,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
                 consistent,
                 statement,
             },
+            deflation: (rigid.len() > 0).then(|| rigid.info.clone()),
         },
         modes,
     })
@@ -1215,13 +1402,22 @@ fn place_shift(
 /// tiny, and a γ far *below* the wanted `|λ|` unbalances the two halves
 /// `[φ; (λ/γ) φ]` of the linearized vectors and costs accuracy; a γ above
 /// them is harmless (the second half is merely small).
-fn estimate_scale(op: &mut ShiftInvert<'_>, sys: &SecondOrderSystem, seed: u64) -> f64 {
+fn estimate_scale(
+    op: &mut ShiftInvert<'_>,
+    sys: &SecondOrderSystem,
+    seed: u64,
+    rigid: &[Vec<f64>],
+) -> f64 {
     let n = sys.n();
     let mut x = pseudo_random(n, seed ^ 0x9e37_79b9);
     let mut y = vec![0.0; n];
     for _ in 0..2 {
         sym_matvec(sys.M.as_ref(), &x, &mut y);
         op.factor.solve_vec(&mut y);
+        for v in rigid {
+            let c = dot(v, &y);
+            y.iter_mut().zip(v).for_each(|(yi, vi)| *yi -= c * vi);
+        }
         let nrm = norm(&y).max(f64::MIN_POSITIVE);
         for (xi, yi) in x.iter_mut().zip(&y) {
             *xi = yi / nrm;
@@ -1240,5 +1436,241 @@ fn estimate_scale(op: &mut ShiftInvert<'_>, sys: &SecondOrderSystem, seed: u64) 
         g
     } else {
         1.0
+    }
+}
+
+/// Known rigid-body motions prepared for deflation (module docs,
+/// *Rigid-body motions*).
+struct Rigid {
+    /// Euclidean-orthonormal basis `R` of the given vectors.
+    r: Vec<Vec<f64>>,
+    /// `M R`, `D R`, `K R`, column by column.
+    mr: Vec<Vec<f64>>,
+    dr: Vec<Vec<f64>>,
+    kr: Vec<Vec<f64>>,
+    /// Gram matrix of `[M R, D R, K R]` (3r × 3r).
+    gram: DMatrix<f64>,
+    /// Cholesky factor `L` of `Rᵀ M R = L Lᵀ`.
+    l: DMatrix<f64>,
+    info: RigidDeflation,
+}
+
+/// Relative distance of `D R` from `span(M R)` above which the rigid
+/// motions count as coupled to the elastic ones.
+const COUPLING_TOL: f64 = 1e-9;
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl Rigid {
+    fn none() -> Rigid {
+        Rigid {
+            r: Vec::new(),
+            mr: Vec::new(),
+            dr: Vec::new(),
+            kr: Vec::new(),
+            gram: DMatrix::zeros(0, 0),
+            l: DMatrix::zeros(0, 0),
+            info: RigidDeflation {
+                motions: 0,
+                stiffness_residual: 0.0,
+                coupling: 0.0,
+                coupled: false,
+                poles: 0,
+            },
+        }
+    }
+
+    fn prepare(sys: &SecondOrderSystem, pencil: &Pencil, given: &[Vec<f64>]) -> Result<Rigid> {
+        let n = sys.n();
+        if given.is_empty() {
+            return Ok(Rigid::none());
+        }
+        if let Some((i, v)) = given.iter().enumerate().find(|(_, v)| v.len() != n) {
+            return Err(FrequencyError::Parameter {
+                name: "rigid_body".into(),
+                reason: format!("vector {i} has length {}, the system has {n} DOF", v.len()),
+            });
+        }
+        // Gram–Schmidt twice; dependent vectors are dropped
+        let mut r: Vec<Vec<f64>> = Vec::new();
+        for v in given {
+            let mut x = v.clone();
+            let n0 = norm(&x);
+            for _ in 0..2 {
+                for q in &r {
+                    let c = dot(q, &x);
+                    for (xi, qi) in x.iter_mut().zip(q) {
+                        *xi -= c * qi;
+                    }
+                }
+            }
+            let nx = norm(&x);
+            if n0 > 0.0 && nx > 1e-8 * n0 {
+                x.iter_mut().for_each(|xi| *xi /= nx);
+                r.push(x);
+            }
+        }
+        let apply = |a: &dashpot_core::SparseMat| -> Vec<Vec<f64>> {
+            r.iter()
+                .map(|v| {
+                    let mut y = vec![0.0; n];
+                    sym_matvec(a.as_ref(), v, &mut y);
+                    y
+                })
+                .collect()
+        };
+        let (mr, dr, kr) = (apply(&sys.M), apply(&sys.D), apply(&sys.K));
+        let q = r.len();
+        let all: Vec<&Vec<f64>> = mr.iter().chain(&dr).chain(&kr).collect();
+        let gram = DMatrix::from_fn(3 * q, 3 * q, |i, j| dot(all[i], all[j]));
+        let rtmr = DMatrix::from_fn(q, q, |i, j| dot(&r[i], &mr[j]));
+        let l = rtmr
+            .clone()
+            .cholesky()
+            .ok_or_else(|| FrequencyError::Parameter {
+                name: "rigid_body".into(),
+                reason: "Rᵀ M R is not positive definite".into(),
+            })?
+            .l();
+        // coupling: D R minus its least-squares fit in span(M R)
+        let wmm = gram.view((0, 0), (q, q)).into_owned();
+        let wmd = gram.view((0, q), (q, q)).into_owned();
+        let wdd = gram.view((q, q), (q, q)).into_owned();
+        let fit = wmm
+            .clone()
+            .lu()
+            .solve(&wmd)
+            .unwrap_or_else(|| DMatrix::zeros(q, q));
+        // ‖DR − MR F‖² = tr(Wdd) − 2 tr(Fᵀ Wmd) + tr(Fᵀ Wmm F)
+        let e2 = wdd.trace() - 2.0 * (fit.transpose() * &wmd).trace()
+            + (fit.transpose() * &wmm * &fit).trace();
+        let rn = (q as f64).sqrt();
+        let coupling = e2.max(0.0).sqrt() / (pencil.norm_d * rn).max(f64::MIN_POSITIVE);
+        let coupling = if pencil.norm_d == 0.0 { 0.0 } else { coupling };
+        let kres = gram.view((2 * q, 2 * q), (q, q)).trace().max(0.0).sqrt()
+            / (pencil.norm_k * rn).max(f64::MIN_POSITIVE);
+        Ok(Rigid {
+            info: RigidDeflation {
+                motions: q,
+                stiffness_residual: kres,
+                coupling,
+                coupled: coupling > COUPLING_TOL,
+                poles: 0,
+            },
+            r,
+            mr,
+            dr,
+            kr,
+            gram,
+            l,
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.r.len()
+    }
+
+    /// The rigid-body poles from the projected QEP on `span(R)`:
+    /// `λ²I + λC = 0`, `C = L⁻¹ RᵀDR L⁻ᵀ` (with `K R = 0`), eigenvectors
+    /// `R L⁻ᵀ y`: `λ = 0` for every motion (exact, `P(0) R = K R = 0`) and,
+    /// when `D` does not couple, `λ = −c_i` (exact too: `D R = M R C`);
+    /// `c_i` below `zero` is a double `λ = 0`, reported once.
+    /// Returns `(λ, vector)` pairs.
+    fn poles(&self, zero: f64) -> Vec<(f64, Vec<f64>)> {
+        let q = self.len();
+        if q == 0 {
+            return Vec::new();
+        }
+        let rtdr = DMatrix::from_fn(q, q, |i, j| dot(&self.r[i], &self.dr[j]));
+        let linv = self
+            .l
+            .clone()
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::identity(q, q));
+        let c = &linv * rtdr * linv.transpose();
+        let c = (&c + c.transpose()) * 0.5;
+        let eig = c.symmetric_eigen();
+        let coef = linv.transpose() * &eig.eigenvectors; // R-coefficients
+        let mut out = Vec::new();
+        for i in 0..q {
+            let mut v = vec![0.0; self.r[0].len()];
+            for (j, rj) in self.r.iter().enumerate() {
+                let a = coef[(j, i)];
+                v.iter_mut().zip(rj).for_each(|(vi, x)| *vi += a * x);
+            }
+            let ci = eig.eigenvalues[i];
+            out.push((0.0, v.clone()));
+            if !self.info.coupled && ci.abs() > zero {
+                out.push((-ci, v));
+            }
+        }
+        out
+    }
+
+    /// Adds the `span(R)` component of an eigenvector whose Krylov part
+    /// `phi` is orthogonal to `R`: `a = argmin ‖P(λ)(φ + R a)‖₂` (normal
+    /// equations with the Gram matrix of `[MR, DR, KR]`; exact for the
+    /// exact `λ` and Krylov part, see the module docs).
+    fn complete(&self, sys: &SecondOrderSystem, lambda: c64, phi: &mut [c64]) {
+        let q = self.len();
+        if q == 0 {
+            return;
+        }
+        let p = Products::of(sys, phi);
+        let l2 = lambda * lambda;
+        let coef = [l2, lambda, c64::new(1.0, 0.0)];
+        let b: Vec<c64> = (0..phi.len())
+            .map(|i| -(l2 * p.av[0][i] + lambda * p.av[1][i] + p.av[2][i]))
+            .collect();
+        let blocks = [&self.mr, &self.dr, &self.kr];
+        let mut gg = DMatrix::<c64>::zeros(q, q);
+        let mut rhs = DVector::<c64>::zeros(q);
+        for j in 0..q {
+            for k in 0..q {
+                let mut acc = c64::new(0.0, 0.0);
+                for a in 0..3 {
+                    for bb in 0..3 {
+                        acc += coef[a].conj() * coef[bb] * self.gram[(a * q + j, bb * q + k)];
+                    }
+                }
+                gg[(j, k)] = acc;
+            }
+            for a in 0..3 {
+                let col = &blocks[a][j];
+                let s: c64 = col.iter().zip(&b).map(|(x, y)| y * *x).sum();
+                rhs[j] += coef[a].conj() * s;
+            }
+        }
+        if let Some(a) = gg.lu().solve(&rhs) {
+            for (j, rj) in self.r.iter().enumerate() {
+                for (pi, x) in phi.iter_mut().zip(rj) {
+                    *pi += a[j] * *x;
+                }
+            }
+        }
+    }
+
+    /// `‖Π φ‖²_M / ‖φ‖²_M`, `Π` the `M`-orthogonal projector on `span(R)`
+    /// (`Mφ` given).
+    fn fraction(&self, phi: &[c64], m_phi: &[c64]) -> f64 {
+        let q = self.len();
+        if q == 0 {
+            return 0.0;
+        }
+        let den: f64 = phi.iter().zip(m_phi).map(|(a, b)| (a.conj() * b).re).sum();
+        let w = DVector::<c64>::from_fn(q, |j, _| {
+            self.mr[j].iter().zip(phi).map(|(x, p)| p * *x).sum()
+        });
+        let lc = self.l.map(|x| c64::new(x, 0.0));
+        let y = lc
+            .solve_lower_triangular(&w)
+            .unwrap_or_else(|| DVector::zeros(q));
+        if den > 0.0 {
+            (y.norm_squared() / den).min(1.0)
+        } else {
+            0.0
+        }
     }
 }

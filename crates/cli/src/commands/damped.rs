@@ -18,10 +18,41 @@ use super::modes::ModesArgs;
 /// (the same threshold as `dashpot report`).
 const RIGID_HZ: f64 = 1e-3;
 
-/// A rigid-body motion: `|λ|` below 1 mHz, or not resolved from `λ = 0`
-/// in double precision (`|λ|` within the mode's first-order error bound).
-fn is_rigid(m: &dashpot_frequency::DampedMode) -> bool {
-    m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate
+/// A rigid-body pole: from the deflated rigid motions (or a real mode
+/// mostly in their span, [`dashpot_frequency::DampedMode::rigid_body`]);
+/// without deflated motions, `|λ|` below 1 mHz or not resolved from
+/// `λ = 0` in double precision (`|λ|` within the mode's error estimate).
+fn is_rigid(m: &dashpot_frequency::DampedMode, deflated: bool) -> bool {
+    m.rigid_body || (!deflated && (m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate))
+}
+
+/// The geometry's rigid-body motions that are null vectors of `sys.K` to
+/// rounding, extended over the controller DOFs (`v_c = −A_cc⁺ A_cp v_p`),
+/// with the acceptance test of `dashpot certify` (same parameters): the
+/// vectors `dashpot modes --damped` deflates (`QepParams::rigid_body`).
+pub fn rigid_null_vectors(
+    mesh: &dashpot_fem::Mesh,
+    plant_dofs: &dashpot_core::DofMap,
+    sys: &dashpot_core::SecondOrderSystem,
+) -> anyhow::Result<Vec<Vec<f64>>> {
+    use dashpot_core::sparse::diagonal;
+    let candidates: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(mesh, plant_dofs).into();
+    if candidates.is_empty() {
+        return Ok(candidates);
+    }
+    let p = dashpot_control::certify::CertifyParams::default();
+    let trace = |a: &dashpot_core::SparseMat| diagonal(a).iter().map(|v| v.abs()).sum::<f64>();
+    let floor = f64::EPSILON * trace(&sys.K) / trace(&sys.M).max(f64::MIN_POSITIVE);
+    let sigma = (2.0 * std::f64::consts::PI * p.zero_frequency_hz).powi(2);
+    let ns = dashpot_control::deflate::null_subspace(
+        &sys.K,
+        &sys.M,
+        &candidates,
+        p.rigid_tol,
+        (sigma / p.floor_margin).max(2.0 * floor),
+    )
+    .context("rigid-body motions: null-space test")?;
+    Ok(ns.vectors)
 }
 
 /// Runs `dashpot modes --damped`.
@@ -40,6 +71,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     plant
         .validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
+    let plant_dofs = plant.dofs.clone();
     let (sys, controller_dof) = match &args.controller {
         None => (plant, 0),
         Some(path) => {
@@ -57,11 +89,13 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
             (closed, controller.nc())
         }
     };
-    drop(mesh);
+    let rigid_body = rigid_null_vectors(&mesh, &plant_dofs, &sys)?;
+    drop((mesh, plant_dofs));
     let result = damped_modes(
         &sys,
         &QepParams {
             n_modes: count,
+            rigid_body,
             ..Default::default()
         },
     )
@@ -80,8 +114,8 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn kind_name(m: &dashpot_frequency::DampedMode) -> &'static str {
-    if is_rigid(m) {
+fn kind_name(m: &dashpot_frequency::DampedMode, deflated: bool) -> &'static str {
+    if is_rigid(m, deflated) {
         "rigid body"
     } else if m.kind == ModeKind::Real {
         "real"
@@ -106,7 +140,7 @@ fn print_table(r: &QepResult) {
             m.damping_ratio,
             m.backward_error,
             m.error_estimate,
-            kind_name(m)
+            kind_name(m, r.info.deflation.is_some())
         );
     }
     let i = &r.info;
@@ -134,6 +168,7 @@ fn print_table(r: &QepResult) {
 }
 
 fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Result<()> {
+    let deflated = r.info.deflation.is_some();
     let modes: Vec<_> = r
         .modes
         .iter()
@@ -146,8 +181,9 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
                 "damping_ratio": m.damping_ratio,
                 "omega_rad_s": m.omega,
                 "frequency_hz": m.frequency_hz,
-                "rigid_body": is_rigid(m),
-                "kind": kind_name(m),
+                "rigid_body": is_rigid(m, deflated),
+                "rigid_fraction": m.rigid_fraction,
+                "kind": kind_name(m, deflated),
                 "residual": m.residual_norm,
                 "backward_error": m.backward_error,
                 "error_estimate": m.error_estimate,
@@ -159,7 +195,8 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
         "dof": r.info.n,
         "controller_dof": controller_dof,
         "damped": true,
-        "rigid_body_modes": r.modes.iter().filter(|m| is_rigid(m)).count(),
+        "rigid_body_modes": r.modes.iter().filter(|m| is_rigid(m, deflated)).count(),
+        "rigid_body_deflation": &r.info.deflation,
         "modes": modes,
         "completeness": {
             "statement": c.statement,
