@@ -233,9 +233,13 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         })
         .collect();
 
-    // FRF between the first actuator and the first sensor, open vs closed
+    // FRF between the first actuator and the first sensor, open vs closed,
+    // by the direct method (one complex-symmetric LDLᵀ of P(jω) per
+    // frequency, guarded LU fallback): exact to rounding, no modal
+    // truncation to state
     let t = Instant::now();
     let mut frf_curves = Vec::new();
+    let mut frf_label = "frequency responses".to_string();
     if plant.p() > 0 && plant.m() > 0 && !flexible_open.is_empty() {
         let f_lo = flexible_open.first().map_or(0.01, |r| r.frequency_hz) * 0.5;
         let f_hi = flexible_open.last().map_or(1.0, |r| r.frequency_hz) * 2.0;
@@ -259,8 +263,16 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
             open: open_frf.magnitude(0, 0),
             closed: closed_frf.magnitude(0, 0),
         });
+        frf_label = format!(
+            "frequency responses (2 × {} points, direct complex-symmetric LDLᵀ per frequency; nnz(L) = {} / {}; {} + {} frequencies redone by LU)",
+            params.omegas.len(),
+            open_frf.info.nnz_l,
+            closed_frf.info.nnz_l,
+            open_frf.info.lu_fallbacks,
+            closed_frf.info.lu_fallbacks
+        );
     }
-    timings.push(("frequency responses".into(), t.elapsed().as_secs_f64()));
+    timings.push((frf_label, t.elapsed().as_secs_f64()));
 
     let mode_shapes = open
         .modes
