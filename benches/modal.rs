@@ -1,30 +1,29 @@
-//! Criterion group `modal`: the 20 lowest modes of the bundled stations
-//! (medium ~10^5 DOF, large ~10^6 DOF), plus the figures the issue asks
-//! for, printed once per station on stderr: nnz(L), factorization flops,
-//! the time split (ordering, factorization, solves, orthogonalization) and
-//! the solve time against the memory-bandwidth bound of the triangular
-//! solves (2 · 8 · nnz(L) bytes per block solve over a measured triad
-//! bandwidth).
+//! Criterion group `modal`: the 20 lowest modes (rigid-body modes
+//! included) of stations from about 10³ to 10⁶ DOF
+//! ([`common::station_ladder`]: 1,002 / 17,748 / 92,592 / 1,003,506 DOF)
+//! and of the bundled medium station (99,534 DOF), plus the figures the
+//! issue asks for, printed once per station on stderr: nnz(L),
+//! factorization flops, the time split (ordering, factorization, solves,
+//! orthogonalization) and the solve time against the memory-bandwidth
+//! bound of the triangular solves (2 · 8 · nnz(L) bytes per block solve
+//! over a measured triad bandwidth).
 //!
-//! `cargo bench --bench modal -- medium` runs only the medium station;
-//! `-- large` the large one (sample size 10).
-use std::path::Path;
+//! `cargo bench --bench modal -- station_medium` runs only the medium
+//! station (a station is assembled only when its id matches the filter);
+//! the 10⁶ point is `-- station_large` (run it under
+//! `flock /tmp/dashpot-big.lock`).
+mod common;
+
 use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dashpot_core::SecondOrderSystem;
+use dashpot_fem::{assembly::assemble, spec::parse_spec};
 use dashpot_modal::{solve, ModalParams};
-
-fn load(name: &str) -> SecondOrderSystem {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("models/{name}.toml"));
-    let mesh = dashpot_fem::spec::load_spec_file(&path).expect("bundled model");
-    dashpot_fem::assembly::assemble(&mesh).expect("assembly")
-}
 
 /// Sustained memory bandwidth (bytes/s) of a STREAM-style triad
 /// `a = b + s·c` over three 256 MiB arrays (24 bytes moved per element,
-/// write-allocate traffic not counted), best of 5, on all threads (the
-/// triangular solves are parallel too).
+/// write-allocate traffic not counted), best of 5, on all threads.
 fn triad_bandwidth() -> f64 {
     use rayon::prelude::*;
     let n = 32 << 20; // 32 Mi f64 = 256 MiB per array
@@ -84,25 +83,44 @@ fn report(name: &str, sys: &SecondOrderSystem, bandwidth: f64) {
     );
 }
 
+/// Does the benchmark id pass the command line's name filters?
+fn selected(id: &str) -> bool {
+    std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .all(|f| id.contains(&f))
+}
+
 fn modal(c: &mut Criterion) {
     let bandwidth = triad_bandwidth();
     let mut g = c.benchmark_group("modal");
-    g.sample_size(10);
-    for (name, secs) in [("station_medium", 30), ("station_large", 120)] {
-        let id = format!("{name}/20_lowest");
-        if !std::env::args()
-            .skip(1)
-            .filter(|a| !a.starts_with('-'))
-            .all(|f| id.contains(&f))
-        {
+    let mut stations: Vec<(&str, String)> = common::station_ladder();
+    // the bundled medium station beside the ladder's 92,592-DOF point
+    stations.insert(3, ("station_medium", common::spec_text("station_medium")));
+    for (name, text) in stations {
+        if !selected(&format!("modal/20_lowest/{name}/")) {
             continue;
         }
-        let sys = load(name);
+        let sys =
+            assemble(&parse_spec(&text, &format!("{name}.toml")).expect("spec")).expect("assembly");
+        let n = sys.n();
         report(name, &sys, bandwidth);
-        g.measurement_time(Duration::from_secs(secs));
-        g.bench_function(&id, |b| {
-            b.iter(|| solve(&sys.K, &sys.M, &ModalParams::lowest(20)).expect("modal solve"))
-        });
+        // ten samples everywhere; the 10⁶ point (~1 min per solve on the
+        // loaded 2-core box) gets criterion's minimal measurement time
+        g.sample_size(10);
+        g.warm_up_time(Duration::from_secs(if n > 200_000 { 1 } else { 3 }));
+        g.measurement_time(Duration::from_secs(match n {
+            0..=20_000 => 5,
+            20_001..=200_000 => 30,
+            _ => 1,
+        }));
+        g.bench_with_input(
+            BenchmarkId::new(format!("20_lowest/{name}"), n),
+            &sys,
+            |b, sys| {
+                b.iter(|| solve(&sys.K, &sys.M, &ModalParams::lowest(20)).expect("modal solve"))
+            },
+        );
     }
     g.finish();
 }
