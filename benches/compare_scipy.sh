@@ -39,12 +39,6 @@ fi
 
 "$DASHPOT" -q export "$ROOT/models/$MODEL.toml" --format mtx -o "$WORK/mtx"
 
-for r in $(seq 1 "$REPS"); do
-  uptime >"$WORK/dashpot-$r.load"
-  /usr/bin/time -v -o "$WORK/dashpot-$r.time" \
-    "$DASHPOT" -q modes "$ROOT/models/$MODEL.toml" --count 20 --json "$WORK/dashpot-$r.json" >"$WORK/dashpot-$r.txt"
-done
-
 cat >"$WORK/eigsh.py" <<'PY'
 import json, sys, time
 import numpy as np, scipy
@@ -63,7 +57,11 @@ json.dump({"read_s": t1 - t0, "eigsh_s": t2 - t1, "sigma": sigma,
            "scipy": scipy.__version__, "numpy": np.__version__},
           open(f"{work}/scipy-{rep}.json", "w"))
 PY
+# alternate the two tools, so both see the same (shared, varying) load
 for r in $(seq 1 "$REPS"); do
+  uptime >"$WORK/dashpot-$r.load"
+  /usr/bin/time -v -o "$WORK/dashpot-$r.time" \
+    "$DASHPOT" -q modes "$ROOT/models/$MODEL.toml" --count 20 --json "$WORK/dashpot-$r.json" >"$WORK/dashpot-$r.txt"
   uptime >"$WORK/scipy-$r.load"
   /usr/bin/time -v -o "$WORK/scipy-$r.time" "$VENV/bin/python" "$WORK/eigsh.py" "$WORK" "$r"
 done
@@ -116,7 +114,8 @@ json.dump(res, open(out + ".json", "w"), indent=2)
 dp, sp = res["dashpot"], res["scipy"]
 md = f"""# dashpot modes vs scipy eigsh: {model}, n = {res['n']}, 20 lowest modes
 
-Same machine, one run of this script (medians of {reps}); load average
+Same machine, one run of this script (medians of {reps}, the two tools
+alternating run by run); load average
 (1 min) {min(loads):.1f}–{max(loads):.1f} during the runs. Both solve the
 shift-invert problem at the same σ = {res['sigma']:.4e} (the shift dashpot's
 Lanczos used after its shift placement). scipy {sp['version']}, numpy {sp['numpy']}.
