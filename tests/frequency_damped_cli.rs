@@ -123,3 +123,56 @@ fn damped_option_combinations_are_refused_with_a_message() {
     assert!(stderr.contains("--count"), "{stderr}");
     assert!(!stderr.contains("panicked"));
 }
+
+/// The free-floating small station closed with the bundled controller
+/// (absorbers and dashpots to virtual ground at the wing roots): the six
+/// rigid motions are deflated exactly, so six poles are exactly λ = 0 and
+/// labelled rigid body, the certificate's null-space test accepted all six,
+/// and no mode — in particular no rigid-body artefact — has Re λ > 0.
+#[test]
+fn free_floating_station_reports_exact_rigid_poles_and_no_unstable_artefacts() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("modes.json");
+    let out = bin()
+        .args([
+            "modes",
+            &root("models/station_small.toml"),
+            "--controller",
+            &root("models/controllers/station.toml"),
+            "--damped",
+            "--count",
+            "14",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "modes --damped failed: {stderr}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let defl = &doc["rigid_body_deflation"];
+    assert_eq!(defl["motions"], 6, "{defl}");
+    assert_eq!(defl["coupled"], true, "dashpots to ground couple: {defl}");
+    let modes = doc["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 14);
+    let zeros = modes
+        .iter()
+        .filter(|m| m["real"] == 0.0 && m["imag"] == 0.0)
+        .collect::<Vec<_>>();
+    assert_eq!(zeros.len(), 6);
+    assert!(zeros.iter().all(|m| m["rigid_body"] == true));
+    for m in modes {
+        let (re, w) = (
+            m["real"].as_f64().unwrap(),
+            m["omega_rad_s"].as_f64().unwrap(),
+        );
+        assert!(re <= 1e-12 * w, "Re λ = {re} > 0 in {m}");
+        assert!(m["backward_error"].as_f64().unwrap() < 1e-10, "{m}");
+    }
+    // elastic modes are not labelled rigid
+    assert!(modes
+        .iter()
+        .filter(|m| m["rigid_body"] == false)
+        .all(|m| m["frequency_hz"].as_f64().unwrap() > 1e-3));
+}

@@ -68,7 +68,8 @@
 //!   eigenvalues are **exactly** those of `S` without the deflated ones
 //!   (Schur deflation of an invariant subspace; no approximation).
 //! - When `D R ⊂ span(M R)` (`D = αM + βK`, or no damping on the rigid
-//!   motions; tested as ‖(I − Π_{MR}) D R‖ ≤ 1e-9 ‖D‖‖R‖), `[0; R]` is in
+//!   motions; tested as ‖(I − Π_{MR}) D R‖ ≤ 1000 ε ‖D‖‖R‖, the
+//!   rounding level of `D R`), `[0; R]` is in
 //!   the invariant subspace too and is deflated as well; the projected
 //!   QEP on `span(R)`, `λ² I + λ C = 0` with `C = L⁻¹RᵀDRL⁻ᵀ`,
 //!   `RᵀMR = LLᵀ`, gives both rigid poles of each motion, **exactly**:
@@ -314,7 +315,7 @@ pub struct RigidDeflation {
     /// `‖(I − Π_{MR}) D R‖_F / (‖D‖ ‖R‖_F)`: how far `D R` is from
     /// `span(M R)` (0 for Rayleigh damping `αM + βK`).
     pub coupling: f64,
-    /// `coupling > 1e-9`: `D` couples the rigid motions to the elastic
+    /// `coupling > 1000 ε`: `D` couples the rigid motions to the elastic
     /// ones (e.g. a dashpot to ground), so only `λ = 0` (eigenvectors
     /// `[R; 0]`) is deflated and the damped partners are computed by the
     /// Krylov iteration; otherwise both rigid eigenvalues of each motion
@@ -1455,9 +1456,14 @@ struct Rigid {
     info: RigidDeflation,
 }
 
-/// Relative distance of `D R` from `span(M R)` above which the rigid
-/// motions count as coupled to the elastic ones.
-const COUPLING_TOL: f64 = 1e-9;
+/// Relative distance `‖(I − Π_{MR}) D R‖_F / (‖D‖ ‖R‖_F)` of `D R` from
+/// `span(M R)` above which the rigid motions count as coupled to the
+/// elastic ones: the rounding level of `D R` (1000 ε). The measure is
+/// relative to `‖D‖`, which the stiffest elements dominate (`βK`), so a
+/// physically strong coupling can be small in it: 9e-12 for the bundled
+/// medium station's 200 N s/m dashpots to ground against `‖D‖ ≈ 1e10`.
+/// Only rounding-level values mean `D R ⊂ span(M R)`.
+const COUPLING_TOL: f64 = 1e3 * f64::EPSILON;
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
