@@ -39,6 +39,7 @@
 //! assert!(out.peak >= (1.0 + 2.0 / mu).sqrt() * (1.0 - 1e-9));
 //! assert!(out.peak < 1.01 * (1.0 + 2.0 / mu).sqrt());
 //! ```
+use dashpot_core::factor::{SymbolicFactor, SymmetricFactor};
 use dashpot_core::sparse::{self, Pattern};
 use dashpot_core::{Dof, SecondOrderSystem};
 use num_complex::Complex64 as c64;
@@ -203,6 +204,347 @@ impl Receptance for ModalReceptance {
     }
 }
 
+/// The attachment, input and output DOFs exist in an `n`-DOF plant.
+fn check_dofs(n: usize, [at, excite, respond]: [usize; 3]) -> Result<()> {
+    for (what, i) in [
+        ("attachment DOF", at),
+        ("input DOF", excite),
+        ("output DOF", respond),
+    ] {
+        if i >= n {
+            return Err(FrequencyError::Selection {
+                what: what.into(),
+                index: i,
+                available: n,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Receptances of a sparse plant from its **undamped** modes
+/// `K φ_j = ω_j² M φ_j`, `φ_jᵀ M φ_j = 1` (as `dashpot-modal` returns
+/// them), rigid-body modes included:
+///
+/// $$ H_{xy}(s) = \sum_j \frac{\varphi_j(x)\,\varphi_j(y)}{s^2 + c_j s + \omega_j^2} + R_{xy},
+///    \qquad c_j = \varphi_j^\top D \varphi_j, $$
+///
+/// with the residual (static) correction of the modes not computed,
+/// `R = (K − σM)⁻¹ − Σ_j φ_j φ_jᵀ / (ω_j² − σ)` at a real `σ < ω_1²`
+/// (one LDLᵀ, two solves), exact at `s² = −σ` for an undamped plant.
+///
+/// A rigid-body mode (`ω_j² ≈ 0`, clamped at 0) is the term
+/// `φφᵀ/(s² + c s)`: finite at every `s = jω ≠ 0`, so free-floating plants
+/// are fine here, unlike [`ModalReceptance`], whose damped modal expansion
+/// ([`ModalFrf`]) rejects the defective `λ = 0` pair of an undamped
+/// rigid-body mode.
+///
+/// Approximation: the modal damping matrix `ΦᵀDΦ` is taken diagonal
+/// (exact for Rayleigh damping `D = αM + βK`; for other damping the
+/// coupling terms are neglected) and the residual carries no damping.
+/// The CLI measures the resulting error against a direct solve of the
+/// assembled closed loop.
+#[derive(Clone, Debug)]
+pub struct UndampedModalReceptance {
+    /// `(ω_j², c_j, [φ_bφ_b, φ_bφ_i, φ_oφ_b, φ_oφ_i])` per mode.
+    terms: Vec<(f64, f64, [f64; 4])>,
+    residual: [f64; 4],
+    /// Shift (rad²/s²) at which the residual correction is exact.
+    pub sigma: f64,
+}
+
+impl UndampedModalReceptance {
+    /// `eigenvalues[j] = ω_j²` and M-normalised `vectors[j]` (length `n`);
+    /// attachment `at`, unit force on `excite`, displacement of
+    /// `respond`; `sigma` must lie below the lowest eigenvalue of the
+    /// plant (e.g. `−ω_lo²` for a band starting at `ω_lo`), so that
+    /// `K − σM` is positive definite.
+    pub fn new(
+        plant: &SecondOrderSystem,
+        eigenvalues: &[f64],
+        vectors: &[&[f64]],
+        sigma: f64,
+        [at, excite, respond]: [usize; 3],
+    ) -> Result<UndampedModalReceptance> {
+        plant.validate_structure()?;
+        let n = plant.n();
+        check_dofs(n, [at, excite, respond])?;
+        if eigenvalues.len() != vectors.len() || vectors.iter().any(|v| v.len() != n) {
+            return Err(FrequencyError::Parameter {
+                name: "modes".into(),
+                reason: format!(
+                    "{} eigenvalues, {} vectors, vectors of length {} expected",
+                    eigenvalues.len(),
+                    vectors.len(),
+                    n
+                ),
+            });
+        }
+        let lowest = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
+        if !(sigma.is_finite() && (eigenvalues.is_empty() || sigma < lowest.max(0.0))) {
+            return Err(FrequencyError::Parameter {
+                name: "sigma".into(),
+                reason: format!("{sigma} is not below the lowest eigenvalue {lowest}"),
+            });
+        }
+        let mut dphi = vec![0.0; n];
+        let terms: Vec<(f64, f64, [f64; 4])> = eigenvalues
+            .iter()
+            .zip(vectors)
+            .map(|(&lam, phi)| {
+                dphi.iter_mut().for_each(|v| *v = 0.0);
+                for (i, j, v) in sparse::entries(&plant.D) {
+                    dphi[i] += v * phi[j];
+                }
+                let c: f64 = phi.iter().zip(&dphi).map(|(a, b)| a * b).sum();
+                let (b, i, o) = (phi[at], phi[excite], phi[respond]);
+                (lam.max(0.0), c.max(0.0), [b * b, b * i, o * b, o * i])
+            })
+            .collect();
+        // R = (K − σM)⁻¹ [e_b e_i] at rows b, o, minus the kept modes' share
+        let a = crate::pencil::Pencil::new(plant).combine(-sigma, 0.0, 1.0);
+        let sym = SymbolicFactor::analyze(&a)?;
+        let mut f = SymmetricFactor::ldlt(&sym, &a)?;
+        let mut x = faer::Mat::<f64>::zeros(n, 2);
+        x[(at, 0)] = 1.0;
+        x[(excite, 1)] = 1.0;
+        f.solve_in_place(x.as_mut());
+        let mut residual = [x[(at, 0)], x[(at, 1)], x[(respond, 0)], x[(respond, 1)]];
+        for (w2, _, p) in &terms {
+            for (r, pk) in residual.iter_mut().zip(p) {
+                *r -= pk / (w2 - sigma);
+            }
+        }
+        Ok(UndampedModalReceptance {
+            terms,
+            residual,
+            sigma,
+        })
+    }
+}
+
+impl Receptance for UndampedModalReceptance {
+    fn receptances(&self, s: c64) -> [c64; 4] {
+        let mut h = self.residual.map(|r| c64::new(r, 0.0));
+        for (w2, c, p) in &self.terms {
+            let inv = (s * s + s * *c + *w2).inv();
+            for (hk, pk) in h.iter_mut().zip(p) {
+                *hk += inv * *pk;
+            }
+        }
+        h
+    }
+}
+
+/// Exact receptances of a small plant (`M` positive definite), by the
+/// classical Hessenberg method: the first-order form
+/// `z' = A z + u f`, `z = [x; x']`,
+/// `A = [[0, I], [−M⁻¹K, −M⁻¹D]]`, is reduced once to
+/// `A = Q Hs Qᵀ` (`Hs` upper Hessenberg), and each
+/// `H_xy(s) = c_xᵀ Q (sI − Hs)⁻¹ Qᵀ u_y` costs one `O(n²)` Hessenberg
+/// elimination. No eigen-decomposition: defective eigenvalues (undamped
+/// rigid-body modes) are no problem. Dense `2n × 2n`: for models of a
+/// few tens of DOF only (the constructor refuses `n > max_dof`).
+#[derive(Clone, Debug)]
+pub struct DenseReceptance {
+    hs: nalgebra::DMatrix<f64>,
+    /// `Qᵀ u` for the forces on `at` and `excite`.
+    u: [nalgebra::DVector<f64>; 2],
+    /// `Qᵀ c` for the displacements of `at` and `respond`.
+    c: [nalgebra::DVector<f64>; 2],
+    scratch: std::cell::RefCell<Vec<c64>>,
+}
+
+impl DenseReceptance {
+    /// Attachment `at`, unit force on `excite`, displacement of `respond`.
+    pub fn new(
+        plant: &SecondOrderSystem,
+        [at, excite, respond]: [usize; 3],
+        max_dof: usize,
+    ) -> Result<DenseReceptance> {
+        plant.validate_structure()?;
+        let n = plant.n();
+        check_dofs(n, [at, excite, respond])?;
+        let [d, k] = [&plant.D, &plant.K].map(|a| dense(a, max_dof));
+        let chol = mass_cholesky(plant, max_dof)?;
+        let (mk, md) = (chol.solve(&k?), chol.solve(&d?));
+        let nn = 2 * n;
+        let a = nalgebra::DMatrix::from_fn(nn, nn, |i, j| match (i < n, j < n) {
+            (true, true) => 0.0,
+            (true, false) => f64::from(u8::from(j - n == i)),
+            (false, true) => -mk[(i - n, j)],
+            (false, false) => -md[(i - n, j - n)],
+        });
+        let (q, hs) = nalgebra::linalg::Hessenberg::new(a).unpack();
+        let unit = |i: usize| {
+            let mut e = nalgebra::DVector::zeros(n);
+            e[i] = 1.0;
+            e
+        };
+        let force = |i: usize| {
+            let mi = chol.solve(&unit(i));
+            let mut z = nalgebra::DVector::zeros(nn);
+            z.rows_mut(n, n).copy_from(&mi);
+            q.tr_mul(&z)
+        };
+        let disp = |i: usize| q.row(i).transpose();
+        Ok(DenseReceptance {
+            u: [force(at), force(excite)],
+            c: [disp(at), disp(respond)],
+            scratch: std::cell::RefCell::new(vec![c64::new(0.0, 0.0); nn * (nn + 2)]),
+            hs,
+        })
+    }
+}
+
+impl Receptance for DenseReceptance {
+    fn receptances(&self, s: c64) -> [c64; 4] {
+        let nn = self.hs.nrows();
+        let w = nn + 2; // row-major rows: [sI − Hs | u_b u_i]
+        let mut buf = self.scratch.borrow_mut();
+        let a = &mut buf[..];
+        for i in 0..nn {
+            for j in 0..nn {
+                // Hs below its subdiagonal is rounding from the reduction
+                let h = if j + 1 >= i { self.hs[(i, j)] } else { 0.0 };
+                a[i * w + j] = if i == j { s - h } else { c64::new(-h, 0.0) };
+            }
+            a[i * w + nn] = c64::new(self.u[0][i], 0.0);
+            a[i * w + nn + 1] = c64::new(self.u[1][i], 0.0);
+        }
+        // Gaussian elimination of an upper Hessenberg matrix: one
+        // subdiagonal entry per column, adjacent-row partial pivoting
+        for k in 0..nn.saturating_sub(1) {
+            if a[(k + 1) * w + k].norm() > a[k * w + k].norm() {
+                for j in k..w {
+                    a.swap(k * w + j, (k + 1) * w + j);
+                }
+            }
+            let l = a[(k + 1) * w + k] / a[k * w + k];
+            if l != c64::new(0.0, 0.0) {
+                for j in k + 1..w {
+                    let t = a[k * w + j];
+                    a[(k + 1) * w + j] -= l * t;
+                }
+            }
+        }
+        // back substitution, two right-hand sides (columns nn, nn + 1)
+        for r in [nn, nn + 1] {
+            for i in (0..nn).rev() {
+                let mut v = a[i * w + r];
+                for j in i + 1..nn {
+                    v -= a[i * w + j] * a[j * w + r];
+                }
+                a[i * w + r] = v / a[i * w + i];
+            }
+        }
+        let dot = |c: &nalgebra::DVector<f64>, r: usize| -> c64 {
+            (0..nn).map(|i| a[i * w + r] * c[i]).sum()
+        };
+        [
+            dot(&self.c[0], nn),
+            dot(&self.c[0], nn + 1),
+            dot(&self.c[1], nn),
+            dot(&self.c[1], nn + 1),
+        ]
+    }
+}
+
+/// A small sparse matrix as a dense nalgebra matrix (refused above
+/// `max_dof`).
+fn dense(a: &sparse::SparseMat, max_dof: usize) -> Result<nalgebra::DMatrix<f64>> {
+    let d = sparse::to_dense(a, max_dof)?;
+    Ok(nalgebra::DMatrix::from_fn(d.nrows(), d.ncols(), |i, j| {
+        d[(i, j)]
+    }))
+}
+
+/// `M = L Lᵀ` of a small plant, or an error naming the massless DOFs'
+/// problem.
+fn mass_cholesky(
+    plant: &SecondOrderSystem,
+    max_dof: usize,
+) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>> {
+    dense(&plant.M, max_dof)?
+        .cholesky()
+        .ok_or_else(|| FrequencyError::Parameter {
+            name: "M".into(),
+            reason: "the mass matrix is not positive definite (massless DOFs): \
+                     the dense path needs M > 0"
+                .into(),
+        })
+}
+
+/// All undamped modes `K φ = ω² M φ` of a small plant (`M > 0`, at most
+/// `max_dof` DOF), by Cholesky `M = L Lᵀ` and the symmetric eigenproblem
+/// of `L⁻¹ K L⁻ᵀ`: eigenvalues ascending and M-normalised vectors
+/// `φ = L⁻ᵀ q`. Rigid-body eigenvalues come out at rounding level
+/// (`|λ| ≲ ε λ_max`).
+pub fn dense_undamped_modes(
+    plant: &SecondOrderSystem,
+    max_dof: usize,
+) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
+    let chol = mass_cholesky(plant, max_dof)?;
+    let l = chol.l();
+    let k = dense(&plant.K, max_dof)?;
+    // C = L⁻¹ K L⁻ᵀ
+    let x = l.solve_lower_triangular(&k).expect("L is nonsingular");
+    let c = l
+        .solve_lower_triangular(&x.transpose())
+        .expect("L is nonsingular");
+    let c = (&c + c.transpose()) * 0.5;
+    let eig = nalgebra::SymmetricEigen::new(c);
+    let phi = l
+        .transpose()
+        .solve_upper_triangular(&eig.eigenvectors)
+        .expect("L is nonsingular");
+    let mut order: Vec<usize> = (0..eig.eigenvalues.len()).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    Ok((
+        order.iter().map(|&j| eig.eigenvalues[j]).collect(),
+        order
+            .iter()
+            .map(|&j| phi.column(j).iter().copied().collect())
+            .collect(),
+    ))
+}
+
+/// Den Hartog's optimum of a relative-dashpot absorber of mass ratio
+/// `μ = mc/m` on an undamped SDOF primary `(m, k)`, `ω_p = sqrt(k/m)`
+/// (fixed-point theory).
+#[derive(Copy, Clone, Debug, PartialEq, Serialize)]
+pub struct DenHartog {
+    pub mass_ratio: f64,
+    /// `f = ω_a/ω_p = 1/(1+μ)`, `ω_a = sqrt(kc/mc)`.
+    pub frequency_ratio: f64,
+    /// `ζ = dc/(2 mc ω_p) = sqrt(3μ/(8(1+μ)³))`.
+    pub damping_ratio: f64,
+    /// `|X| k / F = sqrt(1 + 2/μ)` at the two equal fixed points.
+    pub peak_ratio: f64,
+}
+
+impl DenHartog {
+    pub fn new(mu: f64) -> DenHartog {
+        DenHartog {
+            mass_ratio: mu,
+            frequency_ratio: 1.0 / (1.0 + mu),
+            damping_ratio: (3.0 * mu / (8.0 * (1.0 + mu).powi(3))).sqrt(),
+            peak_ratio: (1.0 + 2.0 / mu).sqrt(),
+        }
+    }
+
+    /// The absorber of mass `mc` on a primary of frequency `omega_p`:
+    /// `kc = mc (f ω_p)²`, `dc = 2 ζ mc ω_p`.
+    pub fn absorber(&self, mc: f64, omega_p: f64, topology: Topology) -> Absorber {
+        Absorber {
+            mc,
+            kc: mc * (self.frequency_ratio * omega_p).powi(2),
+            dc: 2.0 * self.damping_ratio * mc * omega_p,
+            topology,
+        }
+    }
+}
+
 /// `|H^cl_oi(jω)|` with the absorber attached (module docs).
 pub fn closed_loop_magnitude(plant: &dyn Receptance, absorber: &Absorber, omega: f64) -> f64 {
     let s = c64::new(0.0, omega);
@@ -341,10 +683,8 @@ pub fn den_hartog_start(
     let w1 = 0.5 * wp;
     let inv = plant.receptances(c64::new(0.0, w1))[0].inv().re;
     let m_eff = (inv / (wp * wp - w1 * w1)).abs().max(f64::MIN_POSITIVE);
-    let mu = mass / m_eff;
-    let f = 1.0 / (1.0 + mu);
-    let zeta = (3.0 * mu / (8.0 * (1.0 + mu).powi(3))).sqrt();
-    (mass * (f * wp).powi(2), 2.0 * zeta * mass * wp)
+    let a = DenHartog::new(mass / m_eff).absorber(mass, wp, Topology::Relative);
+    (a.kc, a.dc)
 }
 
 /// Tunes `(kc, dc)` of an absorber of mass `params.mass` to minimise the

@@ -11,6 +11,7 @@ pub mod info;
 pub mod modes;
 pub mod report;
 pub mod simulate;
+pub mod tune;
 
 /// dashpot — sparse second-order structural dynamics and virtual passive
 /// control.
@@ -61,6 +62,8 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Time integration (Newmark, HHT, generalised-α, central difference) with MCAP/CSV output.
     Simulate(simulate::SimulateArgs),
+    /// Tune a virtual vibration absorber (mc, kc, dc) on a DOF to minimise the peak |X/F| over a band (Example 1, Case 3).
+    Tune(tune::TuneArgs),
 }
 
 /// Runs one command.
@@ -75,5 +78,6 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Modes(a) => modes::run(&a),
         Command::Report(a) => report::run(&a),
         Command::Simulate(a) => simulate::run(&a),
+        Command::Tune(a) => tune::run(&a),
     }
 }
