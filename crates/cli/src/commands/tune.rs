@@ -550,13 +550,17 @@ impl Summary<'_> {
             "  frequency ratio sqrt(kc/mc)/omega_p = {f:.6}, damping ratio dc/(2 mc omega_p) = {z:.6}"
         );
         println!(
-            "band {:.6}..{:.6} Hz peak |X/F|: before {:.6e} m/N, after {:.6e} m/N at {:.6} Hz ({:.2}x lower)",
+            "band {:.6}..{:.6} Hz peak |X/F|: before {:.6e} m/N, after {:.6e} m/N at {:.6} Hz ({})",
             self.args_band().0,
             self.args_band().1,
             self.tuned.untreated_peak,
             self.tuned.peak,
             hz(self.tuned.peak_omega),
-            self.tuned.untreated_peak / self.tuned.peak
+            if self.tuned.untreated_peak > 1e6 * self.tuned.peak {
+                "the untreated peak is an undamped resonance, bounded only by rounding".to_string()
+            } else {
+                format!("{:.2}x lower", self.tuned.untreated_peak / self.tuned.peak)
+            }
         );
         println!(
             "  {} objective evaluations, {}, {:.2} s",
