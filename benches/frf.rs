@@ -153,6 +153,11 @@ fn bench_point(c: &mut Criterion) {
     let mut g = c.benchmark_group("frf");
     g.sample_size(10);
     for (name, text) in common::station_ladder() {
+        // FRF_POINT_SKIP_LARGE=1 runs the ladder below the big-job lock's
+        // threshold (the 10⁶ point needs `flock /tmp/dashpot-big.lock`)
+        if name == "station_large" && std::env::var_os("FRF_POINT_SKIP_LARGE").is_some() {
+            continue;
+        }
         let sys = dashpot_fem::assembly::assemble(
             &dashpot_fem::spec::parse_spec(&text, "bench.toml").expect("spec"),
         )

@@ -73,7 +73,7 @@ fn check_against_dense(sys: &SecondOrderSystem, h: &dashpot_frequency::frf::Frf,
     );
     for (f, &w) in omegas.iter().enumerate() {
         let s = c64::new(0.0, w);
-        let p = dense_pencil(&sys, s);
+        let p = dense_pencil(sys, s);
         let lu = p.partial_piv_lu();
         // dense inputs
         let mut b = faer::Mat::<c64>::zeros(n, 3);
