@@ -214,7 +214,9 @@ impl PlantModes {
             .into_iter()
             .map(|m| PlantMode {
                 index: m.index,
-                eigenvalue: m.eigenvalue,
+                // a zero mode's computed λ is rounding (dashpot-modal's test:
+                // |λ| at the level of its own vector); physically it is 0
+                eigenvalue: if m.rigid_body { 0.0 } else { m.eigenvalue },
                 omega: m.omega_rad_s,
                 rigid_body: m.rigid_body,
                 vector: m.vector,
