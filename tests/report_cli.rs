@@ -55,21 +55,31 @@ fn report_on_the_small_station_writes_a_consistent_self_contained_page() {
         "verdict {verdict}"
     );
     // independent check: no closed-loop pole in the right half plane.
-    // Poles below 1 mHz are the rigid-body motions the certificate reports
-    // as uncontrolled (their computed real parts are rounding noise).
+    // The rigid-body motions the controller leaves free are deflated
+    // exactly, so their poles are λ = 0 (to rounding), never a spurious
+    // Re λ > 0; the six of the free-floating station must all be there.
     let rigid = 2.0 * std::f64::consts::PI * 1e-3;
     let poles = data["closed_poles"].as_array().unwrap();
-    let mut checked = 0;
+    let (mut checked, mut zeros) = (0, 0);
     for p in poles {
         let (re, im) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
         let mag = (re * re + im * im).sqrt();
         if mag < rigid {
+            assert!(
+                re <= 1e-9,
+                "rigid-body pole {re} + {im} i in the right half plane"
+            );
+            zeros += usize::from(mag <= 1e-9);
             continue;
         }
         checked += 1;
         assert!(re <= 1e-6 * mag, "unstable pole {re} + {im} i");
     }
     assert!(checked >= 8, "only {checked} flexible poles");
+    assert!(
+        zeros >= 6,
+        "{zeros} exact rigid-body poles (expected the 6 free motions)"
+    );
     // elastic closed-loop modes are damped at least as much as the
     // passive plant's lightest mode (virtual dashpots only add damping)
     let open = data["open_loop"]["rows"].as_array().unwrap();

@@ -166,10 +166,14 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
 
     // closed loop: damped modes of (Mt, Dt, Kt) in second-order form
     let t = Instant::now();
+    // the rigid motions the controller leaves free, deflated exactly (as
+    // `dashpot modes --damped` does): their poles come out at λ = 0
+    let rigid_body = super::damped::rigid_null_vectors(&mesh, &plant.dofs, &closed)?;
     let qep = damped_modes(
         &closed,
         &QepParams {
             n_modes: args.modes + rigid_expected,
+            rigid_body,
             ..Default::default()
         },
     )
@@ -190,7 +194,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         // resolved in double precision), is a rigid-body motion the
         // controller does not hold; a real pole is an overdamped
         // (controller) mode
-        let kind = if m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate {
+        let kind = if m.rigid_body || m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate {
             ModeKind::RigidBody
         } else if m.kind == QepModeKind::Real {
             ModeKind::Overdamped
