@@ -73,11 +73,11 @@ fn absorber_on_last_mass(
     let plant = instrument(
         &chain(m, k),
         &[Sensor::at(
-            &format!("{x}.d"),
+            format!("{x}.d"),
             Quantity::Displacement,
             DofRef::label(&x),
         )],
-        &[Actuator::at(&format!("f{}", m.len()), DofRef::label(&x))],
+        &[Actuator::at(format!("f{}", m.len()), DofRef::label(&x))],
     )
     .unwrap();
     let mut d = MatrixDesign::new(1);
