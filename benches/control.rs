@@ -16,7 +16,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dashpot_control::certify::{certify, certify_with_rigid_body, CertifyParams};
 use dashpot_control::close_loop;
 use dashpot_control::instrument::{instrument, DofRef};
-use dashpot_control::network::{Element, ElementKind, Network, Port, VirtualMass, GROUND};
+use dashpot_control::network::Network;
 use dashpot_core::Direction;
 
 /// 50 ports: wing roots (8 nodes × ux, uy, uz = 24), backbone middle
@@ -27,20 +27,8 @@ fn network(mesh: &dashpot_fem::Mesh) -> Network {
         for &i in &mesh.node_sets[set] {
             for &d in dirs {
                 let name = format!("{set}.{}.{d}", mesh.nodes[i].id);
-                net.ports
-                    .push(Port::at(&name, DofRef::node(mesh.nodes[i].id, d)));
-                let mc = format!("{name}.mc");
-                net.masses.push(VirtualMass {
-                    name: mc.clone(),
-                    mass: 100.0,
-                    relative_to: None,
-                });
-                net.elements
-                    .push(Element::new(ElementKind::Spring, &name, &mc, 355.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &mc, GROUND, 56.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &name, GROUND, 200.0));
+                let dof = DofRef::node(mesh.nodes[i].id, d);
+                net.add_absorber_port(&name, dof, 100.0, 355.0, 56.0, 200.0);
             }
         }
     };

@@ -11,7 +11,7 @@
 use dashpot_control::certify::{certify, certify_with_rigid_body, CertifyParams, Verdict};
 use dashpot_control::deflate::null_subspace;
 use dashpot_control::instrument::{instrument, DofRef};
-use dashpot_control::network::{Element, ElementKind, Network, Port, VirtualMass, GROUND};
+use dashpot_control::network::{Element, ElementKind, Network, Port, GROUND};
 use dashpot_control::{close_loop, Controller};
 use dashpot_core::sparse;
 use dashpot_core::{Direction, SecondOrderSystem, SparseMat};
@@ -71,20 +71,8 @@ fn network(
         for &i in &mesh.node_sets[*set] {
             for d in [Direction::Ux, Direction::Uy, Direction::Uz] {
                 let name = format!("{set}.{}.{d}", mesh.nodes[i].id);
-                net.ports
-                    .push(Port::at(&name, DofRef::node(mesh.nodes[i].id, d)));
-                let mc = format!("{name}.mc");
-                net.masses.push(VirtualMass {
-                    name: mc.clone(),
-                    mass: 100.0,
-                    relative_to: None,
-                });
-                net.elements
-                    .push(Element::new(ElementKind::Spring, &name, &mc, 355.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &mc, GROUND, 56.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &name, GROUND, 200.0));
+                let dof = DofRef::node(mesh.nodes[i].id, d);
+                net.add_absorber_port(&name, dof, 100.0, 355.0, 56.0, 200.0);
                 for (s, dir, k) in ground_springs {
                     if s == set && *dir == d {
                         net.elements

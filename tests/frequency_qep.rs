@@ -399,7 +399,7 @@ fn check_deflated(
 #[test]
 fn free_free_closed_loop_deflates_rigid_motions_without_spurious_unstable_poles() {
     use dashpot_control::instrument::{instrument, DofRef};
-    use dashpot_control::network::{Element, ElementKind, Network, Port, VirtualMass, GROUND};
+    use dashpot_control::network::Network;
     use dashpot_core::Direction;
     let (mesh, plant) = free_backbone(0.0, 1e-4);
     let mut net = Network::default();
@@ -407,20 +407,8 @@ fn free_free_closed_loop_deflates_rigid_motions_without_spurious_unstable_poles(
         for &i in &mesh.node_sets[set] {
             for d in [Direction::Ux, Direction::Uy, Direction::Uz] {
                 let name = format!("{set}.{}.{d}", mesh.nodes[i].id);
-                net.ports
-                    .push(Port::at(&name, DofRef::node(mesh.nodes[i].id, d)));
-                let mc = format!("{name}.mc");
-                net.masses.push(VirtualMass {
-                    name: mc.clone(),
-                    mass: 100.0,
-                    relative_to: None,
-                });
-                net.elements
-                    .push(Element::new(ElementKind::Spring, &name, &mc, 355.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &mc, GROUND, 56.0));
-                net.elements
-                    .push(Element::new(ElementKind::Dashpot, &name, GROUND, 200.0));
+                let dof = DofRef::node(mesh.nodes[i].id, d);
+                net.add_absorber_port(&name, dof, 100.0, 355.0, 56.0, 200.0);
             }
         }
     }

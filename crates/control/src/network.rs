@@ -142,6 +142,43 @@ pub struct Realization {
 pub const GROUND: &str = "ground";
 
 impl Network {
+    /// Adds a port `name` on `dof` carrying a grounded virtual absorber
+    /// (a virtual mass `NAME.mc` of `mass` on a spring `stiffness` to the
+    /// port, with a dashpot `absorber_damping` from the mass to ground) and
+    /// a direct-velocity dashpot `port_damping` from the port to ground.
+    /// Every element is passive, so the closed loop stays certifiable.
+    pub fn add_absorber_port(
+        &mut self,
+        name: &str,
+        dof: DofRef,
+        mass: f64,
+        stiffness: f64,
+        absorber_damping: f64,
+        port_damping: f64,
+    ) {
+        self.ports.push(Port::at(name, dof));
+        let mc = format!("{name}.mc");
+        self.masses.push(VirtualMass {
+            name: mc.clone(),
+            mass,
+            relative_to: None,
+        });
+        self.elements
+            .push(Element::new(ElementKind::Spring, name, &mc, stiffness));
+        self.elements.push(Element::new(
+            ElementKind::Dashpot,
+            &mc,
+            GROUND,
+            absorber_damping,
+        ));
+        self.elements.push(Element::new(
+            ElementKind::Dashpot,
+            name,
+            GROUND,
+            port_damping,
+        ));
+    }
+
     /// Builds `M_w, D_w, K_w` and reads back the controller (module docs).
     pub fn realize(&self) -> Result<Realization> {
         let q = self.ports.len();
