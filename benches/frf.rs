@@ -27,40 +27,20 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use dashpot_cli::commands::frf::{fast_response, FastResult};
 use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_frequency::frf::{
-    compare, direct, direct_with, log_grid_hz, DirectSolver, Frf, FrfParams, Input, Output,
-    Quantity,
+    compare, direct, direct_with, log_grid_hz, DirectSolver, FrfParams, Input, Output, Quantity,
 };
-use dashpot_frequency::projected::{expansion_point, ProjectedFrf, ProjectionParams};
-use dashpot_modal::ModalParams;
 
 /// Modes of the fast method on the medium station: every mode below
 /// 2 × the grid's top frequency would be ~10³; 60 reach ~1 Hz.
 const FAST_MODES: usize = 60;
 
-fn fast(sys: &SecondOrderSystem, params: &FrfParams) -> (Frf, ProjectedFrf) {
-    let modal = dashpot_modal::solve(&sys.K, &sys.M, &ModalParams::lowest(FAST_MODES))
-        .expect("modal solve");
-    let vectors: Vec<&[f64]> = modal.modes.iter().map(|m| &m.vector[..]).collect();
-    let first_flexible = modal
-        .modes
-        .iter()
-        .find(|m| !m.rigid_body)
-        .map_or(0.0, |m| m.omega_rad_s);
-    let shift = modal.info.shifts.last().copied().unwrap_or(0.0);
-    let model = ProjectedFrf::new(
-        sys,
-        &vectors,
-        &params.inputs,
-        &params.outputs,
-        &ProjectionParams {
-            expansion: expansion_point(shift, first_flexible),
-            ..Default::default()
-        },
-    )
-    .expect("projection");
-    (model.response(&params.omegas).expect("response"), model)
+/// The fast pipeline exactly as `dashpot frf --method fast` runs it
+/// (modal solve, residual vectors, projection, evaluation).
+fn fast(sys: &SecondOrderSystem, params: &FrfParams) -> FastResult {
+    fast_response(sys, params, FAST_MODES, Vec::new()).expect("fast FRF")
 }
 
 fn bench_medium(c: &mut Criterion) {
@@ -121,18 +101,19 @@ fn bench_medium(c: &mut Criterion) {
         diff.worst_omega / (2.0 * std::f64::consts::PI)
     );
     let t = Instant::now();
-    let (approx, model) = fast(&sys, &params);
-    let cmp = compare(&approx, &h).expect("compare");
+    let fast_run = fast(&sys, &params);
+    let (approx, model) = (&fast_run.frf, &fast_run.projection);
+    let cmp = compare(approx, &h).expect("compare");
     eprintln!(
         "  fast ({} modes requested, basis r = {}: {} modes + {} residual vectors, s0 = {:.3e} rad/s): \
          {:.2} s in all (projection {:.2} s); max error / peak = {:.3e}, worst pointwise {:.3e} at {:.4} Hz",
         FAST_MODES,
-        model.dimension(),
-        model.info.modes_kept,
-        model.info.residual_kept,
-        model.info.expansion,
+        model.dimension,
+        model.modes_kept,
+        model.residual_kept,
+        model.expansion,
         t.elapsed().as_secs_f64(),
-        model.info.seconds,
+        model.seconds,
         cmp.max_relative_to_peak,
         cmp.max_pointwise_relative,
         cmp.worst_omega / (2.0 * std::f64::consts::PI),
@@ -144,7 +125,7 @@ fn bench_medium(c: &mut Criterion) {
         b.iter(|| direct(&sys, &params).expect("frf"))
     });
     g.bench_function("station_medium/200_fast", |b| {
-        b.iter(|| fast(&sys, &params).0)
+        b.iter(|| fast(&sys, &params).frf)
     });
     g.finish();
 }

@@ -94,7 +94,7 @@ pub struct FrfArgs {
 }
 
 /// The fast method's model and how it was built.
-pub(crate) struct FastResult {
+pub struct FastResult {
     pub frf: Frf,
     pub projection: ProjectionInfo,
     pub modal_seconds: f64,
@@ -104,7 +104,7 @@ pub(crate) struct FastResult {
 /// The fast FRF of `sys` on `params`: the `modes` lowest undamped modes
 /// of `(K, M)`, residual vectors at `s₀` from the modal shift, and the
 /// DOFs `keep_dofs` (a controller's virtual DOFs) as unit vectors.
-pub(crate) fn fast_response(
+pub fn fast_response(
     sys: &SecondOrderSystem,
     params: &FrfParams,
     modes: usize,
