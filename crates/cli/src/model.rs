@@ -50,3 +50,29 @@ pub fn node_sets(mesh: &Mesh) -> dashpot_control::spec::NodeSets {
         })
         .collect()
 }
+
+/// `plant` instrumented for the controller spec at `controller` (ports
+/// resolved against the mesh's node sets), the controller, and the closed
+/// loop `(Mt, Dt, Kt)`; errors name the controller file and the `model`.
+pub fn close_with_controller_file(
+    mesh: &Mesh,
+    plant: SecondOrderSystem,
+    controller: &Path,
+    model: &Path,
+) -> anyhow::Result<(
+    SecondOrderSystem,
+    dashpot_control::Controller,
+    SecondOrderSystem,
+)> {
+    let spec = dashpot_control::spec::load_controller_file(controller, &node_sets(mesh))?;
+    let (plant, c) = spec.build(plant).with_context(|| {
+        format!(
+            "{}: controller does not fit {}",
+            controller.display(),
+            model.display()
+        )
+    })?;
+    let closed = dashpot_control::close_loop(&plant, &c)
+        .with_context(|| format!("{}: cannot close the loop", controller.display()))?;
+    Ok((plant, c, closed))
+}

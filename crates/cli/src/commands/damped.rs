@@ -8,7 +8,6 @@
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use dashpot_control::spec::load_controller_file;
 use dashpot_frequency::qep::{damped_modes, ModeKind, QepParams, QepResult, QepStatus};
 use serde_json::json;
 
@@ -75,17 +74,8 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     let (sys, controller_dof) = match &args.controller {
         None => (plant, 0),
         Some(path) => {
-            let sets = crate::model::node_sets(&mesh);
-            let spec = load_controller_file(path, &sets)?;
-            let (plant, controller) = spec.build(plant).with_context(|| {
-                format!(
-                    "{}: controller does not fit {}",
-                    path.display(),
-                    args.model.display()
-                )
-            })?;
-            let closed = dashpot_control::close_loop(&plant, &controller)
-                .with_context(|| format!("{}: cannot close the loop", path.display()))?;
+            let (_, controller, closed) =
+                crate::model::close_with_controller_file(&mesh, plant, path, &args.model)?;
             (closed, controller.nc())
         }
     };

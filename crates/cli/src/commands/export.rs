@@ -13,7 +13,6 @@
 //! ```
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use dashpot_io::petsc::{IndexWidth, PetscOptions};
 
@@ -55,19 +54,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
     let (mesh, plant) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     let sys = match &args.controller {
         None => plant,
-        Some(ctrl) => {
-            let sets: dashpot_control::spec::NodeSets = crate::model::node_sets(&mesh);
-            let spec = dashpot_control::spec::load_controller_file(ctrl, &sets)?;
-            let (plant, controller) = spec.build(plant).with_context(|| {
-                format!(
-                    "{}: controller does not fit {}",
-                    ctrl.display(),
-                    args.model.display()
-                )
-            })?;
-            dashpot_control::controller::close_loop(&plant, &controller)
-                .with_context(|| format!("{}: cannot close the loop", ctrl.display()))?
-        }
+        Some(ctrl) => crate::model::close_with_controller_file(&mesh, plant, ctrl, &args.model)?.2,
     };
     drop(mesh);
     let files: Vec<PathBuf> = match args.format {

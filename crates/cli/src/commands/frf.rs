@@ -10,7 +10,6 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
-use dashpot_control::spec::load_controller_file;
 use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_fem::Mesh;
 use dashpot_frequency::frf::{self, Frf, FrfComparison, FrfParams, Input, Output, Quantity};
@@ -250,17 +249,8 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             (plant, sys, Vec::new())
         }
         Some(path) => {
-            let sets = crate::model::node_sets(&mesh);
-            let spec = load_controller_file(path, &sets)?;
-            let (plant, controller) = spec.build(plant).with_context(|| {
-                format!(
-                    "{}: controller does not fit {}",
-                    path.display(),
-                    args.model.display()
-                )
-            })?;
-            let closed = dashpot_control::close_loop(&plant, &controller)
-                .with_context(|| format!("{}: cannot close the loop", path.display()))?;
+            let (plant, _, closed) =
+                crate::model::close_with_controller_file(&mesh, plant, path, &args.model)?;
             let closed = super::report::with_plant_channels(&closed, &plant);
             let keep: Vec<usize> = (plant.n()..closed.n()).collect();
             (plant, closed, keep)
