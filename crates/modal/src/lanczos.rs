@@ -577,14 +577,25 @@ pub(crate) fn run(
             nt = j1;
             cols = j1 + added;
             exhausted = added == 0;
-            if far_pending && nt >= want + b {
-                // shift placement, as soon as the basis can bound the
-                // want-th eigenvalue: Ritz values bound the eigenvalues
-                // from above (θ̃_k ≤ θ_k), so λ̃ ≥ λ_want
+            // shift placement, as soon as the basis can bound the want-th
+            // eigenvalue (Ritz values bound the eigenvalues from above,
+            // θ̃_k ≤ θ_k, so λ̃ ≥ λ_want), or when the space is spanned
+            // before that (a model smaller than want + b: without this a
+            // σ at the zero modes' rounding level would stay, and the
+            // flexible Ritz pairs of the exhausted space drown in the
+            // rounding of the amplified zero modes)
+            if far_pending && nt > 0 && (nt >= want + b || exhausted) {
                 far_pending = false;
                 let tm = Mat::from_fn(nt, nt, |i, j| work.t[(i, j)]);
                 let (theta, _) = sym_eig(&tm);
-                let th = theta[nt - want];
+                // the want-th largest θ; a θ ≤ 0 there is rounding from
+                // amplified zero modes (σ at their rounding level): then
+                // the smallest positive one above it
+                let th = theta[nt.saturating_sub(want)..]
+                    .iter()
+                    .copied()
+                    .find(|&t| t > 0.0)
+                    .unwrap_or(0.0);
                 if th > 0.0 && op.sigma() < 0.0 {
                     let est = op.eigenvalue(th);
                     let dist = -op.sigma();

@@ -171,3 +171,80 @@ fn a_short_list_the_sturm_count_cannot_prove_is_an_error() {
     let r = solve(&K, &M, &ModalParams::lowest(2)).unwrap();
     assert_eq!((r.completeness.found, r.completeness.expected), (2, 2));
 }
+
+/// Free–free chain of three masses `m` joined by two springs `k`.
+fn free_chain3(m: [f64; 3], k: f64) -> (dashpot_core::SparseMat, dashpot_core::SparseMat) {
+    let K = sym_from(
+        3,
+        &[
+            (0, 0, k),
+            (0, 1, -k),
+            (1, 1, 2.0 * k),
+            (1, 2, -k),
+            (2, 2, k),
+        ],
+    );
+    let M = sym_from(3, &[(0, 0, m[0]), (1, 1, m[1]), (2, 2, m[2])]);
+    (K, M)
+}
+
+/// The two flexible eigenvalues of [`free_chain3`]: the roots of
+/// m₁m₂m₃ λ² − k (m₁m₂ + 2m₁m₃ + m₂m₃) λ + k² (m₁ + m₂ + m₃) = 0
+/// (det(K − λM) = −λ · that quadratic).
+fn free_chain3_flexible(m: [f64; 3], k: f64) -> [f64; 2] {
+    let a = m[0] * m[1] * m[2];
+    let b = -k * (m[0] * m[1] + 2.0 * m[0] * m[2] + m[1] * m[2]);
+    let c = k * k * (m[0] + m[1] + m[2]);
+    let d = (b * b - 4.0 * a * c).sqrt();
+    // the small root without cancellation
+    let big = (-b + d) / (2.0 * a);
+    [c / (a * big), big]
+}
+
+#[test]
+fn a_tiny_free_chain_returns_its_lowest_modes_for_every_count() {
+    // 3 DOF free–free chains: one rigid mode (λ = 0) and two flexible
+    // ones. The model is smaller than the Lanczos block plus the request,
+    // so the shift placement must still move σ off the zero modes'
+    // rounding level (it once stayed there: "the Sturm count proves 3 …
+    // only 2 were found", or residuals of 1e-1).
+    for (m, k) in [
+        ([1.0, 1.0, 1.0], 1.0),
+        ([5.0, 5.0, 5.0], 1.0e3),
+        ([5.0, 5.0, 5.0], 1.0e-3),
+        ([1.0, 2.0, 3.0], 1.0e3),
+        ([1.0, 2.0, 3.0], 1.0e6),
+        ([100.0, 1.0, 0.01], 1.0),
+        ([100.0, 1.0, 0.01], 1.0e6),
+    ] {
+        let (K, M) = free_chain3(m, k);
+        let flex = free_chain3_flexible(m, k);
+        if m == [1.0; 3] {
+            // the uniform chain: k/m and 3k/m
+            assert!(rel(flex[0], 1.0) < 1e-14 && rel(flex[1], 3.0) < 1e-14);
+        }
+        for count in 1..=4usize {
+            let r = solve(&K, &M, &ModalParams::lowest(count))
+                .unwrap_or_else(|e| panic!("m {m:?}, k {k}, count {count}: {e}"));
+            let want = count.min(3);
+            assert_eq!(r.modes.len(), want, "m {m:?}, k {k}, count {count}");
+            assert_eq!(
+                (r.completeness.found, r.completeness.expected),
+                (want, want),
+                "m {m:?}, k {k}, count {count}"
+            );
+            assert_eq!(r.rigid_body_modes, 1, "m {m:?}, k {k}, count {count}");
+            assert!(r.modes[0].rigid_body);
+            assert!(r.modes[0].eigenvalue.abs() < 1e-10 * flex[0]);
+            for (mode, ex) in r.modes.iter().skip(1).zip(&flex) {
+                assert!(!mode.rigid_body);
+                assert!(
+                    rel(mode.eigenvalue, *ex) < 1e-10,
+                    "m {m:?}, k {k}, count {count}: {} vs {ex}",
+                    mode.eigenvalue
+                );
+                assert!(mode.residual <= 1e-8);
+            }
+        }
+    }
+}
