@@ -181,6 +181,18 @@ fn free_floating_structure_uses_a_positive_shift_and_finds_rigid_modes() {
             .fold(f64::INFINITY, f64::min);
         assert!(err < 1e-8 * m.omega, "{} off by {err:e}", m.lambda);
     }
+    // the cross-check's disk |λ| < r lies inside the searched one, and the
+    // count of QEP eigenvalues in it is the dense linearization's count
+    let c = &out.info.completeness;
+    assert!(c.cut > 0.0, "{}", c.statement);
+    assert!(
+        c.cut <= c.search_radius - out.info.shift.abs(),
+        "cut {} outside the searched disk: {}",
+        c.cut,
+        c.statement
+    );
+    let dense_below = dense.iter().filter(|l| l.norm() < c.cut).count();
+    assert_eq!(c.eigenvalues_below, dense_below, "{}", c.statement);
 }
 
 #[test]

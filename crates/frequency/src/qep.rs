@@ -44,7 +44,9 @@
 //! `|λ − σ| < ρ` is expected among them (ρ = largest `|λ − σ|` reported;
 //! evidence, not proof), and (ii) an independent cross-check: the Sturm
 //! count of `K − r²M` (number of undamped frequencies below `r`) against
-//! the number of QEP eigenvalues with `|λ| < r` found. For proportional
+//! the number of QEP eigenvalues with `|λ| < r` found, at an `r ≤ ρ − |σ|`
+//! (so that the disk `|λ| < r` lies inside the searched one) placed in a
+//! gap of the converged magnitudes. For proportional
 //! (Rayleigh) damping `|λ| = ω` exactly and the two counts agree (×2 for
 //! the conjugate pairs); for light non-proportional damping they agree
 //! away from clusters; overdamped modes can break it (documented in the
@@ -1132,20 +1134,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         .iter()
         .map(|m| (m.lambda - sigma).norm())
         .fold(0.0, f64::max);
-    let top = modes.iter().map(|m| m.omega).fold(0.0, f64::max);
-    // the Ritz values of the reported modes differ from the reported λ by
-    // the error estimate: stay clear of them when looking for the next one
-    let top_err = modes.last().map_or(0.0, |m| m.error_estimate);
-    let next = all_converged
-        .iter()
-        .copied()
-        .filter(|&w| w > top * (1.0 + 1e-9) + 10.0 * top_err)
-        .fold(f64::INFINITY, f64::min);
-    let cut = if next.is_finite() {
-        (top * next).sqrt()
-    } else {
-        top * (1.0 + 1e-4)
-    };
+    let cut = cross_check_cut(&all_converged, search_radius - sigma.abs());
     let eigenvalues_below = all_converged.iter().filter(|&&w| w < cut).count();
     let undamped_below = if params.sturm_check && cut > 0.0 {
         match SymmetricFactor::ldlt(&sym, &pencil.combine(-cut * cut, 0.0, 1.0)) {
@@ -1260,8 +1249,8 @@ fn completeness_statement(
         Some(u) => {
             let ok = 2 * u == below;
             s.push_str(&format!(
-                " Cross-check at r = {cut:.6e} rad/s: Sturm count of K - r^2 M gives {u} undamped frequencies \
-                 below r; {below} QEP eigenvalues with |lambda| < r were found (expect {}): {}. \
+                " Cross-check at r = {cut:.6e} rad/s (the disk |lambda| < r lies inside the searched one): \
+                 Sturm count of K - r^2 M gives {u} undamped frequencies below r; {below} QEP eigenvalues with |lambda| < r were found (expect {}): {}. \
                  Exact for proportional damping; approximate for non-proportional or overdamped modes.",
                 2 * u,
                 if ok { "consistent" } else { "INCONSISTENT" }
@@ -1270,6 +1259,44 @@ fn completeness_statement(
         None => s.push_str(" No undamped Sturm cross-check was run."),
     }
     s
+}
+
+/// The radius `r` of the undamped Sturm cross-check.
+///
+/// The Krylov evidence covers the disk `|λ − σ| < ρ`; the disk `|λ| < r`
+/// lies inside it exactly when `r ≤ r_max = ρ − |σ|`, so only there is
+/// "every QEP eigenvalue with `|λ| < r` was found" a consequence of that
+/// evidence (a cut beyond `r_max` counts eigenvalues near the imaginary
+/// axis that were never searched for, and reads as a spurious mismatch).
+/// Within `[0, r_max]` the cut is put in the middle of a gap of the
+/// converged magnitudes — `√(a b)` for the last one `a` strictly inside
+/// (the mode that defines `ρ` is on the boundary) and the next one `b`,
+/// capped at `r_max` — so that no eigenvalue sits on the circle, where the
+/// damped `|λ|` and the undamped `ω` of one mode could fall on different
+/// sides. Returns 0 (no check) when the searched disk does not contain the
+/// origin.
+fn cross_check_cut(converged: &[f64], r_max: f64) -> f64 {
+    if r_max <= 0.0 || !r_max.is_finite() {
+        return 0.0;
+    }
+    // the mode that defines ρ sits on the boundary (to rounding): look
+    // for the gap strictly inside
+    let inside = r_max * (1.0 - 1e-6);
+    let a = converged
+        .iter()
+        .copied()
+        .filter(|&w| w < inside)
+        .fold(0.0, f64::max);
+    let hi = converged
+        .iter()
+        .copied()
+        .filter(|&w| w > a * (1.0 + 1e-9) && w > 0.0)
+        .fold(r_max, f64::min);
+    if a > 0.0 {
+        (a * hi).sqrt()
+    } else {
+        0.5 * hi
+    }
 }
 
 /// A converged Ritz pair of the linearization, `Im λ ≥ 0`: its eigenvalue
