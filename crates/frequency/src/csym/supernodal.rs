@@ -1,0 +1,771 @@
+//! Supernodal numeric kernel of the complex-symmetric LDLᵀ (see the
+//! [parent module](super) for the mathematics and the pivot guard).
+//!
+//! The structure is faer's supernodal symbolic Cholesky of the real
+//! pattern (AMD ordering, relaxed supernodes): supernode `s` owns the
+//! pivot columns `[s₀, s₁)` and a sorted row pattern `R_s` below them; its
+//! values are one dense column-major panel of `(s₁ − s₀ + |R_s|) × (s₁ − s₀)`.
+//! The numeric factorization is **left-looking**: for each supernode,
+//!
+//! 1. the lower triangle of `QPQᵀ` is scattered into the panel through a
+//!    precomputed index map (pattern first, values many times);
+//! 2. every descendant `d` whose rows reach `[s₀, s₁)` subtracts
+//!    `L_{*,d} D_d L_{[s₀,s₁),d}ᵀ` — a dense product (faer `matmul` with no
+//!    conjugation on either side; a direct loop for small ones) scattered
+//!    by relative row indices;
+//! 3. the panel is factored in place by a blocked right-looking dense
+//!    LDLᵀ without pivoting (`L` below the diagonal, `D` on it), each
+//!    pivot checked by the guard `|d_k| > tol ‖(QPQᵀ) e_k‖₂`.
+//!
+//! The solve is the supernodal forward/backward substitution over the same
+//! panels. Everything is complex multiplication, never conjugation.
+use std::sync::Arc;
+
+use dashpot_core::factor::SymbolicFactor;
+use dashpot_core::sparse::Pattern;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::matmul::matmul;
+use faer::sparse::linalg::cholesky::simplicial::{
+    prefactorize_symbolic_cholesky, prefactorize_symbolic_cholesky_scratch,
+};
+use faer::sparse::linalg::cholesky::supernodal::{
+    factorize_supernodal_symbolic_cholesky, factorize_supernodal_symbolic_cholesky_scratch,
+};
+use faer::sparse::{FaerError, SymbolicSparseColMatRef};
+use faer::{c64, Accum, MatMut, MatRef, Par};
+
+use super::TinyPivot;
+use crate::error::{FrequencyError, Result};
+
+/// Width of the column blocks of the dense panel factorization.
+const BLOCK: usize = 32;
+/// Descendant updates with fewer complex multiply-adds than this are done
+/// by a direct scatter loop instead of a dense product (faer's `matmul`
+/// has a fixed cost that dominates tiny products).
+const SMALL_UPDATE: usize = 4096;
+const NONE: usize = usize::MAX;
+
+/// One descendant `d` of a supernode `s`: the rows of `R_d` from
+/// `start` on are at or below `s₀`; the first `mid` of them lie in
+/// `[s₀, s₁)`.
+#[derive(Clone, Copy, Debug)]
+struct Descendant {
+    d: usize,
+    start: usize,
+    mid: usize,
+}
+
+/// The pattern-only part of the supernodal complex-symmetric LDLᵀ.
+#[derive(Debug)]
+pub struct CsymSymbolic {
+    n: usize,
+    /// `perm[k]`: original index of pivot `k`.
+    perm: Vec<usize>,
+    /// Supernode `s` is pivots `begin[s]..begin[s + 1]`.
+    begin: Vec<usize>,
+    /// Row pattern below supernode `s`: `rows[row_ptr[s]..row_ptr[s + 1]]`
+    /// (pivot numbering, increasing).
+    row_ptr: Vec<usize>,
+    rows: Vec<usize>,
+    /// Panel of supernode `s`: `val_ptr[s]..val_ptr[s + 1]`, column major.
+    val_ptr: Vec<usize>,
+    /// Descendants of `s`: `desc[desc_ptr[s]..desc_ptr[s + 1]]`.
+    desc_ptr: Vec<usize>,
+    desc: Vec<Descendant>,
+    /// `(source in P's values, destination in the panels)` for the lower
+    /// triangle of `QPQᵀ`, grouped by supernode (`scatter_ptr`).
+    scatter_ptr: Vec<usize>,
+    scatter: Vec<(usize, usize)>,
+    /// Full column `k` of `QPQᵀ` as positions in P's values (guard norms).
+    col_ptr: Vec<usize>,
+    col_src: Vec<usize>,
+    /// Workspace sizes: the largest descendant product `m × mid` and the
+    /// largest scaled block `mid × width` (also the panel's trailing
+    /// `cols × BLOCK`).
+    max_update: usize,
+    max_scaled: usize,
+}
+
+impl CsymSymbolic {
+    /// AMD ordering and supernodal structure of a symmetric pattern (both
+    /// triangles stored).
+    ///
+    /// # Errors
+    /// The symbolic analysis failing (out of memory, index overflow).
+    pub fn new(pattern: &Pattern) -> Result<Arc<CsymSymbolic>> {
+        let n = pattern.n();
+        let sym = pattern.symbolic();
+        let perm =
+            SymbolicFactor::analyze(&pattern.with_values(vec![1.0; pattern.nnz()]))?.permutation();
+        let mut inv = vec![0usize; n];
+        for (k, &i) in perm.iter().enumerate() {
+            inv[i] = k;
+        }
+        // upper triangle of QPQᵀ (sorted rows), then faer's elimination
+        // tree, column counts and supernodal structure
+        let mut up_ptr = Vec::with_capacity(n + 1);
+        let mut up_row = Vec::with_capacity(pattern.nnz() / 2 + n);
+        up_ptr.push(0);
+        for &j in &perm {
+            let s0 = up_row.len();
+            up_row.extend(
+                sym.row_idx_of_col_raw(j)
+                    .iter()
+                    .map(|&i| inv[i])
+                    .filter(|&pi| pi <= inv[j]),
+            );
+            up_row[s0..].sort_unstable();
+            up_ptr.push(up_row.len());
+        }
+        let upper = SymbolicSparseColMatRef::new_checked(n, n, &up_ptr, None, &up_row);
+        let fail = |e: FaerError| FrequencyError::Factorization {
+            at: "supernodal symbolic analysis".into(),
+            reason: format!("{e:?}"),
+        };
+        let mut buf = MemBuffer::try_new(StackReq::any_of(&[
+            prefactorize_symbolic_cholesky_scratch::<usize>(n, up_row.len()),
+            factorize_supernodal_symbolic_cholesky_scratch::<usize>(n),
+        ]))
+        .map_err(|_| fail(FaerError::OutOfMemory))?;
+        let mut etree = vec![0isize; n];
+        let mut counts = vec![0usize; n];
+        let etree =
+            prefactorize_symbolic_cholesky(&mut etree, &mut counts, upper, MemStack::new(&mut buf));
+        let sn = factorize_supernodal_symbolic_cholesky(
+            upper,
+            etree,
+            &counts,
+            MemStack::new(&mut buf),
+            Default::default(),
+        )
+        .map_err(fail)?;
+        let ns = sn.n_supernodes();
+        let mut begin: Vec<usize> = sn.supernode_begin().to_vec();
+        begin.push(n);
+        let mut row_ptr = Vec::with_capacity(ns + 1);
+        let mut rows = Vec::new();
+        let mut val_ptr = Vec::with_capacity(ns + 1);
+        row_ptr.push(0);
+        val_ptr.push(0);
+        for s in 0..ns {
+            rows.extend_from_slice(sn.supernode(s).pattern());
+            row_ptr.push(rows.len());
+            let (nc, np) = (begin[s + 1] - begin[s], row_ptr[s + 1] - row_ptr[s]);
+            val_ptr.push(val_ptr[s] + (nc + np) * nc);
+        }
+        let mut sn_of = vec![0usize; n];
+        for s in 0..ns {
+            sn_of[begin[s]..begin[s + 1]].fill(s);
+        }
+        // descendants: runs of R_d that fall in one supernode
+        let mut runs: Vec<(usize, Descendant)> = Vec::new();
+        for d in 0..ns {
+            let pat = &rows[row_ptr[d]..row_ptr[d + 1]];
+            let mut i = 0;
+            while i < pat.len() {
+                let s = sn_of[pat[i]];
+                let mut e = i + 1;
+                while e < pat.len() && pat[e] < begin[s + 1] {
+                    e += 1;
+                }
+                runs.push((
+                    s,
+                    Descendant {
+                        d,
+                        start: i,
+                        mid: e - i,
+                    },
+                ));
+                i = e;
+            }
+        }
+        let mut desc_ptr = vec![0usize; ns + 1];
+        for (s, _) in &runs {
+            desc_ptr[s + 1] += 1;
+        }
+        for s in 0..ns {
+            desc_ptr[s + 1] += desc_ptr[s];
+        }
+        let mut fill = desc_ptr.clone();
+        let mut desc = vec![
+            Descendant {
+                d: 0,
+                start: 0,
+                mid: 0
+            };
+            runs.len()
+        ];
+        let (mut max_update, mut max_scaled) = (0usize, 0usize);
+        for (s, r) in runs {
+            let dn = begin[r.d + 1] - begin[r.d];
+            let m = row_ptr[r.d + 1] - row_ptr[r.d] - r.start;
+            max_update = max_update.max(m * r.mid);
+            max_scaled = max_scaled.max(r.mid * dn);
+            desc[fill[s]] = r;
+            fill[s] += 1;
+        }
+        for s in 0..ns {
+            let nc = begin[s + 1] - begin[s];
+            max_scaled = max_scaled.max(nc.saturating_sub(BLOCK) * BLOCK.min(nc));
+        }
+        // scatter map of the lower triangle and the guard's column map
+        let mut scatter_ptr = Vec::with_capacity(ns + 1);
+        let mut scatter = Vec::with_capacity(pattern.nnz() / 2 + n);
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut col_src = Vec::with_capacity(pattern.nnz());
+        scatter_ptr.push(0);
+        col_ptr.push(0);
+        for s in 0..ns {
+            let (s0, s1) = (begin[s], begin[s + 1]);
+            let nr = s1 - s0 + row_ptr[s + 1] - row_ptr[s];
+            let pat = &rows[row_ptr[s]..row_ptr[s + 1]];
+            for (k, &j) in perm.iter().enumerate().take(s1).skip(s0) {
+                let off = sym.col_ptr()[j];
+                for (q, &i) in sym.row_idx_of_col_raw(j).iter().enumerate() {
+                    let pi = inv[i];
+                    col_src.push(off + q);
+                    if pi < k {
+                        continue;
+                    }
+                    let local = if pi < s1 {
+                        pi - s0
+                    } else {
+                        (s1 - s0)
+                            + pat
+                                .binary_search(&pi)
+                                .expect("the symbolic pattern holds every entry of P")
+                    };
+                    scatter.push((off + q, val_ptr[s] + (k - s0) * nr + local));
+                }
+                col_ptr.push(col_src.len());
+            }
+            scatter[scatter_ptr[s]..].sort_unstable_by_key(|&(_, dst)| dst);
+            scatter_ptr.push(scatter.len());
+        }
+        Ok(Arc::new(CsymSymbolic {
+            n,
+            perm,
+            begin,
+            row_ptr,
+            rows,
+            val_ptr,
+            desc_ptr,
+            desc,
+            scatter_ptr,
+            scatter,
+            col_ptr,
+            col_src,
+            max_update,
+            max_scaled,
+        }))
+    }
+
+    /// Dimension.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of supernodes.
+    pub fn supernodes(&self) -> usize {
+        self.begin.len() - 1
+    }
+
+    /// Entries of `L` stored below the diagonal (the diagonal `D` not
+    /// counted; the explicit zeros of relaxed supernodes are).
+    pub fn nnz_l(&self) -> usize {
+        (0..self.supernodes())
+            .map(|s| {
+                let nc = self.begin[s + 1] - self.begin[s];
+                let np = self.row_ptr[s + 1] - self.row_ptr[s];
+                nc * (nc - 1) / 2 + nc * np
+            })
+            .sum()
+    }
+
+    /// `Σ_j c_j²` over the (stored) column counts of `L`: complex
+    /// multiply-adds of one factorization, the usual estimate.
+    pub fn flops(&self) -> f64 {
+        let mut f = 0.0;
+        for s in 0..self.supernodes() {
+            let nc = self.begin[s + 1] - self.begin[s];
+            let np = self.row_ptr[s + 1] - self.row_ptr[s];
+            for j in 0..nc {
+                f += ((nc - 1 - j + np) as f64).powi(2);
+            }
+        }
+        f
+    }
+
+    fn panel_shape(&self, s: usize) -> (usize, usize) {
+        let nc = self.begin[s + 1] - self.begin[s];
+        (nc + self.row_ptr[s + 1] - self.row_ptr[s], nc)
+    }
+
+    fn pattern(&self, s: usize) -> &[usize] {
+        &self.rows[self.row_ptr[s]..self.row_ptr[s + 1]]
+    }
+}
+
+/// The numeric factorization with its workspace (one per thread; reused
+/// for every frequency without allocation).
+#[derive(Debug)]
+pub struct CsymLdlt {
+    sym: Arc<CsymSymbolic>,
+    l: Vec<c64>,
+    d: Vec<c64>,
+    /// Guard norms `‖(QPQᵀ) e_k‖₂` of the current values.
+    col_norm: Vec<f64>,
+    /// Global pivot index → row of the current panel (or `NONE`).
+    local: Vec<usize>,
+    /// Panel-relative rows of the current descendant's rows.
+    rel: Vec<usize>,
+    update: Vec<c64>,
+    scaled: Vec<c64>,
+    work: Vec<c64>,
+}
+
+impl CsymLdlt {
+    /// Allocates the factor and workspace for `sym`.
+    pub fn new(sym: &Arc<CsymSymbolic>) -> CsymLdlt {
+        let z = c64::new(0.0, 0.0);
+        let n = sym.n;
+        CsymLdlt {
+            sym: Arc::clone(sym),
+            l: vec![z; sym.val_ptr[sym.supernodes()]],
+            d: vec![z; n],
+            col_norm: vec![0.0; n],
+            local: vec![NONE; n],
+            rel: vec![0; n],
+            update: vec![z; sym.max_update],
+            scaled: vec![z; sym.max_scaled],
+            work: vec![z; n],
+        }
+    }
+
+    /// Factors `QPQᵀ = LDLᵀ` from the values `vals` of `P` on the pattern
+    /// given to [`CsymSymbolic::new`].
+    ///
+    /// # Errors
+    /// The first pivot with `|d_k| ≤ tol · ‖(QPQᵀ) e_k‖₂` (including an
+    /// exact zero or a non-finite value).
+    pub fn factor(&mut self, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
+        let s_ = &*self.sym;
+        let z = c64::new(0.0, 0.0);
+        for k in 0..s_.n {
+            self.col_norm[k] = s_.col_src[s_.col_ptr[k]..s_.col_ptr[k + 1]]
+                .iter()
+                .map(|&q| vals[q].norm_sqr())
+                .sum::<f64>()
+                .sqrt();
+        }
+        for s in 0..s_.supernodes() {
+            let (s0, s1) = (s_.begin[s], s_.begin[s + 1]);
+            let (nr, nc) = s_.panel_shape(s);
+            let pat = s_.pattern(s);
+            for (r, &i) in pat.iter().enumerate() {
+                self.local[i] = nc + r;
+            }
+            let (head, tail) = self.l.split_at_mut(s_.val_ptr[s]);
+            let panel = &mut tail[..nr * nc];
+            panel.fill(z);
+            let base = s_.val_ptr[s];
+            for &(src, dst) in &s_.scatter[s_.scatter_ptr[s]..s_.scatter_ptr[s + 1]] {
+                panel[dst - base] += vals[src];
+            }
+            for dsc in &s_.desc[s_.desc_ptr[s]..s_.desc_ptr[s + 1]] {
+                update_from(
+                    s_,
+                    head,
+                    panel,
+                    (s0, nr),
+                    dsc,
+                    &self.local,
+                    &mut self.rel,
+                    &mut self.update,
+                    &mut self.scaled,
+                );
+            }
+            factor_panel(panel, nr, nc, &self.col_norm[s0..s1], tol, &mut self.scaled).map_err(
+                |(j, ratio)| TinyPivot {
+                    dof: s_.perm[s0 + j],
+                    ratio,
+                },
+            )?;
+            for j in 0..nc {
+                self.d[s0 + j] = panel[j * nr + j];
+            }
+            for &i in pat {
+                self.local[i] = NONE;
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `P x = b` in place (after a successful [`Self::factor`]).
+    pub fn solve_in_place(&mut self, x: &mut [c64]) {
+        let s_ = &*self.sym;
+        let w = &mut self.work;
+        for (k, &i) in s_.perm.iter().enumerate() {
+            w[k] = x[i];
+        }
+        for s in 0..s_.supernodes() {
+            let s0 = s_.begin[s];
+            let (nr, nc) = s_.panel_shape(s);
+            let pat = s_.pattern(s);
+            let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
+            for j in 0..nc {
+                let col = &panel[j * nr..(j + 1) * nr];
+                let wj = w[s0 + j];
+                for r in j + 1..nc {
+                    w[s0 + r] -= col[r] * wj;
+                }
+                for (v, &i) in col[nc..].iter().zip(pat) {
+                    w[i] -= *v * wj;
+                }
+            }
+        }
+        for (wj, dj) in w.iter_mut().zip(&self.d) {
+            *wj /= *dj;
+        }
+        for s in (0..s_.supernodes()).rev() {
+            let s0 = s_.begin[s];
+            let (nr, nc) = s_.panel_shape(s);
+            let pat = s_.pattern(s);
+            let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
+            for j in (0..nc).rev() {
+                let col = &panel[j * nr..(j + 1) * nr];
+                let mut acc = w[s0 + j];
+                for (v, &i) in col[nc..].iter().zip(pat) {
+                    acc -= *v * w[i];
+                }
+                for r in j + 1..nc {
+                    acc -= col[r] * w[s0 + r];
+                }
+                w[s0 + j] = acc;
+            }
+        }
+        for (k, &i) in s_.perm.iter().enumerate() {
+            x[i] = w[k];
+        }
+    }
+
+    /// The pivots `D` (in pivot order).
+    pub fn pivots(&self) -> &[c64] {
+        &self.d
+    }
+}
+
+/// Subtracts descendant `dsc`'s contribution `L_{*,d} D_d L_{[s₀,s₁),d}ᵀ`
+/// from the panel of supernode `s` (`(s0, nr)`: first pivot and rows).
+#[allow(clippy::too_many_arguments)]
+fn update_from(
+    s_: &CsymSymbolic,
+    head: &[c64],
+    panel: &mut [c64],
+    (s0, nr): (usize, usize),
+    dsc: &Descendant,
+    local: &[usize],
+    rel: &mut [usize],
+    update: &mut [c64],
+    scaled: &mut [c64],
+) {
+    let d = dsc.d;
+    let (dnr, dnc) = s_.panel_shape(d);
+    let ld = &head[s_.val_ptr[d]..s_.val_ptr[d] + dnr * dnc];
+    let dpat = &s_.pattern(d)[dsc.start..];
+    let (m, mid) = (dpat.len(), dsc.mid);
+    let row0 = dnc + dsc.start;
+    for (o, (r, &i)) in rel[..m].iter_mut().zip(dpat.iter().enumerate()) {
+        *o = if r < mid { i - s0 } else { local[i] };
+    }
+    // scaled[c, k] = L[row0 + c, k] d_k  (mid × dnc, column major)
+    for k in 0..dnc {
+        let dk = ld[k * dnr + k];
+        let src = &ld[k * dnr + row0..k * dnr + row0 + mid];
+        for (o, v) in scaled[k * mid..(k + 1) * mid].iter_mut().zip(src) {
+            *o = *v * dk;
+        }
+    }
+    // update[r, c] = Σ_k L[row0 + r, k] scaled[c, k] for r ≥ c (m × mid)
+    if m * mid * dnc < SMALL_UPDATE {
+        let z = c64::new(0.0, 0.0);
+        for c in 0..mid {
+            let t = &mut update[c * m + c..(c + 1) * m];
+            t.fill(z);
+            for k in 0..dnc {
+                let coef = scaled[k * mid + c];
+                let src = &ld[k * dnr + row0 + c..k * dnr + row0 + m];
+                for (o, v) in t.iter_mut().zip(src) {
+                    *o += *v * coef;
+                }
+            }
+        }
+    } else {
+        let lhs = MatRef::from_column_major_slice_with_stride(&ld[row0..], m, dnc, dnr);
+        let rhs = MatRef::from_column_major_slice(&scaled[..mid * dnc], mid, dnc);
+        let t = MatMut::from_column_major_slice_mut(&mut update[..m * mid], m, mid);
+        matmul(
+            t,
+            Accum::Replace,
+            lhs,
+            rhs.transpose(),
+            c64::new(1.0, 0.0),
+            Par::Seq,
+        );
+    }
+    for c in 0..mid {
+        let col = &mut panel[rel[c] * nr..(rel[c] + 1) * nr];
+        let t = &update[c * m..(c + 1) * m];
+        for r in c..m {
+            col[rel[r]] -= t[r];
+        }
+    }
+}
+
+/// Dense LDLᵀ without pivoting of an `nr × nc` column-major panel in
+/// place (lower part read and written; `D` left on the diagonal), blocked
+/// by [`BLOCK`] columns. Returns the first pivot failing the guard and its
+/// ratio.
+fn factor_panel(
+    p: &mut [c64],
+    nr: usize,
+    nc: usize,
+    col_norm: &[f64],
+    tol: f64,
+    scaled: &mut [c64],
+) -> Result<(), (usize, f64)> {
+    let one = c64::new(1.0, 0.0);
+    let mut jb = 0;
+    while jb < nc {
+        let je = (jb + BLOCK).min(nc);
+        for j in jb..je {
+            let dj = p[j * nr + j];
+            let ratio = dj.norm() / col_norm[j];
+            if ratio.is_nan() || ratio <= tol || !dj.is_finite() {
+                return Err((j, ratio));
+            }
+            let inv = one / dj;
+            let (left, right) = p.split_at_mut((j + 1) * nr);
+            let cj = &mut left[j * nr..];
+            for k in j + 1..je {
+                let f = cj[k] * inv;
+                let ck = &mut right[(k - j - 1) * nr..(k - j) * nr];
+                for r in k..nr {
+                    ck[r] -= cj[r] * f;
+                }
+            }
+            for v in &mut cj[j + 1..nr] {
+                *v *= inv;
+            }
+        }
+        if je < nc {
+            // trailing update: P[je.., je..nc] -= L[je.., jb..je] D L[je..nc, jb..je]ᵀ
+            let (w, t) = (je - jb, nc - je);
+            for k in 0..w {
+                let dk = p[(jb + k) * nr + jb + k];
+                let src = &p[(jb + k) * nr + je..(jb + k) * nr + je + t];
+                for (o, v) in scaled[k * t..(k + 1) * t].iter_mut().zip(src) {
+                    *o = *v * dk;
+                }
+            }
+            let (left, right) = p.split_at_mut(je * nr);
+            let lhs =
+                MatRef::from_column_major_slice_with_stride(&left[jb * nr + je..], nr - je, w, nr);
+            let rhs = MatRef::from_column_major_slice(&scaled[..t * w], t, w);
+            let dst =
+                MatMut::from_column_major_slice_with_stride_mut(&mut right[je..], nr - je, t, nr);
+            matmul(
+                dst,
+                Accum::Add,
+                lhs,
+                rhs.transpose(),
+                c64::new(-1.0, 0.0),
+                Par::Seq,
+            );
+        }
+        jb = je;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::simplicial::{SimplicialLdlt, SimplicialSymbolic};
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    /// A 3-D grid of `g³` nodes with 3 DOFs each, every pair of
+    /// neighbouring nodes coupled (an FE-like pattern with several levels
+    /// of nested-dissection separators, so both update paths run).
+    fn grid(g: usize) -> (Pattern, Vec<[usize; 6]>) {
+        let id = |x: usize, y: usize, z: usize| (x * g + y) * g + z;
+        let mut elems = Vec::new();
+        for x in 0..g {
+            for y in 0..g {
+                for z in 0..g {
+                    for (dx, dy, dz) in [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0)] {
+                        if x + dx < g && y + dy < g && z + dz < g {
+                            let (a, b) = (id(x, y, z), id(x + dx, y + dy, z + dz));
+                            elems.push([3 * a, 3 * a + 1, 3 * a + 2, 3 * b, 3 * b + 1, 3 * b + 2]);
+                        }
+                    }
+                }
+            }
+        }
+        let p = Pattern::from_blocks(3 * g * g * g, elems.iter().map(|e| &e[..]));
+        (p, elems)
+    }
+
+    /// Deterministic pseudo-random number in [-1, 1).
+    fn hash(i: usize, j: usize, salt: usize) -> f64 {
+        let mut h = (i.min(j) as u64) << 32
+            ^ (i.max(j) as u64)
+            ^ (salt as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        (h % 2_000_001) as f64 / 1_000_000.0 - 1.0
+    }
+
+    /// Complex-symmetric values `A + jB` on `p`: `A` symmetric indefinite,
+    /// `B` symmetric and diagonally dominant with `damping` on the
+    /// diagonal (so every leading block is nonsingular when `damping > 0`).
+    fn values(p: &Pattern, damping: f64) -> Vec<c64> {
+        let sym = p.symbolic();
+        let mut v = vec![c64::new(0.0, 0.0); p.nnz()];
+        for j in 0..p.n() {
+            let r = sym.col_ptr()[j]..sym.col_ptr()[j + 1];
+            let mut row_sum = 0.0;
+            for q in r.clone() {
+                let i = sym.row_idx()[q];
+                if i != j {
+                    let b = 0.1 * hash(i, j, 2);
+                    v[q] = c64::new(hash(i, j, 1), b);
+                    row_sum += b.abs();
+                }
+            }
+            let q = p.position(j, j).unwrap();
+            v[q] = c64::new(3.0 * hash(j, j, 3), damping * (row_sum + 0.1));
+        }
+        v
+    }
+
+    fn dense(p: &Pattern, v: &[c64]) -> DMatrix<c64> {
+        let sym = p.symbolic();
+        let mut a = DMatrix::zeros(p.n(), p.n());
+        for j in 0..p.n() {
+            for q in sym.col_ptr()[j]..sym.col_ptr()[j + 1] {
+                a[(sym.row_idx()[q], j)] = v[q];
+            }
+        }
+        a
+    }
+
+    fn rel(a: &[c64], b: &[c64]) -> f64 {
+        let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).norm_sqr()).sum();
+        let n: f64 = b.iter().map(|y| y.norm_sqr()).sum();
+        (d / n).sqrt()
+    }
+
+    #[test]
+    fn supernodal_agrees_with_dense_and_simplicial() {
+        let (p, _) = grid(7);
+        let n = p.n();
+        let sym = CsymSymbolic::new(&p).unwrap();
+        // the structure exercises many supernodes, wide panels (blocked
+        // factorization) and both descendant-update paths
+        assert!(sym.supernodes() > 20);
+        let widest = (0..sym.supernodes())
+            .map(|s| sym.panel_shape(s).1)
+            .max()
+            .unwrap();
+        assert!(widest > BLOCK, "widest supernode {widest}");
+        let big = (0..sym.supernodes())
+            .flat_map(|s| sym.desc[sym.desc_ptr[s]..sym.desc_ptr[s + 1]].iter())
+            .any(|d| {
+                let (dnr, dnc) = sym.panel_shape(d.d);
+                (dnr - dnc - d.start) * d.mid * dnc >= SMALL_UPDATE
+            });
+        assert!(big, "no descendant product took the matmul path");
+        let simp = SimplicialSymbolic::new(&p).unwrap();
+        let vals = values(&p, 1.0);
+        let mut f = CsymLdlt::new(&sym);
+        f.factor(&vals, 1e-12).unwrap();
+        let mut g = SimplicialLdlt::new(&simp);
+        g.factor(&vals, 1e-12).unwrap();
+        // same ordering, so the same D to rounding
+        assert!(
+            rel(f.pivots(), g.pivots()) < 1e-12,
+            "{}",
+            rel(f.pivots(), g.pivots())
+        );
+        let b: Vec<c64> = (0..n)
+            .map(|i| c64::new(hash(i, 0, 4), hash(i, 1, 5)))
+            .collect();
+        let mut x = b.clone();
+        f.solve_in_place(&mut x);
+        let mut y = b.clone();
+        g.solve_in_place(&mut y);
+        let a = dense(&p, &vals);
+        let xd = a.clone().lu().solve(&DVector::from_vec(b.clone())).unwrap();
+        assert!(
+            rel(&x, xd.as_slice()) < 1e-10,
+            "vs dense {}",
+            rel(&x, xd.as_slice())
+        );
+        assert!(rel(&x, &y) < 1e-10, "vs simplicial {}", rel(&x, &y));
+        // backward error ‖P x − b‖ / (‖P‖ ‖x‖)
+        let r = &a * DVector::from_vec(x.clone()) - DVector::from_vec(b.clone());
+        let be = r.norm() / (a.norm() * DVector::from_vec(x).norm());
+        assert!(be < 1e-14, "backward error {be}");
+        // refactoring other values reuses the structure (values many times)
+        let vals2: Vec<c64> = vals.iter().map(|v| v * c64::new(0.5, 0.25)).collect();
+        f.factor(&vals2, 1e-12).unwrap();
+        let mut x2 = b.clone();
+        f.solve_in_place(&mut x2);
+        let x2d = dense(&p, &vals2).lu().solve(&DVector::from_vec(b)).unwrap();
+        assert!(rel(&x2, x2d.as_slice()) < 1e-10);
+    }
+
+    #[test]
+    fn guard_names_the_singular_pivot() {
+        // P = A + jB with B = 0 and A with a zero leading minor: a 2×2
+        // block [[0, 1], [1, 0]] coupled into a chain; the LDLᵀ without
+        // pivoting must stop at the zero pivot and name its DOF
+        let (p, _) = grid(3);
+        let sym = CsymSymbolic::new(&p).unwrap();
+        let mut vals = values(&p, 1.0);
+        // make the first pivot's column zero except its off-diagonal
+        // entries: d = 0 exactly at the first pivot of the ordering
+        let k0 = sym.perm[0];
+        vals[p.position(k0, k0).unwrap()] = c64::new(0.0, 0.0);
+        let mut f = CsymLdlt::new(&sym);
+        let err = f.factor(&vals, 1e-12).unwrap_err();
+        assert_eq!(err.dof, k0);
+        assert_eq!(err.ratio, 0.0);
+        // the simplicial kernel agrees on the guard
+        let simp = SimplicialSymbolic::new(&p).unwrap();
+        let mut g = SimplicialLdlt::new(&simp);
+        assert_eq!(g.factor(&vals, 1e-12).unwrap_err(), err);
+        // a pivot inside a wide panel (the dense kernel's guard): d_k =
+        // a_kk − (terms of the leading block), so subtracting d_k from
+        // a_kk makes pivot k vanish to rounding while the pivots before it
+        // are unchanged
+        let vals = values(&p, 1.0);
+        f.factor(&vals, 1e-12).unwrap();
+        let s = (0..sym.supernodes())
+            .max_by_key(|&s| sym.panel_shape(s).1)
+            .unwrap();
+        let k = sym.begin[s] + sym.panel_shape(s).1 / 2;
+        let dk = f.pivots()[k];
+        let mut bad = vals.clone();
+        bad[p.position(sym.perm[k], sym.perm[k]).unwrap()] -= dk;
+        let err = f.factor(&bad, 1e-12).unwrap_err();
+        assert_eq!(err.dof, sym.perm[k]);
+        assert!(err.ratio < 1e-12, "{}", err.ratio);
+        let e2 = g.factor(&bad, 1e-12).unwrap_err();
+        assert_eq!(e2.dof, err.dof);
+        // and the untouched matrix passes the guard again
+        f.factor(&vals, 1e-12).unwrap();
+    }
+}
