@@ -188,3 +188,36 @@ pub fn small(pattern: &Pattern, rows: &[&[f64]]) -> SparseMat {
     }
     pattern.assemble(t)
 }
+
+/// The free-floating grid (3 rigid-body modes, K singular) with `q`
+/// virtual absorbers (paper Eq. 30–32): controller DOF `c` of mass `mc`
+/// hangs on plant DOF `port` by a spring `kc` and has a dashpot `dc` to
+/// (virtual) ground. `Kt = [[K + kc, −kc], [−kc, kc]]`, `Mt = diag(M, mc)`,
+/// `Dt = diag(D, dc)`: the rigid motions stay in null(Kt) and `Dt` is not
+/// proportional.
+pub fn free_grid_with_absorbers(ports: &[usize]) -> SecondOrderSystem {
+    let plant = grid(9, 5, Damping::Rayleigh(0.0, 2e-4), false, 21); // n = 90
+    let (n, q) = (plant.n(), ports.len());
+    let nt = n + q;
+    let (kc, mc, dc) = (300.0, 0.4, 3.0);
+    let mut entries: Vec<(usize, usize)> = Vec::new();
+    let mut km: Vec<(usize, usize, f64)> = sparse::entries(&plant.K).collect();
+    let mut mm: Vec<(usize, usize, f64)> = sparse::entries(&plant.M).collect();
+    let mut dm: Vec<(usize, usize, f64)> = sparse::entries(&plant.D).collect();
+    for (c, &port) in ports.iter().enumerate() {
+        let x = n + c;
+        km.extend([(port, port, kc), (port, x, -kc), (x, port, -kc), (x, x, kc)]);
+        mm.push((x, x, mc));
+        dm.push((x, x, dc));
+    }
+    for t in km.iter().chain(&mm).chain(&dm) {
+        entries.push((t.0, t.1));
+    }
+    let pattern = Pattern::from_entries(nt, entries.into_iter());
+    SecondOrderSystem::new(
+        DofMap::scalar_chain(nt),
+        pattern.assemble(mm),
+        pattern.assemble(dm),
+        pattern.assemble(km),
+    )
+}

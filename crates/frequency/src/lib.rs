@@ -11,7 +11,8 @@
 //!   by direct complex-symmetric sparse LDLᵀ ([`csym`], LU fallback; one
 //!   symbolic analysis, parallel over frequencies), by second-order
 //!   Galerkin projection on modes plus residual vectors ([`projected`],
-//!   free-floating structures included), or by damped modal superposition
+//!   free-floating structures included), by adaptive multipoint Krylov
+//!   projection with a certified residual ([`krylov`]), or by damped modal superposition
 //!   with a static residual correction;
 //! - [`absorber`]: tuning of a one-DOF virtual vibration absorber (paper
 //!   Example 1, Case 3) to minimise the peak receptance over a band.
@@ -32,6 +33,7 @@ pub mod csym;
 pub mod dense;
 pub mod error;
 pub mod frf;
+pub mod krylov;
 pub mod pencil;
 pub mod projected;
 pub mod qep;

@@ -131,18 +131,74 @@ pub struct ProjectionInfo {
     pub seconds: f64,
 }
 
+/// A reduced second-order system `(M_r, D_r, K_r)` with projected inputs
+/// and outputs, for any real basis `V` (shared by this module and
+/// [`crate::krylov`]).
+#[derive(Clone, Debug)]
+pub(crate) struct Reduced {
+    pub(crate) mr: Mat<f64>,
+    pub(crate) dr: Mat<f64>,
+    pub(crate) kr: Mat<f64>,
+    /// `Vᵀ B_in` (`r × inputs`).
+    pub(crate) bin: Mat<f64>,
+    /// `[H_a V, H_v V, H_d V]` (`outputs × r` each).
+    pub(crate) out: [Mat<f64>; 3],
+}
+
+impl Reduced {
+    pub(crate) fn dimension(&self) -> usize {
+        self.mr.nrows()
+    }
+
+    /// The reduced solution `y(s) = (s²M_r + sD_r + K_r)⁻¹ Vᵀ B_in`
+    /// (`r × inputs`), one dense LU with partial pivoting.
+    pub(crate) fn solve(&self, s: c64) -> Mat<c64> {
+        let r = self.dimension();
+        let s2 = s * s;
+        let a = Mat::<c64>::from_fn(r, r, |i, j| {
+            s2 * self.mr[(i, j)] + s * self.dr[(i, j)] + c64::new(self.kr[(i, j)], 0.0)
+        });
+        let mut y =
+            Mat::<c64>::from_fn(r, self.bin.ncols(), |k, i| c64::new(self.bin[(k, i)], 0.0));
+        if r > 0 {
+            a.partial_piv_lu().solve_in_place(y.as_mut());
+        }
+        y
+    }
+
+    /// `H(s) = H_out(s) V y` (outputs × inputs, row-major) from a reduced
+    /// solution `y` of [`Self::solve`].
+    ///
+    /// # Errors
+    /// A non-finite value (the reduced pencil singular at `s`).
+    pub(crate) fn output(&self, s: c64, y: &Mat<c64>) -> Result<Vec<c64>> {
+        let (no, ni) = (self.out[0].nrows(), self.bin.ncols());
+        let s2 = s * s;
+        let mut h = vec![c64::new(0.0, 0.0); no * ni];
+        for o in 0..no {
+            for k in 0..self.dimension() {
+                let c = s2 * self.out[0][(o, k)] + s * self.out[1][(o, k)] + self.out[2][(o, k)];
+                for i in 0..ni {
+                    h[o * ni + i] += c * y[(k, i)];
+                }
+            }
+        }
+        if h.iter().any(|z| !z.is_finite()) {
+            return Err(FrequencyError::Factorization {
+                at: format!("s = {s}"),
+                reason: "the reduced s^2 Mr + s Dr + Kr is singular".into(),
+            });
+        }
+        Ok(h)
+    }
+}
+
 /// The reduced model `(M_r, D_r, K_r)` with projected inputs and outputs.
 #[derive(Clone, Debug)]
 pub struct ProjectedFrf {
     inputs: Vec<Input>,
     outputs: Vec<Output>,
-    mr: Mat<f64>,
-    dr: Mat<f64>,
-    kr: Mat<f64>,
-    /// `Vᵀ B_in` (`r × inputs`).
-    bin: Mat<f64>,
-    /// `[H_a V, H_v V, H_d V]` (`outputs × r` each).
-    out: [Mat<f64>; 3],
+    reduced: Reduced,
     pub info: ProjectionInfo,
 }
 
@@ -329,11 +385,13 @@ impl ProjectedFrf {
         Ok(ProjectedFrf {
             inputs: inputs.to_vec(),
             outputs: outputs.to_vec(),
-            mr,
-            dr,
-            kr,
-            bin,
-            out,
+            reduced: Reduced {
+                mr,
+                dr,
+                kr,
+                bin,
+                out,
+            },
             info: ProjectionInfo {
                 n,
                 modes_offered: modes.len(),
@@ -359,32 +417,8 @@ impl ProjectedFrf {
     /// The reduced `s²M_r + sD_r + K_r` singular at `s` (an undamped
     /// reduced resonance exactly at `s`).
     pub fn eval(&self, s: c64) -> Result<Vec<c64>> {
-        let r = self.dimension();
-        let (no, ni) = (self.outputs.len(), self.inputs.len());
-        let s2 = s * s;
-        let a = Mat::<c64>::from_fn(r, r, |i, j| {
-            s2 * self.mr[(i, j)] + s * self.dr[(i, j)] + c64::new(self.kr[(i, j)], 0.0)
-        });
-        let mut y = Mat::<c64>::from_fn(r, ni, |k, i| c64::new(self.bin[(k, i)], 0.0));
-        if r > 0 {
-            a.partial_piv_lu().solve_in_place(y.as_mut());
-        }
-        let mut h = vec![c64::new(0.0, 0.0); no * ni];
-        for o in 0..no {
-            for k in 0..r {
-                let c = s2 * self.out[0][(o, k)] + s * self.out[1][(o, k)] + self.out[2][(o, k)];
-                for i in 0..ni {
-                    h[o * ni + i] += c * y[(k, i)];
-                }
-            }
-        }
-        if h.iter().any(|z| !z.is_finite()) {
-            return Err(FrequencyError::Factorization {
-                at: format!("s = {s}"),
-                reason: "the reduced s^2 Mr + s Dr + Kr is singular".into(),
-            });
-        }
-        Ok(h)
+        let y = self.reduced.solve(s);
+        self.reduced.output(s, &y)
     }
 
     /// The response on a grid of ω (rad/s), frequencies in parallel.
