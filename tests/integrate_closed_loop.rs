@@ -7,9 +7,7 @@
 use dashpot_control::instrument::{instrument, Actuator, DofRef, Quantity, Sensor};
 use dashpot_control::{close_loop, Controller};
 use dashpot_core::{sparse, sparse::Pattern, DofMap, SecondOrderSystem, SparseMat};
-use dashpot_integrate::{
-    DampingPart, DigitalController, DigitalLoop, Integrator, LoadCase, Params, Scheme, State,
-};
+use dashpot_integrate::{DampingPart, DigitalLoop, Integrator, LoadCase, Params, Scheme, State};
 
 fn diag(v: &[f64]) -> SparseMat {
     let t: Vec<_> = v.iter().enumerate().map(|(i, &x)| (i, i, x)).collect();
@@ -85,20 +83,6 @@ fn example3(damped: bool) -> (SecondOrderSystem, Controller) {
         G: diag(&kc),
     };
     (plant, c)
-}
-
-fn digital(c: &Controller) -> DigitalController {
-    DigitalController {
-        dofs: c.dofs.clone(),
-        Mc: c.Mc.clone(),
-        Dc: c.Dc.clone(),
-        Kc: c.Kc.clone(),
-        Bc: c.Bc.clone(),
-        Hac: c.Hac.clone(),
-        Hvc: c.Hvc.clone(),
-        Hdc: c.Hdc.clone(),
-        G: c.G.clone(),
-    }
 }
 
 #[test]
@@ -219,7 +203,6 @@ fn passive_closed_loop_free_vibration_never_gains_energy() {
 fn digital_controller_agrees_with_assembled_closed_loop() {
     let (plant, c) = example3(true);
     let cl = close_loop(&plant, &c).unwrap();
-    let dc = digital(&c);
     let horizon: f64 = 1.0;
     let mut errors = Vec::new();
     let mut u_errors = Vec::new();
@@ -240,7 +223,7 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
         .unwrap();
         let mut dig = DigitalLoop::new(
             &plant,
-            &dc,
+            &c,
             &params,
             &[LoadCase {
                 x0: Some(vec![0.01, -0.02]),
@@ -302,7 +285,7 @@ fn digital_controller_agrees_with_assembled_closed_loop() {
 fn digital_form_refuses_acceleration_feedback() {
     let (plant, mut c) = example3(false);
     c.Hac = diag(&[1.0, 0.0]);
-    let r = DigitalLoop::new(&plant, &digital(&c), &Params::default(), &[]);
+    let r = DigitalLoop::new(&plant, &c, &Params::default(), &[]);
     assert!(matches!(
         r,
         Err(dashpot_integrate::IntegrateError::Controller(_))

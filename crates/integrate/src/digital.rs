@@ -12,28 +12,14 @@
 //! Restriction: displacement and velocity feedback only (`Ha = 0`,
 //! `Hac = 0`); acceleration feedback changes the mass matrix (Eq. 46) and
 //! is simulated in assembled form.
-use dashpot_core::{DofMap, SecondOrderSystem, SparseMat};
+use dashpot_control::Controller;
+use dashpot_core::{SecondOrderSystem, SparseMat};
 
 use crate::error::{IntegrateError, Result};
 use crate::integrator::{Energy, Integrator, Params, State};
 use crate::kernel::RowMap;
 use crate::load::LoadCase;
 use crate::run::Stepper;
-
-/// A controller in the paper's form (Eq. 8–11): `Mc, Dc, Kc` (`nc × nc`),
-/// `Bc` (`nc × m`), `Hac, Hvc, Hdc` (`p × nc`), `G` (`p × m`).
-#[derive(Clone, Debug)]
-pub struct DigitalController {
-    pub dofs: DofMap,
-    pub Mc: SparseMat,
-    pub Dc: SparseMat,
-    pub Kc: SparseMat,
-    pub Bc: SparseMat,
-    pub Hac: SparseMat,
-    pub Hvc: SparseMat,
-    pub Hdc: SparseMat,
-    pub G: SparseMat,
-}
 
 /// Plant and controller integrated side by side (see the module docs).
 pub struct DigitalLoop {
@@ -63,7 +49,7 @@ impl DigitalLoop {
     /// Sets up both integrators with the same scheme and step.
     pub fn new(
         plant: &SecondOrderSystem,
-        ctrl: &DigitalController,
+        ctrl: &Controller,
         params: &Params,
         cases: &[LoadCase],
     ) -> Result<DigitalLoop> {

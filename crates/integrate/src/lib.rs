@@ -48,7 +48,7 @@ pub mod output;
 pub mod run;
 pub mod scheme;
 
-pub use digital::{DigitalController, DigitalLoop};
+pub use digital::DigitalLoop;
 pub use error::{IntegrateError, Result};
 pub use integrator::{DampingPart, Energy, Integrator, Params, SetupInfo, State};
 pub use load::{ActuatorLoad, LoadCase, NodalLoad, TimeFunction};

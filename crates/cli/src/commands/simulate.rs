@@ -17,7 +17,7 @@ use dashpot_fem::Mesh;
 use dashpot_integrate::output::{CsvRecorder, McapRecorder};
 use dashpot_integrate::run::Stepper;
 use dashpot_integrate::{
-    modes, ActuatorLoad, DampingPart, DigitalController, DigitalLoop, Integrator, LoadCase,
+    modes, ActuatorLoad, DampingPart, DigitalLoop, Integrator, LoadCase,
     NodalLoad, OutputGroup, Params, Recorder, SceneGeometry, Scheme, TimeFunction,
 };
 use serde::Deserialize;
@@ -488,18 +488,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     };
     let mut stepper: Box<dyn Stepper> = match &ctrl {
         Some(c) => {
-            let dc = DigitalController {
-                dofs: c.dofs.clone(),
-                Mc: c.Mc.clone(),
-                Dc: c.Dc.clone(),
-                Kc: c.Kc.clone(),
-                Bc: c.Bc.clone(),
-                Hac: c.Hac.clone(),
-                Hvc: c.Hvc.clone(),
-                Hdc: c.Hdc.clone(),
-                G: c.G.clone(),
-            };
-            Box::new(DigitalLoop::new(&sys, &dc, &params, &cases)?)
+            Box::new(DigitalLoop::new(&sys, c, &params, &cases)?)
         }
         None => Box::new(Integrator::new(&sys, &params, &cases)?),
     };
