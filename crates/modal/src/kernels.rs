@@ -224,38 +224,115 @@ pub fn inner(v: MatRef<'_, f64>, w: MatRef<'_, f64>, mut h: MatMut<'_, f64>, par
 /// `W ← W − V H` for tall-skinny `V`, `W`: independent row chunks, each a
 /// sequential gemm.
 pub fn subtract(v: MatRef<'_, f64>, h: MatRef<'_, f64>, w: MatMut<'_, f64>, par: Par) {
-    let n = v.nrows();
-    if matches!(par, Par::Seq) || n < 2 * ROW_CHUNK {
-        matmul(w, Accum::Add, v, h, -1.0, Par::Seq);
-        return;
-    }
-    // column-major W: split its rows into disjoint chunks
-    let chunks: Vec<MatMut<'_, f64>> = {
-        let mut out = Vec::new();
-        let mut rest = w;
-        let mut r0 = 0;
-        while r0 < n {
-            let rows = ROW_CHUNK.min(n - r0);
-            let (top, bottom) = rest.split_at_row_mut(rows);
-            out.push(top);
-            rest = bottom;
-            r0 += rows;
-        }
-        out
-    };
-    chunks.into_par_iter().enumerate().for_each(|(c, wc)| {
-        let r0 = c * ROW_CHUNK;
-        let rows = wc.nrows();
-        matmul(wc, Accum::Add, v.subrows(r0, rows), h, -1.0, Par::Seq);
-    });
+    row_gemm(v, h, w, Accum::Add, -1.0, par)
 }
 
-/// `X = V S` (`V: n × k`, `S: k × p`) into `x` (`n × p`), row-chunked.
-pub fn combine(v: MatRef<'_, f64>, s: MatRef<'_, f64>, mut x: MatMut<'_, f64>, par: Par) {
-    x.fill(0.0);
-    // X − V (−S) = V S
-    let neg = faer::Mat::from_fn(s.nrows(), s.ncols(), |i, j| -s[(i, j)]);
-    subtract(v, neg.as_ref(), x.as_mut(), par);
+/// `X = V S` (`V: n × k`, `S: k × p`) into `x` (`n × p`), row-chunked
+/// (`X` is written once, never read).
+pub fn combine(v: MatRef<'_, f64>, s: MatRef<'_, f64>, x: MatMut<'_, f64>, par: Par) {
+    row_gemm(v, s, x, Accum::Replace, 1.0, par)
+}
+
+/// `X ← α V S` (`Replace`) or `X ← X + α V S` (`Add`) for tall-skinny
+/// `V`, `X`: independent row chunks, each a sequential gemm.
+fn row_gemm(
+    v: MatRef<'_, f64>,
+    s: MatRef<'_, f64>,
+    x: MatMut<'_, f64>,
+    accum: Accum,
+    alpha: f64,
+    par: Par,
+) {
+    let n = v.nrows();
+    if matches!(par, Par::Seq) || n < 2 * ROW_CHUNK {
+        matmul(x, accum, v, s, alpha, Par::Seq);
+        return;
+    }
+    // column-major X: split its rows into disjoint chunks
+    row_chunks(x)
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(c, xc)| {
+            let r0 = c * ROW_CHUNK;
+            let rows = xc.nrows();
+            matmul(xc, accum, v.subrows(r0, rows), s, alpha, Par::Seq);
+        });
+}
+
+/// `G = (W R)ᵀ (MW R)` for `n × b` blocks `W`, `MW` and a small `b × b`
+/// `R`, without forming `W R`: each row chunk is transformed in cache and
+/// its partial Gram matrix summed (one read of `W` and `MW`). The second
+/// Gram matrix of Cholesky–QR2.
+pub fn transformed_gram(
+    w: MatRef<'_, f64>,
+    mw: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+    par: Par,
+) -> faer::Mat<f64> {
+    let (n, b) = (w.nrows(), r.ncols());
+    let part = |r0: usize, rows: usize| {
+        let mut q = faer::Mat::<f64>::zeros(rows, b);
+        let mut mq = faer::Mat::<f64>::zeros(rows, b);
+        matmul(
+            q.as_mut(),
+            Accum::Replace,
+            w.subrows(r0, rows),
+            r,
+            1.0,
+            Par::Seq,
+        );
+        matmul(
+            mq.as_mut(),
+            Accum::Replace,
+            mw.subrows(r0, rows),
+            r,
+            1.0,
+            Par::Seq,
+        );
+        let mut g = faer::Mat::<f64>::zeros(b, b);
+        matmul(
+            g.as_mut(),
+            Accum::Replace,
+            q.transpose(),
+            mq.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        g
+    };
+    let chunks = n.div_ceil(ROW_CHUNK);
+    let at = |c: usize| {
+        let r0 = c * ROW_CHUNK;
+        part(r0, ROW_CHUNK.min(n - r0))
+    };
+    let add = |mut a: faer::Mat<f64>, p: faer::Mat<f64>| {
+        a += &p;
+        a
+    };
+    if matches!(par, Par::Seq) || n < 2 * ROW_CHUNK {
+        (0..chunks).map(at).fold(faer::Mat::zeros(b, b), add)
+    } else {
+        (0..chunks)
+            .into_par_iter()
+            .map(at)
+            .reduce(|| faer::Mat::zeros(b, b), add)
+    }
+}
+
+/// Disjoint row chunks of `ROW_CHUNK` rows of a column-major block.
+fn row_chunks(w: MatMut<'_, f64>) -> Vec<MatMut<'_, f64>> {
+    let n = w.nrows();
+    let mut out = Vec::with_capacity(n.div_ceil(ROW_CHUNK));
+    let mut rest = w;
+    let mut r0 = 0;
+    while r0 < n {
+        let rows = ROW_CHUNK.min(n - r0);
+        let (top, bottom) = rest.split_at_row_mut(rows);
+        out.push(top);
+        rest = bottom;
+        r0 += rows;
+    }
+    out
 }
 
 /// Below this length the level-1 kernels ([`dot`], [`axpy`]) run

@@ -141,6 +141,10 @@ pub(crate) struct LanczosConfig {
     /// ones by more than 1/NEAR_SHIFT: accuracy and deflation suffer),
     /// stop and return the estimate instead of iterating on.
     pub far_check: bool,
+    /// The basis size at which the `far_check` fires (its estimate is the
+    /// Ritz bound of the `min(want, far_at)`-th eigenvalue; the driver
+    /// refines it with Sturm counts).
+    pub far_at: usize,
     /// Accept a collapsed space below the rank bound as invariant when
     /// the explicit residuals of its Ritz pairs pass (after retries: `M`
     /// may have null vectors its diagonal does not show). Otherwise it is
@@ -172,11 +176,11 @@ struct Work<'a> {
     b: usize,
     M: &'a SparseMat,
     /// The basis `V` (`n × cap`, column-major, `Vᵀ M V = I`).
-    v: Vec<f64>,
+    v: &'a mut [f64],
     /// `M V`, kept beside `V`: the `M` inner products with the basis are
     /// `(MV)ᵀ w` (no `M` product of `w` needed), and the last block's
     /// columns are the operator input `M v` of the next step.
-    mv: Vec<f64>,
+    mv: &'a mut [f64],
     t: Mat<f64>,
     w: Vec<f64>,
     mw: Vec<f64>,
@@ -231,10 +235,11 @@ impl<'a> Work<'a> {
         nv: usize,
         bb: usize,
         col0: Option<usize>,
+        with_locked: bool,
     ) -> Vec<f64> {
         let n = self.n;
         let par = par_for(n);
-        let ny = locked.len();
+        let ny = if with_locked { locked.len() } else { 0 };
         let mut sq = vec![0.0; bb];
         if ny > 0 {
             let mut g = Mat::<f64>::zeros(ny, bb);
@@ -299,8 +304,12 @@ impl<'a> Work<'a> {
     ) {
         self.removed.clear();
         self.removed.resize(bb, 0.0);
-        self.orth_pass(locked, local_from, nv, bb, col0);
-        let h2 = self.orth_pass(locked, 0, nv, bb, col0);
+        // the locked part of w = OP v is small (v ⟂_M Y and Y nearly
+        // invariant): the full pass alone removes it, with the DGKS test
+        // as the safeguard; a first pass against all of V runs only after
+        // a restart (local_from = 0), where the arrowhead couples w to it
+        self.orth_pass(locked, local_from, nv, bb, col0, local_from == 0);
+        let h2 = self.orth_pass(locked, 0, nv, bb, col0, true);
         self.m_times_w(bb, stats);
         let after = self.col_norms(bb);
         if after
@@ -308,7 +317,7 @@ impl<'a> Work<'a> {
             .zip(&h2)
             .any(|(a, h)| a * a < DGKS * DGKS * (a * a + h))
         {
-            self.orth_pass(locked, 0, nv, bb, col0);
+            self.orth_pass(locked, 0, nv, bb, col0, true);
             self.m_times_w(bb, stats);
         }
         let after = self.col_norms(bb);
@@ -401,37 +410,30 @@ impl<'a> Work<'a> {
             }
         }
         let r1i = upper_inverse(&r1);
+        // G₂ = Q₁ᵀ M Q₁ chunk by chunk, Q₁ = W R₁⁻¹ never stored; w, mw
+        // stay intact, so MGS can still take over
+        let g2 = kernels::transformed_gram(
+            view(&self.w, n, bb),
+            view(&self.mw, n, bb),
+            r1i.as_ref(),
+            par,
+        );
+        let r2 = chol_upper(&g2)?;
+        // Q = W R⁻¹, R⁻¹ = R₁⁻¹ R₂⁻¹: one pass writing V and M V
+        let ri = &r1i * upper_inverse(&r2);
         let (vs, ve) = (s * n, (s + bb) * n);
         kernels::combine(
             view(&self.w, n, bb),
-            r1i.as_ref(),
+            ri.as_ref(),
             view_mut(&mut self.v[vs..ve], n, bb),
             par,
         );
         kernels::combine(
             view(&self.mw, n, bb),
-            r1i.as_ref(),
+            ri.as_ref(),
             view_mut(&mut self.mv[vs..ve], n, bb),
             par,
         );
-        let g2 = gram(&self.v[vs..ve], &self.mv[vs..ve]);
-        // w, mw are still intact: MGS can take over
-        let r2 = chol_upper(&g2)?;
-        let r2i = upper_inverse(&r2);
-        kernels::combine(
-            view(&self.v[vs..ve], n, bb),
-            r2i.as_ref(),
-            view_mut(&mut self.w, n, bb),
-            par,
-        );
-        self.v[vs..ve].copy_from_slice(&self.w[..n * bb]);
-        kernels::combine(
-            view(&self.mv[vs..ve], n, bb),
-            r2i.as_ref(),
-            view_mut(&mut self.mw, n, bb),
-            par,
-        );
-        self.mv[vs..ve].copy_from_slice(&self.mw[..n * bb]);
         if let Some(c0) = col0 {
             let r = &r2 * &r1;
             for c in 0..bb {
@@ -529,6 +531,16 @@ impl<'a> Work<'a> {
     }
 }
 
+/// The large buffers of [`run`] (basis `V`, `M V`, restart scratch), kept
+/// across the runs of one solve: every fresh allocation of these
+/// `n × basis` arrays costs page faults and zeroing on first touch.
+#[derive(Default)]
+pub(crate) struct Buffers {
+    v: Vec<f64>,
+    mv: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
 /// Runs block thick-restart Lanczos at the shift of `op` until `want` more
 /// eigenpairs with the largest `θ > 0` (the eigenvalues just above σ) are
 /// locked, or the space is exhausted.
@@ -542,17 +554,27 @@ pub(crate) fn run(
     rng: &mut SplitMix64,
     stats: &mut Stats,
     sink: &Sink,
+    bufs: &mut Buffers,
 ) -> Result<SliceOutcome> {
     let n = M.nrows();
     let b = cfg.block.max(1);
     let m = cfg.basis.max(want + 2 * b).max(3 * b);
     let cap = m + 2 * b;
+    for (buf, len) in [
+        (&mut bufs.v, n * cap),
+        (&mut bufs.mv, n * cap),
+        (&mut bufs.tmp, n * m),
+    ] {
+        if buf.len() < len {
+            buf.resize(len, 0.0);
+        }
+    }
     let mut work = Work {
         n,
         b,
         M,
-        v: vec![0.0; n * cap],
-        mv: vec![0.0; n * cap],
+        v: &mut bufs.v[..n * cap],
+        mv: &mut bufs.mv[..n * cap],
         t: Mat::zeros(cap, cap),
         w: vec![0.0; n * b],
         mw: vec![0.0; n * b],
@@ -560,7 +582,7 @@ pub(crate) fn run(
         removed: Vec::new(),
         nu0: Vec::new(),
     };
-    let mut tmp = vec![0.0; n * m];
+    let tmp = &mut bufs.tmp[..n * m];
     let par = par_for(n);
     let mut converged = 0;
     let mut nt = 0;
@@ -577,14 +599,15 @@ pub(crate) fn run(
             nt = j1;
             cols = j1 + added;
             exhausted = added == 0;
-            // shift placement, as soon as the basis can bound the want-th
-            // eigenvalue (Ritz values bound the eigenvalues from above,
-            // θ̃_k ≤ θ_k, so λ̃ ≥ λ_want), or when the space is spanned
-            // before that (a model smaller than want + b: without this a
+            // shift placement, as soon as the basis holds `far_at` vectors
+            // (Ritz values bound the eigenvalues from above, θ̃_k ≤ θ_k, so
+            // λ̃ ≥ λ_k for k = min(want, nt): the driver turns it into a
+            // Sturm-proven bound of λ_want), or when the space is spanned
+            // before that (a model smaller than far_at: without this a
             // σ at the zero modes' rounding level would stay, and the
             // flexible Ritz pairs of the exhausted space drown in the
             // rounding of the amplified zero modes)
-            if far_pending && nt > 0 && (nt >= want + b || exhausted) {
+            if far_pending && nt > 0 && (nt >= cfg.far_at.min(want + b) || exhausted) {
                 far_pending = false;
                 let tm = Mat::from_fn(nt, nt, |i, j| work.t[(i, j)]);
                 let (theta, _) = sym_eig(&tm);
@@ -647,7 +670,7 @@ pub(crate) fn run(
                 .collect();
             let ok = cfg.accept_invariant
                 && !cand.is_empty()
-                && explicit_residuals(op, M, &work.v, nt, &u, &cand, &theta, stats)
+                && explicit_residuals(op, M, work.v, nt, &u, &cand, &theta, stats)
                     .iter()
                     .zip(&cand)
                     .all(|(&r, &i)| r <= bound(i));
@@ -696,13 +719,13 @@ pub(crate) fn run(
             locked.vecs.resize(n * (old + lock.len()), 0.0);
             locked.mvecs.resize(n * (old + lock.len()), 0.0);
             kernels::combine(
-                view(&work.v, n, nt),
+                view(work.v, n, nt),
                 s.as_ref(),
                 view_mut(&mut locked.vecs[n * old..], n, lock.len()),
                 par,
             );
             kernels::combine(
-                view(&work.mv, n, nt),
+                view(work.mv, n, nt),
                 s.as_ref(),
                 view_mut(&mut locked.mvecs[n * old..], n, lock.len()),
                 par,
@@ -746,12 +769,7 @@ pub(crate) fn run(
         let s = Mat::from_fn(nt, p, |k, c| u[(k, keep[c])]);
         // V ← [V S, V_last] and the same for MV (MV S = M (V S))
         for basis in [&mut work.v, &mut work.mv] {
-            kernels::combine(
-                view(basis, n, nt),
-                s.as_ref(),
-                view_mut(&mut tmp, n, p),
-                par,
-            );
+            kernels::combine(view(basis, n, nt), s.as_ref(), view_mut(tmp, n, p), par);
             basis.copy_within(nt * n..cols * n, p * n);
             basis[..p * n].copy_from_slice(&tmp[..p * n]);
         }

@@ -27,17 +27,19 @@ pub struct ModalParams {
     ///
     /// [`refine_shift`]: ModalParams::refine_shift
     pub shift: Option<f64>,
-    /// Place the Lanczos shift from a spectrum estimate (lowest-modes
-    /// requests, σ < 0): when the first Rayleigh–Ritz shows σ further below
-    /// the wanted eigenvalues than their own size (`|σ| > λ̃`, `λ̃` the
-    /// Ritz upper bound of the last wanted one, guard included), or closer
-    /// to zero than `λ̃/1000` (where the zero modes' `θ` dwarfs the wanted
-    /// ones and rounding swamps them), re-factor
-    /// at `σ = −λ̃/10` — kept only if its Sturm count is still 0, so the
-    /// proof's lower end is unchanged — and repeat. This keeps
-    /// `θ = 1/(λ − σ)` of the wanted modes well separated (Lanczos
-    /// converges) and the rigid-body/flexible ratio `θ_0/θ_1 ≈ 1 + λ₁/|σ|`
-    /// moderate (deflation stays meaningful).
+    /// Place the Lanczos shift from the spectrum (lowest-modes requests,
+    /// σ < 0): after two block steps, if σ lies further below the wanted
+    /// eigenvalues than their own size (`|σ| > λ̃`, `λ̃` a Ritz upper
+    /// bound), or closer to zero than `λ̃/1000` (where the zero modes' `θ`
+    /// dwarfs the wanted ones and rounding swamps them), the Ritz bound
+    /// is turned into a proven one by Sturm counts: a few factorizations
+    /// `LDLᵀ(K − τM)` until `count(τ) ≥ want` (guard included) with a
+    /// count at most twice that. Then re-factor at `σ = −τ/10`, kept only
+    /// if its Sturm count is still 0, so the proof's lower end is
+    /// unchanged. This keeps `θ = 1/(λ − σ)` of the wanted modes well
+    /// separated (Lanczos converges in few restarts) and the
+    /// rigid-body/flexible ratio `θ_0/θ_1 ≈ 1 + λ₁/|σ|` moderate
+    /// (deflation stays meaningful).
     pub refine_shift: bool,
     /// Relative size of the first automatic negative shift (raised ×100,
     /// up to 1e-6, while rounding makes `K − σM` look indefinite).

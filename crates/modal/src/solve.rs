@@ -35,12 +35,19 @@ const MAX_STURM_RETRIES: usize = 12;
 /// with [`ModalError::Breakdown`].
 const MAX_BREAKDOWNS: usize = 3;
 
-/// Shift placements ([`ModalParams::refine_shift`]) per solve.
+/// Shift placements from Ritz estimates ([`ModalParams::refine_shift`])
+/// per solve.
 const MAX_RESHIFTS: usize = 8;
 
 /// The refined shift is `−RESHIFT_FRACTION · λ̃` (λ̃ the Ritz upper bound
 /// of the last wanted eigenvalue).
 const RESHIFT_FRACTION: f64 = 0.1;
+
+/// The shift from a Sturm-proven bound τ ≥ λ_want is `−PROVEN_FRACTION · τ`
+/// (τ overestimates λ_want by up to the count margin of
+/// [`sturm_upper_bound`]; on the medium station σ from −0.36 down to
+/// −0.06 all gave 16 block steps and one restart, −0.72 gave 21 and two).
+const PROVEN_FRACTION: f64 = 0.03;
 
 /// A model is flagged ill-conditioned when its first flexible eigenvalue
 /// is less than this many times the zero modes' rounding floor.
@@ -189,11 +196,47 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     // shift placement from the spectrum: lowest-modes requests only (a
     // band's lower edge is where the user wants the shift)
     let mut far_check = open_below && params.refine_shift;
+    let mut bracketed = false;
+    // σ → −fraction·λ̃ (λ̃ a bound of λ_want), backing off ×10 towards `from`
+    // while rounding-level zero modes show below it (the count must stay
+    // `base`); moving away from zero needs one try (the count can only
+    // drop). `None`: σ stays.
+    let place_shift = |estimate: f64,
+                       fraction: f64,
+                       from: f64,
+                       info: &mut ModalInfo|
+     -> Result<Option<ShiftInvert>> {
+        let mut cand = -fraction * estimate;
+        let away = cand < from;
+        while away || cand > from {
+            match factor(cand, info) {
+                Ok(o) if o.count_below() == base => {
+                    sink.emit(&ModalEvent::Reshift {
+                        from,
+                        to: o.sigma(),
+                        estimate,
+                    });
+                    return Ok(Some(o));
+                }
+                Ok(_) | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot { .. }))
+                    if !away =>
+                {
+                    cand *= 10.0
+                }
+                Ok(_) | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot { .. })) => {
+                    return Ok(None)
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(None)
+    };
     let mut breakdowns = 0usize;
     let mut boost = 1usize;
 
     let mut locked = Locked::default();
     let mut stats = Stats::default();
+    let mut bufs = lanczos::Buffers::default();
     let mut rng = SplitMix64::new(params.seed);
     let mut sigma_cur = sigma0;
     let mut count_cur = base;
@@ -221,6 +264,25 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         loop {
             let above = found_above(&locked, floor_of(sigma_cur, sigma0));
             let want = need_above.saturating_sub(above.len()).max(extra);
+            if want > 0 && !exhausted && far_check && first_slice && locked.len() == 0 && !bracketed
+            {
+                // before any Lanczos work: the automatic σ's own size as
+                // the first guess of λ_want, refined by Sturm counts; a
+                // proven bound places σ without an iteration (else the
+                // Ritz check of the first run does, below)
+                bracketed = true;
+                if let Some(bound) = sturm_upper_bound(-op.sigma(), want, base, |t| {
+                    factor(t, &mut info).map(|o| o.count_below())
+                })? {
+                    if let Some(o) = place_shift(bound, PROVEN_FRACTION, op.sigma(), &mut info)? {
+                        op = o;
+                        info.reshifts += 1;
+                        sigma0 = op.sigma();
+                        sigma_cur = sigma0;
+                        far_check = false;
+                    }
+                }
+            }
             if want > 0 && !exhausted {
                 let cfg = LanczosConfig {
                     block: b,
@@ -230,6 +292,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     max_restarts: params.max_restarts,
                     rank_bound,
                     far_check: far_check && first_slice && locked.len() == 0,
+                    far_at: 2 * b,
                     accept_invariant: breakdowns >= MAX_BREAKDOWNS,
                 };
                 info.basis = info.basis.max(cfg.basis);
@@ -244,48 +307,31 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     &mut rng,
                     &mut stats,
                     &sink,
+                    &mut bufs,
                 )?;
                 if let Some(estimate) = out.reshift {
                     // σ far below (or at the zero level of) the wanted
-                    // eigenvalues: move it to −λ̃/10, backing off ×10 while
-                    // rounding-level zero modes show below it (the count
-                    // must stay `base`)
-                    let from = op.sigma();
-                    let mut cand = -RESHIFT_FRACTION * estimate;
-                    let mut moved = false;
-                    // moving away from zero needs one try (the count can
-                    // only drop); moving closer backs off towards `from`
-                    let away = cand < from;
-                    while away || cand > from {
-                        match factor(cand, &mut info) {
-                            Ok(o) if o.count_below() == base => {
-                                sink.emit(&ModalEvent::Reshift {
-                                    from,
-                                    to: o.sigma(),
-                                    estimate,
-                                });
-                                op = o;
-                                moved = true;
-                                break;
-                            }
-                            Ok(_)
-                            | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot {
-                                ..
-                            })) if !away => cand *= 10.0,
-                            Ok(_)
-                            | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot {
-                                ..
-                            })) => break,
-                            Err(e) => return Err(e),
+                    // eigenvalues: the Ritz bound is loose (or of an
+                    // eigenvalue below the want-th), so bracket λ_want
+                    // with Sturm counts and move σ to a tenth of it
+                    let bound = sturm_upper_bound(estimate, want, base, |t| {
+                        factor(t, &mut info).map(|o| o.count_below())
+                    })?;
+                    let (est, fraction) = match bound {
+                        Some(b) => (b, PROVEN_FRACTION),
+                        None => (estimate, RESHIFT_FRACTION),
+                    };
+                    match place_shift(est, fraction, op.sigma(), &mut info)? {
+                        Some(o) => {
+                            op = o;
+                            info.reshifts += 1;
+                            sigma0 = op.sigma();
+                            sigma_cur = sigma0;
+                            // after a proven bound σ is neither far nor
+                            // near; after a Ritz estimate check again
+                            far_check = bound.is_none() && info.reshifts < MAX_RESHIFTS;
                         }
-                    }
-                    if moved {
-                        info.reshifts += 1;
-                        sigma0 = op.sigma();
-                        sigma_cur = sigma0;
-                        far_check &= info.reshifts < MAX_RESHIFTS;
-                    } else {
-                        far_check = false;
+                        None => far_check = false,
                     }
                     continue;
                 }
@@ -633,6 +679,73 @@ fn check_params(p: &ModalParams) -> Result<()> {
     Ok(())
 }
 
+/// Sturm counts at most this many times per shift placement.
+const MAX_BRACKET: usize = 4;
+
+/// A Sturm-proven upper bound of λ_want from a rough estimate `est`:
+/// `count(τ)` (the negative pivots of `LDLᵀ(K − τM)`) is the exact number
+/// of eigenvalues below τ, so `count(τ) − base ≥ want` proves
+/// `λ_want < τ`. τ moves on a log–log secant of the counts (first step
+/// `N ∝ λ^{1/2}`, the beam-like Weyl law of frame structures) towards a
+/// count of `1.25 · want`, and stops at the first proven bound with a
+/// count at most `2 · want` (at most [`MAX_BRACKET`] counts). `None`:
+/// no proven bound within the budget (the shift placement then falls
+/// back to Ritz estimates; completeness is proven later either way).
+fn sturm_upper_bound(
+    est: f64,
+    want: usize,
+    base: usize,
+    mut count: impl FnMut(f64) -> Result<usize>,
+) -> Result<Option<f64>> {
+    if !(est > 0.0 && est.is_finite()) || want == 0 {
+        return Ok(None);
+    }
+    let target = 1.25 * want as f64;
+    // (τ, count above base) of the last count below / at or above want
+    let mut lo: Option<(f64, usize)> = None;
+    let mut hi: Option<(f64, usize)> = None;
+    let mut tau = est;
+    for _ in 0..MAX_BRACKET {
+        let c = match count(tau) {
+            Ok(c) => c.saturating_sub(base),
+            Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot { .. })) => {
+                tau *= 1.01;
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        tracing::debug!("modal: Sturm count {c} below τ = {tau:.4e} (want {want})");
+        if c >= want {
+            hi = Some((tau, c));
+            if c <= 2 * want {
+                break;
+            }
+        } else {
+            lo = Some((tau, c));
+        }
+        tau = match (lo, hi) {
+            (Some((tl, cl)), Some((th, ch))) => {
+                let mid = (tl * th).sqrt();
+                if cl == 0 {
+                    mid
+                } else {
+                    let p = (ch as f64 / cl as f64).ln() / (th / tl).ln();
+                    let t = tl * (target / cl as f64).powf(1.0 / p);
+                    if t > tl && t < th {
+                        t
+                    } else {
+                        mid
+                    }
+                }
+            }
+            (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
+            (Some((tl, cl)), None) => tl * (target / cl.max(1) as f64).powi(2).max(4.0),
+            (None, None) => unreachable!("one side is set"),
+        };
+    }
+    Ok(hi.map(|(t, _)| t))
+}
+
 /// Found eigenvalues above σ, ascending.
 fn found_above(locked: &Locked, sigma: f64) -> Vec<f64> {
     let mut v: Vec<f64> = locked
@@ -731,4 +844,45 @@ fn purify(
         }
     }
     stats.orth_seconds += t.elapsed().as_secs_f64() - solve_seconds;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Sturm count of the spectrum λ_j = j², j = 1, 2, …: the number
+    /// of eigenvalues strictly below τ.
+    fn squares_below(tau: f64) -> usize {
+        (1..).take_while(|&j| ((j * j) as f64) < tau).count()
+    }
+
+    #[test]
+    fn sturm_bracketing_proves_a_bound_with_a_bounded_margin() {
+        // from far above, far below, on the bound and from a loose guess
+        for (est, want) in [(1e6, 21), (3.0, 21), (441.5, 21), (50.0, 5), (1e3, 1)] {
+            let mut calls = 0;
+            let tau = sturm_upper_bound(est, want, 0, |t| {
+                calls += 1;
+                Ok(squares_below(t))
+            })
+            .unwrap()
+            .unwrap_or_else(|| panic!("no bound from {est} for {want}"));
+            let c = squares_below(tau);
+            // proven: λ_want = want² < τ; and not loose by more than 2×
+            assert!(tau > (want * want) as f64, "{est}, {want}: τ = {tau}");
+            assert!(c >= want && c <= 2 * want, "{est}, {want}: count {c}");
+            assert!(calls <= MAX_BRACKET);
+        }
+        // counts above a base (eigenvalues below σ₀) are what count
+        let tau = sturm_upper_bound(1e4, 10, 3, |t| Ok(squares_below(t)))
+            .unwrap()
+            .unwrap();
+        assert!(squares_below(tau) >= 13 && squares_below(tau) <= 23);
+        // a guess twenty decades off is not bracketed within the budget:
+        // no bound is claimed
+        assert_eq!(
+            sturm_upper_bound(1e-20, 21, 0, |t| Ok(squares_below(t))).unwrap(),
+            None
+        );
+    }
 }
