@@ -377,6 +377,10 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 }
                 far_check = false;
                 exhausted |= out.exhausted;
+                // the basis is not needed before the next run (if any):
+                // free it, so purification and the residuals do not add
+                // to the Lanczos peak (3·n·basis values)
+                bufs = lanczos::Buffers::default();
                 purify(
                     &mut op,
                     K,
