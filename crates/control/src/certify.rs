@@ -112,6 +112,49 @@ impl Default for CertifyParams {
     }
 }
 
+impl CertifyParams {
+    /// The bound on the Ritz value `|θ|` below which a candidate null
+    /// vector passes [`crate::deflate::null_subspace`]:
+    /// `max(σ / floor_margin, 2·floor)` for the zero threshold `σ` and the
+    /// matrix's rounding `floor` ([`rounding_floor`]). Exact rigid motions
+    /// of an assembled station have Ritz values up to ~0.5 floor (measured
+    /// on station_medium: |θ| <= 8.5e-4, floor 1.6e-3).
+    pub fn null_bound(&self, sigma: f64, floor: f64) -> f64 {
+        (sigma / self.floor_margin).max(2.0 * floor)
+    }
+
+    /// The zero threshold `σ_K = (2π · zero_frequency_hz)²` of stiffness.
+    pub fn stiffness_zero(&self) -> f64 {
+        (2.0 * std::f64::consts::PI * self.zero_frequency_hz).powi(2)
+    }
+}
+
+/// The rounding floor `ε · tr|A| / tr|R|` of the zero eigenvalues of
+/// `A φ = θ R φ` as stored (`R` the mass, or the identity).
+pub fn rounding_floor(a: &SparseMat, reference: &SparseMat) -> f64 {
+    f64::EPSILON * trace(a) / trace(reference).max(f64::MIN_POSITIVE)
+}
+
+/// The candidate rigid-body motions that are null vectors of the stiffness
+/// `k` (with mass `m`) by the test the certificate applies to `Kt`: row
+/// residual below `rigid_tol·√n`, Ritz value below
+/// [`CertifyParams::null_bound`] at `σ_K`. For callers that deflate the
+/// same motions elsewhere (the damped modes, the report).
+pub fn stiffness_null_space(
+    k: &SparseMat,
+    m: &SparseMat,
+    candidates: &[Vec<f64>],
+    params: &CertifyParams,
+) -> Result<deflate::NullSubspace> {
+    deflate::null_subspace(
+        k,
+        m,
+        candidates,
+        params.rigid_tol,
+        params.null_bound(params.stiffness_zero(), rounding_floor(k, m)),
+    )
+}
+
 /// Sylvester counts of one matrix.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Counts {
@@ -517,10 +560,9 @@ pub fn certify_with_rigid_body(
     };
     let mass_pd = !mass_singular && mass.positive == n;
     let reference = if mass_pd { &closed.M } else { &identity };
-    let tr_ref = trace(reference).max(f64::MIN_POSITIVE);
-    let stiffness_floor = f64::EPSILON * trace(&closed.K) / tr_ref;
-    let damping_floor = f64::EPSILON * trace(&closed.D) / tr_ref;
-    let sigma_k = (2.0 * std::f64::consts::PI * params.zero_frequency_hz).powi(2);
+    let stiffness_floor = rounding_floor(&closed.K, reference);
+    let damping_floor = rounding_floor(&closed.D, reference);
+    let sigma_k = params.stiffness_zero();
     let sigma_d = params.zero_decay_rate;
     let candidates = rigid.filter(|v| mass_pd && !v.is_empty());
 
@@ -539,10 +581,7 @@ pub fn certify_with_rigid_body(
                 &closed.M,
                 cands,
                 params.rigid_tol,
-                // the stored matrix's own rounding: exact rigid motions of an
-                // assembled station have Ritz values up to ~0.5 floor
-                // (measured on station_medium: |θ| <= 8.5e-4, floor 1.6e-3)
-                (sigma / params.floor_margin).max(2.0 * floor),
+                params.null_bound(sigma, floor),
             )?;
             let mut d = DeflationInfo {
                 candidates: ns.candidates,

@@ -34,21 +34,15 @@ pub fn rigid_null_vectors(
     plant_dofs: &dashpot_core::DofMap,
     sys: &dashpot_core::SecondOrderSystem,
 ) -> anyhow::Result<Vec<Vec<f64>>> {
-    use dashpot_core::sparse::diagonal;
     let candidates: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(mesh, plant_dofs).into();
     if candidates.is_empty() {
         return Ok(candidates);
     }
-    let p = dashpot_control::certify::CertifyParams::default();
-    let trace = |a: &dashpot_core::SparseMat| diagonal(a).iter().map(|v| v.abs()).sum::<f64>();
-    let floor = f64::EPSILON * trace(&sys.K) / trace(&sys.M).max(f64::MIN_POSITIVE);
-    let sigma = (2.0 * std::f64::consts::PI * p.zero_frequency_hz).powi(2);
-    let ns = dashpot_control::deflate::null_subspace(
+    let ns = dashpot_control::certify::stiffness_null_space(
         &sys.K,
         &sys.M,
         &candidates,
-        p.rigid_tol,
-        (sigma / p.floor_margin).max(2.0 * floor),
+        &dashpot_control::certify::CertifyParams::default(),
     )
     .context("rigid-body motions: null-space test")?;
     Ok(ns.vectors)
