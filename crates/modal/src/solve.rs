@@ -113,6 +113,43 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let lam_lo = params.min_freq.map(|f| (two_pi * f).powi(2));
     let lam_hi = params.max_freq.map(|f| (two_pi * f).powi(2));
 
+    // lowest modes with the automatic shift: place σ from a Sturm bound
+    // of λ_want (guard included) straight away, with the automatic
+    // shift's size `auto_shift·tr(K)/tr(M)` as the first guess; a count 0
+    // at the placed σ is the proof's lower end, so the factorization at
+    // the automatic σ is not needed. Failing that (no bound within the
+    // budget, or rounding-level zero modes below the placed σ), the
+    // automatic shift below and the Ritz check of the first run place it.
+    let early_want =
+        (params.refine_shift && lam_lo.is_none() && lam_hi.is_none() && params.shift.is_none())
+            .then_some(params.count)
+            .flatten()
+            .map(|c| c.min(params.slice_modes) + 1);
+    let mut placed_early = None;
+    if let Some(want) = early_want {
+        let guess = params.auto_shift * scale;
+        let bound = sturm_upper_bound(guess, want, 0, |t| {
+            factor(t, &mut info).map(|o| o.count_below())
+        })?;
+        if let Some(bound) = bound {
+            match factor(-PROVEN_FRACTION * bound, &mut info) {
+                Ok(o) if o.count_below() == 0 => {
+                    sink.emit(&ModalEvent::Reshift {
+                        from: -guess,
+                        to: o.sigma(),
+                        estimate: bound,
+                    });
+                    info.reshifts += 1;
+                    placed_early = Some(o);
+                }
+                Ok(_) | Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot { .. })) => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    let early_attempted = early_want.is_some();
+    let early_placed = placed_early.is_some();
+
     // the lower bound σ₀ and its Sturm count
     let mut op = match (lam_lo, params.shift) {
         (Some(lo), _) => factor(lo, &mut info)?,
@@ -125,6 +162,9 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 )));
             }
             op
+        }
+        (None, None) if early_want.is_some() && placed_early.is_some() => {
+            placed_early.take().expect("checked")
         }
         (None, None) => {
             // σ = −a·tr(K)/tr(M), a = auto_shift·100^j, raised while
@@ -195,8 +235,8 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     };
     // shift placement from the spectrum: lowest-modes requests only (a
     // band's lower edge is where the user wants the shift)
-    let mut far_check = open_below && params.refine_shift;
-    let mut bracketed = false;
+    let mut far_check = open_below && params.refine_shift && !early_placed;
+    let mut bracketed = early_attempted;
     // σ → −fraction·λ̃ (λ̃ a bound of λ_want), backing off ×10 towards `from`
     // while rounding-level zero modes show below it (the count must stay
     // `base`); moving away from zero needs one try (the count can only

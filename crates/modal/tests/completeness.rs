@@ -110,21 +110,24 @@ fn the_lanczos_shift_is_moved_off_the_zero_modes_rounding_level() {
 fn a_far_automatic_shift_is_moved_next_to_the_wanted_modes() {
     // stiff ground springs on half the DOFs make tr K / tr M (and the
     // automatic shift −1e-12·tr K/tr M) large against the low modes of the
-    // soft half; placement brings σ to −λ̃/10 of the wanted ones
+    // soft half; placement (Sturm counts bracketing λ_11, the guard)
+    // brings σ next to the wanted ones
     let (a, ma) = chain(200, 1.0, 1.0, true);
     let (b, mb) = chain(200, 1.0e14, 1.0, true);
     let K = block_diag(&a, &b);
     let M = block_diag(&ma, &mb);
     let exact = fixed_free_eigenvalues(200, 1.0, 1.0);
+    let trace = |x: &dashpot_core::SparseMat| dashpot_core::sparse::diagonal(x).iter().sum::<f64>();
+    let automatic = ModalParams::default().auto_shift * trace(&K) / trace(&M);
+    assert!(
+        automatic > 100.0 * exact[10],
+        "the automatic shift is far: {automatic}"
+    );
     let r = solve(&K, &M, &ModalParams::lowest(10)).unwrap();
     assert_eq!((r.completeness.found, r.completeness.expected), (10, 10));
-    let first = r.info.shifts[0];
-    assert!(
-        -first > 100.0 * exact[10],
-        "the automatic shift is far: {first}"
-    );
     assert!(r.info.reshifts >= 1);
-    assert!(-r.completeness.above_eigenvalue < exact[10]);
+    let sigma = r.completeness.above_eigenvalue;
+    assert!(sigma < 0.0 && -sigma < exact[10], "σ = {sigma}");
     for (m, ex) in r.modes.iter().zip(&exact) {
         assert!(rel(m.eigenvalue, *ex) < 1e-10, "{} vs {ex}", m.eigenvalue);
     }

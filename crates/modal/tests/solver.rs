@@ -57,7 +57,11 @@ fn free_free_chain_has_one_flagged_zero_mode() {
     for (mode, ex) in r.modes.iter().zip(&exact).skip(1) {
         assert!(rel(mode.eigenvalue, *ex) < 1e-10);
     }
-    assert!(r.info.shifts[0] < 0.0, "free body needs a negative shift");
+    // the Lanczos shift (the proof's lower end, Sturm count 0)
+    assert!(
+        r.completeness.above_eigenvalue < 0.0,
+        "free body needs a negative shift"
+    );
 }
 
 #[test]
