@@ -225,8 +225,20 @@ fn bad_input_is_refused_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let sdof = write(dir.path(), "sdof.toml", SDOF);
     let free12 = write(dir.path(), "free12.toml", &free_chain());
+    let station = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_small.toml");
     let ctrl = dir.path().join("out.toml");
-    let cases: [(&Path, Vec<&str>, &str); 5] = [
+    let cases: [(&Path, Vec<&str>, &str); 7] = [
+        // a node set names a node only when it holds one
+        (
+            &station,
+            vec!["--at", "wing1_tip:uz", "--mass", "1", "--band", "0.1:0.3"],
+            "node set 'wing1_tip' holds 2 nodes",
+        ),
+        (
+            &station,
+            vec!["--at", "wing9_tip:uz", "--mass", "1", "--band", "0.1:0.3"],
+            "neither a node number nor a node set",
+        ),
         (
             &sdof,
             vec!["--at", "99:ux", "--mass", "0.1", "--band", "0.5:1.5"],

@@ -51,6 +51,47 @@ pub fn node_sets(mesh: &Mesh) -> dashpot_control::spec::NodeSets {
         .collect()
 }
 
+/// The node a user names on the command line (the `NODE` of `NODE:DIR`):
+/// a node number, or the name of a node set that holds exactly one node
+/// (the generator names e.g. `lab_end`, `hab_root`). A set of several
+/// nodes is refused with their numbers listed, so the user can pick one.
+pub fn resolve_node(mesh: &Mesh, text: &str) -> anyhow::Result<dashpot_core::NodeId> {
+    let text = text.trim();
+    if let Ok(id) = text.parse::<dashpot_core::NodeId>() {
+        if mesh.node_index(id).is_none() {
+            bail!("node {id} does not exist in the model");
+        }
+        return Ok(id);
+    }
+    match mesh.node_sets.get(text) {
+        Some(idx) if idx.len() == 1 => Ok(mesh.nodes[idx[0]].id),
+        Some(idx) => {
+            let ids: Vec<String> = idx
+                .iter()
+                .take(12)
+                .map(|&i| mesh.nodes[i].id.to_string())
+                .collect();
+            bail!(
+                "node set '{text}' holds {} nodes ({}{}): name one node by its number",
+                idx.len(),
+                ids.join(", "),
+                if idx.len() > ids.len() { ", …" } else { "" }
+            )
+        }
+        None => {
+            let sets: Vec<&str> = mesh.node_sets.keys().map(String::as_str).collect();
+            bail!(
+                "'{text}' is neither a node number nor a node set of the model{}",
+                if sets.is_empty() {
+                    " (it has no node sets)".to_string()
+                } else {
+                    format!(" (node sets: {})", sets.join(", "))
+                }
+            )
+        }
+    }
+}
+
 /// `plant` instrumented for the controller spec at `controller` (ports
 /// resolved against the mesh's node sets), the controller, and the closed
 /// loop `(Mt, Dt, Kt)`; errors name the controller file and the `model`.
@@ -75,4 +116,26 @@ pub fn close_with_controller_file(
     let closed = dashpot_control::close_loop(&plant, &c)
         .with_context(|| format!("{}: cannot close the loop", controller.display()))?;
     Ok((plant, c, closed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_one_node_set_names_its_node_and_a_number_names_itself() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/station_small.toml");
+        let mesh = load_mesh(&root).unwrap();
+        let lab_end = mesh.node_sets["lab_end"][0];
+        let id = mesh.nodes[lab_end].id;
+        assert_eq!(resolve_node(&mesh, "lab_end").unwrap(), id);
+        assert_eq!(resolve_node(&mesh, &format!(" {id} ")).unwrap(), id);
+        let two = &mesh.node_sets["wing1_tip"];
+        let err = resolve_node(&mesh, "wing1_tip").unwrap_err().to_string();
+        for &i in two {
+            assert!(err.contains(&mesh.nodes[i].id.to_string()), "{err}");
+        }
+        let missing = mesh.nodes.iter().map(|n| n.id).max().unwrap() + 1;
+        assert!(resolve_node(&mesh, &missing.to_string()).is_err());
+    }
 }

@@ -63,7 +63,9 @@ impl From<TopologyArg> for Topology {
 pub struct TuneArgs {
     /// The plant: a generator spec (.toml) or an input deck (.inp).
     pub model: PathBuf,
-    /// Attachment (and excitation) DOF, e.g. `12:uz`.
+    /// Attachment (and excitation) DOF: a node number or a one-node set
+    /// name (`dashpot info` lists the sets) and a direction, e.g. `12:uz`
+    /// or `lab_end:uz`.
     #[arg(long, value_name = "NODE:DIR")]
     pub at: String,
     /// Absorber (virtual) mass budget mc in kg, > 0.
@@ -79,7 +81,8 @@ pub struct TuneArgs {
     /// of at most 32 DOF use exact receptances unless this is given).
     #[arg(long, value_name = "N")]
     pub modes: Option<usize>,
-    /// Response DOF (displacement), default the attachment DOF.
+    /// Response DOF (displacement, same form as `--at`), default the
+    /// attachment DOF.
     #[arg(long, value_name = "NODE:DIR")]
     pub response: Option<String>,
     /// Write the tuned controller (physical form) to this TOML file.
@@ -111,18 +114,13 @@ fn locate(
     sys: &SecondOrderSystem,
 ) -> anyhow::Result<Location> {
     let Some((node, dir)) = text.split_once(':') else {
-        bail!("{flag} {text:?}: expected NODE:DIR, e.g. 12:uz");
+        bail!("{flag} {text:?}: expected NODE:DIR, e.g. 12:uz or lab_end:uz");
     };
-    let node: NodeId = node
-        .trim()
-        .parse()
-        .with_context(|| format!("{flag} {text:?}: {node:?} is not a node number"))?;
+    let node: NodeId = crate::model::resolve_node(mesh, node)
+        .with_context(|| format!("{flag} {text:?} ({})", model.display()))?;
     let dir = Direction::parse(dir).with_context(|| {
         format!("{flag} {text:?}: {dir:?} is not a direction (ux, uy, uz, rx, ry, rz)")
     })?;
-    if !mesh.nodes.iter().any(|n| n.id == node) {
-        bail!("{flag}: node {node} is not in {}", model.display());
-    }
     let Some(index) = sys.dofs.index_of(node, dir) else {
         let have: Vec<String> = Direction::ALL
             .iter()
