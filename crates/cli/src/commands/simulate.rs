@@ -17,8 +17,8 @@ use dashpot_fem::Mesh;
 use dashpot_integrate::output::{CsvRecorder, McapRecorder};
 use dashpot_integrate::run::Stepper;
 use dashpot_integrate::{
-    modes, ActuatorLoad, DampingPart, DigitalLoop, Integrator, LoadCase,
-    NodalLoad, OutputGroup, Params, Recorder, SceneGeometry, Scheme, TimeFunction,
+    modes, ActuatorLoad, DampingPart, DigitalLoop, Integrator, LoadCase, NodalLoad, OutputGroup,
+    Params, Recorder, SceneGeometry, Scheme, TimeFunction,
 };
 use serde::Deserialize;
 use toml::Spanned;
@@ -487,9 +487,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         damping_parts,
     };
     let mut stepper: Box<dyn Stepper> = match &ctrl {
-        Some(c) => {
-            Box::new(DigitalLoop::new(&sys, c, &params, &cases)?)
-        }
+        Some(c) => Box::new(DigitalLoop::new(&sys, c, &params, &cases)?),
         None => Box::new(Integrator::new(&sys, &params, &cases)?),
     };
     // outputs
