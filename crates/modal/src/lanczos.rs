@@ -566,7 +566,10 @@ pub(crate) fn run(
         (&mut bufs.tmp, n * m),
     ] {
         if buf.len() < len {
-            buf.resize(len, 0.0);
+            // a fresh zeroed allocation (pages mapped on first touch: the
+            // unused tail of the capacity costs no memory), not a resize
+            // that writes every value
+            *buf = vec![0.0; len];
         }
     }
     let mut work = Work {
