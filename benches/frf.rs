@@ -10,6 +10,12 @@
 //!   the undamped modal solve (rigid-body modes included), the residual
 //!   vectors and the reduced matrices, and 200 small dense solves — the
 //!   whole pipeline a user pays for;
+//! - `frf/station_medium/200_krylov`: the same 200 frequencies by the
+//!   adaptive multipoint Krylov projection (`dashpot_frequency::krylov`,
+//!   default tolerance 1e-6 on ‖P(jω)x̂ − b‖/‖b‖, the geometric rigid-body
+//!   motions as extra basis vectors), as `dashpot frf --method krylov`
+//!   runs it: every expansion point's LDLᵀ, the basis, the greedy residual
+//!   loop;
 //! - `frf/point/<model>`: one direct frequency point (ordering + one
 //!   LDLᵀ + solve) on [`common::station_ladder`], 1,002 to 1,003,506 DOF
 //!   (run it under `flock /tmp/dashpot-big.lock`).
@@ -17,7 +23,9 @@
 //! Setup prints, beside criterion's times: nnz(L) of the LDLᵀ, LU
 //! fallbacks, the time per frequency of the LU (COLAMD, partial pivoting)
 //! on 20 of the frequencies for comparison, and the fast method's error
-//! against the direct result.
+//! against the direct result, and the Krylov run's expansion points, basis
+//! size, residual and error against direct (`FRF_SKIP_LU=1` skips the LU
+//! comparison).
 //!
 //! `cargo bench --bench frf -- station_medium` and
 //! `flock /tmp/dashpot-big.lock cargo bench --bench frf -- frf/point`
@@ -27,11 +35,12 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use dashpot_cli::commands::frf::{fast_response, FastResult};
+use dashpot_cli::commands::frf::{fast_response, krylov_response, FastResult};
 use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_frequency::frf::{
     compare, direct, direct_with, log_grid_hz, DirectSolver, FrfParams, Input, Output, Quantity,
 };
+use dashpot_frequency::krylov::KrylovParams;
 
 /// Modes of the fast method on the medium station: every mode below
 /// 2 × the grid's top frequency would be ~10³; 60 reach ~1 Hz.
@@ -81,11 +90,55 @@ fn bench_medium(c: &mut Criterion) {
         h.info.nnz_l,
         h.info.lu_fallbacks
     );
+    let rigid: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(&mesh, &sys.dofs).into();
+    let kp = KrylovParams::default();
+    let t = Instant::now();
+    let kry = krylov_response(&sys, &params, &rigid, &kp).expect("krylov");
+    let kcmp = compare(&kry.frf, &h).expect("compare");
+    // the error above 0.05 Hz, where the direct solve itself is determined
+    // (below it the rigid-body floor of K makes LDLᵀ and LU differ)
+    let lo = params
+        .omegas
+        .iter()
+        .position(|w| *w >= 2.0 * std::f64::consts::PI * 0.05)
+        .unwrap_or(0);
+    let band = |f: &dashpot_frequency::frf::Frf| dashpot_frequency::frf::Frf {
+        omegas: f.omegas[lo..].to_vec(),
+        values: f.values[lo * f.inputs.len() * f.outputs.len()..].to_vec(),
+        ..f.clone()
+    };
+    let kband = compare(&band(&kry.frf), &band(&h)).expect("compare");
+    eprintln!(
+        "  krylov (tol {:e}): {:.2} s in all ({:.2} s points, {:.2} s basis, {:.2} s grid); {} expansion points, \
+         basis r = {} ({} candidates, {} dropped), max residual {:.3e}, {} explicit, {:?}; \
+         vs direct: max error / peak {:.3e} (>= 0.05 Hz: {:.3e}), worst pointwise {:.3e} at {:.4} Hz",
+        kp.tol,
+        t.elapsed().as_secs_f64(),
+        kry.info.seconds_points,
+        kry.info.seconds_basis,
+        kry.info.seconds_grid,
+        kry.info.points.len(),
+        kry.info.dimension,
+        kry.info.candidates,
+        kry.info.dropped,
+        kry.info.max_residual,
+        kry.info.explicit_checks,
+        kry.info.status,
+        kcmp.max_relative_to_peak,
+        kband.max_relative_to_peak,
+        kcmp.max_pointwise_relative,
+        kcmp.worst_omega / (2.0 * std::f64::consts::PI),
+    );
     let sub = FrfParams {
         omegas: params.omegas.iter().step_by(10).copied().collect(),
         ..params.clone()
     };
-    let lu = direct_with(&sys, &sub, DirectSolver::Lu).expect("lu");
+    let skip_lu = std::env::var_os("FRF_SKIP_LU").is_some();
+    let lu = if skip_lu {
+        direct_with(&sys, &sub, DirectSolver::Ldlt).expect("ldlt")
+    } else {
+        direct_with(&sys, &sub, DirectSolver::Lu).expect("lu")
+    };
     let ld = direct_with(&sys, &sub, DirectSolver::Ldlt).expect("ldlt");
     let diff = compare(&ld, &lu).expect("compare");
     eprintln!(
@@ -126,6 +179,13 @@ fn bench_medium(c: &mut Criterion) {
     });
     g.bench_function("station_medium/200_fast", |b| {
         b.iter(|| fast(&sys, &params).frf)
+    });
+    g.bench_function("station_medium/200_krylov", |b| {
+        b.iter(|| {
+            krylov_response(&sys, &params, &rigid, &kp)
+                .expect("krylov")
+                .frf
+        })
     });
     g.finish();
 }
@@ -171,9 +231,10 @@ fn selected(filter: &str) -> bool {
         .filter(|a| !a.starts_with('-'))
         .collect();
     args.is_empty()
-        || args
-            .iter()
-            .any(|a| filter.contains(a.as_str()) || a.contains(filter))
+        || args.iter().any(|a| {
+            let a = a.strip_prefix("frf/").unwrap_or(a);
+            filter.contains(a) || a.contains(filter.strip_prefix("frf/").unwrap_or(filter))
+        })
 }
 
 fn benches(c: &mut Criterion) {

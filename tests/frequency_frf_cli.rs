@@ -143,6 +143,104 @@ fn closed_loop_frf_between_actuator_and_sensor() {
 }
 
 #[test]
+fn krylov_method_reports_its_residual_and_matches_direct() {
+    // the free-floating small station over 0.02–3 Hz: many resonances and
+    // the rigid-body range; the closed loop adds the controller DOFs.
+    // What this proves: the method runs through the binary, reports its
+    // residuals and points, and agrees with direct to < 1e-4 of the peak
+    let dir = tempfile::tempdir().unwrap();
+    let model = small();
+    let ctrl = format!(
+        "{}/models/controllers/station.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    for controller in [false, true] {
+        let mut args = vec![
+            "frf",
+            &model,
+            "--input",
+            "1:uz",
+            "--input",
+            "5:uy",
+            "--output",
+            "1:uz",
+            "--output",
+            "5:uy:acc",
+            "--from",
+            "0.02",
+            "--to",
+            "3",
+            "--points",
+            "120",
+            "--method",
+            "krylov",
+            "--tol",
+            "1e-6",
+            "--compare",
+            "--json",
+            "k.json",
+        ];
+        if controller {
+            args.extend(["--controller", ctrl.as_str()]);
+        }
+        let out = dashpot(dir.path(), &args);
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr),
+        );
+        assert!(out.status.success(), "{stderr}");
+        // progress on stderr, the certificate and the error on stdout
+        assert!(
+            stderr.contains("krylov") && stderr.contains("worst residual"),
+            "{stderr}"
+        );
+        assert!(
+            stdout.contains("max relative residual ‖P x − b‖/‖b‖ = "),
+            "{stdout}"
+        );
+        assert!(
+            stdout.contains("krylov vs direct: max |H_krylov − H_direct|"),
+            "{stdout}"
+        );
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("k.json")).unwrap())
+                .unwrap();
+        let info = &doc["krylov"]["krylov"];
+        // NOT asserted: convergence to 1e-6. On this station the loop stalls
+        // at ~1e-4 (a residual that large even at an expansion point: the
+        // energy-norm basis loses part of P(jω_i)⁻¹B; see benches/results/frf.md)
+        let points = info["points"].as_array().unwrap().len();
+        assert!(points >= 4 && points < 60, "{points} expansion points");
+        let res = doc["krylov"]["residuals"].as_array().unwrap();
+        assert_eq!(res.len(), 120);
+        let worst = res
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+            .fold(0.0f64, f64::max);
+        // the reported maximum is the maximum of the reported residuals
+        assert_eq!(worst, info["max_residual"].as_f64().unwrap());
+        // agreement with direct where the direct solve is determined (the
+        // rigid-body floor of K limits both below ~0.05 Hz on a station)
+        let err = doc["krylov_vs_direct"]["max_relative_to_peak"]
+            .as_f64()
+            .unwrap();
+        eprintln!("controller {controller}: {points} points, worst residual {worst:.2e}, error / peak {err:.2e}");
+        assert!(err < 1e-4, "krylov error {err:e}");
+    }
+    // a typed error for a bad tolerance, nothing written
+    let out = dashpot(
+        dir.path(),
+        &[
+            "frf", &model, "--input", "1:uz", "--output", "1:uz", "--method", "krylov", "--tol",
+            "0", "--json", "bad.json",
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tol 0"));
+    assert!(!dir.path().join("bad.json").exists());
+}
+
+#[test]
 fn channel_errors_name_the_node_or_dof_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let model = small();

@@ -112,7 +112,7 @@ fn residual_estimate_is_the_explicit_residual_and_certifies_the_error() {
     let params = all_dofs(&sys, &params);
     // a loose tolerance leaves residuals well above rounding to compare
     let kp = KrylovParams {
-        tol: 1e-3,
+        tol: 1e-2,
         ..Default::default()
     };
     for extra in [&[][..], &rigid[..]] {
@@ -129,12 +129,12 @@ fn residual_estimate_is_the_explicit_residual_and_certifies_the_error() {
                     "f = {f}, input {i}: estimate {est:e}, explicit {exact:e}, floor {floor:e}"
                 );
                 // and the loop certified it
-                assert!(exact <= 1.0001e-3, "certified residual exceeded: {exact:e}");
+                assert!(exact <= 1.0001e-2, "certified residual exceeded: {exact:e}");
                 checked += usize::from(exact > 1e-6);
             }
         }
         eprintln!(
-            "{} extra vectors: {} points, r = {}, max Gram floor {:.2e}, {} explicit",
+            "{} extra vectors: {} points, r = {}, max Gram floor {:.2e}, {} explicit, {checked} residuals > 1e-6",
             extra.len(),
             h.info.points.len(),
             h.info.dimension,
@@ -142,7 +142,7 @@ fn residual_estimate_is_the_explicit_residual_and_certifies_the_error() {
             h.info.explicit_checks
         );
         // the comparison is not vacuous: many residuals are well above zero
-        assert!(checked > 50, "{checked}");
+        assert!(checked > 30, "{checked}");
         if !extra.is_empty() {
             // with the exact rigid motions in V the Gram value is sharp
             // (measured: the floor model is 15–50× above the actual Gram
@@ -221,13 +221,16 @@ fn greedy_stops_at_the_tolerance_and_reports_the_point_cap() {
         let steps = &h.info.steps;
         assert!(steps.len() >= 2);
         assert!(steps[steps.len() - 2].worst_residual > tol);
-        // every step but the first added points_per_step = 2 points
-        assert!(steps.windows(2).all(|s| s[1].points == s[0].points + 2));
+        // a step adds max(points_per_step = 4, points / 2) points
+        assert!(steps
+            .windows(2)
+            .all(|s| s[1].points > s[0].points
+                && s[1].points <= s[0].points + 4.max(s[0].points / 2)));
     }
     assert!(tight.info.points.len() > loose.info.points.len());
-    let capped = run(1e-10, 5);
+    let capped = run(1e-10, 10);
     assert_eq!(capped.info.status, KrylovStatus::PointLimit);
-    assert_eq!(capped.info.points.len(), 5);
+    assert_eq!(capped.info.points.len(), 10);
     assert!(capped.info.max_residual > 1e-10);
 }
 

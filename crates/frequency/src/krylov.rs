@@ -13,10 +13,13 @@
 //! [`KrylovParams::moments`] `= 2`, the derivative direction
 //! `X_i' = P(jω_i)⁻¹ P'(jω_i) X_i`, `P'(s) = 2sM + D`. Their real and
 //! imaginary parts join a **real** basis `V` (and optional extra vectors,
-//! e.g. the geometric rigid-body motions), `M`-orthonormalised by blocked
-//! classical Gram–Schmidt done twice (`C = (MV)ᵀX`, `X ← X − VC`, then the
-//! block's own `M`-Gram matrix `XᵀMX = QΛQᵀ`, `X ← XQΛ^{-1/2}` dropping
-//! `λ < drop_tol²`: all gemm). `V` real keeps
+//! e.g. the geometric rigid-body motions), orthonormalised in the energy
+//! inner product of `E = K + σM` (`σ` = the lowest grid ω squared: SPD on a
+//! free-floating structure; an `M` inner product would hide the stiff,
+//! local part of the response to a point load, which the residual sees)
+//! by blocked classical Gram–Schmidt done twice (`C = Vᵀ(EX)`,
+//! `X ← X − VC`, then the block's own Gram matrix `XᵀEX = QΛQᵀ`,
+//! `X ← XQΛ^{-1/2}` dropping `λ < drop_tol²`: all gemm). `V` real keeps
 //! `M_r = VᵀMV`, `D_r = VᵀDV`, `K_r = VᵀKV` real symmetric, and the
 //! reduced response is `y(ω) = (K_r − ω²M_r + jωD_r)⁻¹ VᵀB`,
 //! `x̂ = V y`, one dense `r × r` complex LU per frequency
@@ -59,9 +62,10 @@
 //! sparse product with `P(jω)`) and that value is reported
 //! ([`KrylovFrf::explicit`]); elsewhere the certificate is `η + φ ≤ tol`.
 //! The explicit residual itself cannot go below the rounding of
-//! `P(jω)x̂`, about `ε‖P‖‖x̂‖/‖b‖` (large at low ω on a free-floating
-//! structure, where `‖x̂‖ ∝ 1/ω²`): a tolerance below that is reported as
-//! [`KrylovStatus::PointLimit`].
+//! `P(jω)x̂`, about `ε‖|P||x̂|‖/‖b‖` (large at low ω on a free-floating
+//! structure, where `‖x̂‖ ∝ 1/ω²` while `K x̂` cancels): that floor is
+//! computed with the explicit residual, and the certificate is
+//! `η ≤ tol + floor` ([`KrylovFrf::floors`]).
 //!
 //! **What it bounds.** `x̂` is the exact response to the load `b + r`:
 //! a backward-error statement, the computed FRF is the exact FRF of the
@@ -126,16 +130,19 @@ pub struct KrylovParams {
     /// Expansion points to start with, spread evenly over the grid's
     /// indices (a log grid: evenly in log ω).
     pub initial_points: usize,
-    /// Points added per greedy step (factored in parallel). Fixed, not
-    /// the thread count, so the result does not depend on the machine.
+    /// Points added per greedy step at least (factored in parallel): a step
+    /// adds `max(points_per_step, points so far / 2)`, so the number of
+    /// steps (each re-evaluates the whole grid) grows only logarithmically.
+    /// Not the thread count, so the result does not depend on the machine.
     pub points_per_step: usize,
     /// Cap on the number of expansion points.
     pub max_points: usize,
     /// 1: `P(jω_i)⁻¹B` per point; 2: also the derivative direction
     /// `P⁻¹P'P⁻¹B` (same factorization, twice the vectors per point).
     pub moments: usize,
-    /// A candidate whose `M`-norm after orthogonalisation falls below this
-    /// fraction of its norm is dependent and dropped.
+    /// A candidate whose `E`-norm after orthogonalisation falls below this
+    /// fraction of its norm is dependent and dropped (the block Gram
+    /// eigenvalues resolve about `√ε`, so values below 1e-8 act as 1e-8).
     pub drop_tol: f64,
 }
 
@@ -143,8 +150,8 @@ impl Default for KrylovParams {
     fn default() -> Self {
         KrylovParams {
             tol: 1e-6,
-            initial_points: 4,
-            points_per_step: 2,
+            initial_points: 8,
+            points_per_step: 4,
             max_points: 100,
             moments: 1,
             drop_tol: 1e-8,
@@ -221,8 +228,10 @@ pub struct KrylovFrf {
     /// Whether frequency `f`'s residuals are explicit (else Gram, within
     /// its floor).
     pub explicit: Vec<bool>,
-    /// The rounding floor `φ` of the Gram evaluation, `[frequency][input]`
-    /// (the Gram residual is within `φ` of the true one; 0 where explicit).
+    /// The rounding floor of each residual, `[frequency][input]`: `φ` of
+    /// the Gram evaluation, or where explicit the rounding of `P(jω)x̂`
+    /// itself, `4√m ε‖|P||x̂|‖/‖b‖` (`m` entries per column at most): the
+    /// certificate is `residual ≤ tol + floor`.
     pub floors: Vec<f64>,
     pub info: KrylovInfo,
 }
@@ -324,6 +333,8 @@ fn grow_symmetric(a: &Mat<f64>, new: &Mat<f64>) -> Mat<f64> {
 /// Gram matrix `G = WᵀW` (index `3k + t`, `t` = K, M, D) and `Wᵀb`.
 struct Basis<'a> {
     sys: &'a SecondOrderSystem,
+    /// The inner product `E = K + σM` (SPD for `σ > 0`).
+    e: &'a SparseMat,
     n: usize,
     v: Vec<f64>,
     w: [Vec<f64>; 3],
@@ -344,19 +355,21 @@ impl Basis<'_> {
         self.v.len() / self.n.max(1)
     }
 
-    /// `M`-orthonormalises the columns of `x` against `V` and among
-    /// themselves (blocked CGS, twice; rank-revealing on the block's Gram
-    /// matrix) and appends the independent part.
+    /// `E`-orthonormalises the columns of `x` (`E = K + σM`, module docs)
+    /// against `V` and among themselves (blocked CGS, twice;
+    /// rank-revealing on the block's Gram matrix) and appends the
+    /// independent part. Every pass over an `n × r` matrix is one gemm
+    /// with all the new columns.
     fn push(&mut self, mut x: Mat<f64>) -> Result<usize> {
         let (n, c0) = (self.n, x.ncols());
         self.offered += c0;
         if c0 == 0 {
             return Ok(0);
         }
-        // unit M-norm first, so drop_tol is relative to each candidate
-        let mx = spmm(&self.sys.M, x.as_ref());
+        // unit E-norm first, so drop_tol is relative to each candidate
+        let ex = spmm(self.e, x.as_ref());
         for j in 0..c0 {
-            let nrm2: f64 = (0..n).map(|i| x[(i, j)] * mx[(i, j)]).sum();
+            let nrm2: f64 = (0..n).map(|i| x[(i, j)] * ex[(i, j)]).sum();
             let s = if nrm2.is_finite() && nrm2 > 0.0 {
                 1.0 / nrm2.sqrt()
             } else {
@@ -370,13 +383,15 @@ impl Basis<'_> {
             if x.ncols() == 0 {
                 break;
             }
+            let mut ex = spmm(self.e, x.as_ref());
             if self.r() > 0 {
-                let mv = view(&self.w[1], n);
-                let coef = inner(mv, x.as_ref());
+                // C = Vᵀ E x; x ← x − V C (and E x alike, by E V = …
+                // recomputed below instead)
+                let coef = inner(view(&self.v, n), ex.as_ref());
                 subtract(view(&self.v, n), coef.as_ref(), &mut x);
+                ex = spmm(self.e, x.as_ref());
             }
-            let mx = spmm(&self.sys.M, x.as_ref());
-            let mut gram = inner(x.as_ref(), mx.as_ref());
+            let mut gram = inner(x.as_ref(), ex.as_ref());
             let c = gram.ncols();
             for i in 0..c {
                 for j in 0..i {
@@ -392,8 +407,11 @@ impl Basis<'_> {
                         reason: format!("eigendecomposition of a block Gram matrix failed: {e:?}"),
                     })?;
             let (u, s) = (eig.U(), eig.S().column_vector());
+            let smax = (0..c).map(|k| s[k]).fold(0.0f64, f64::max);
             let keep: Vec<usize> = (0..c)
-                .filter(|&k| s[k].is_finite() && s[k] > self.drop_tol * self.drop_tol)
+                .filter(|&k| {
+                    s[k].is_finite() && s[k] > self.drop_tol * self.drop_tol && s[k] > 1e-14 * smax
+                })
                 .collect();
             let t = Mat::from_fn(c, keep.len(), |i, k| u[(i, keep[k])] / s[keep[k]].sqrt());
             let mut y = Mat::<f64>::zeros(n, keep.len());
@@ -413,22 +431,33 @@ impl Basis<'_> {
             return Ok(0);
         }
         let sys = self.sys;
-        let wx = [&sys.K, &sys.M, &sys.D].map(|a| spmm(a, x.as_ref()));
+        // [Kx, Mx, Dx] side by side (n × 3c)
+        let mut wx = Mat::<f64>::zeros(n, 3 * c);
+        for (t, a) in [&sys.K, &sys.M, &sys.D].into_iter().enumerate() {
+            sparse_dense_matmul(
+                wx.as_mut().subcols_mut(t * c, c),
+                Accum::Replace,
+                a.as_ref(),
+                x.as_ref(),
+                1.0,
+                Par::rayon(0),
+            );
+        }
         let r = self.r();
         for j in 0..c {
             self.v.extend((0..n).map(|i| x[(i, j)]));
             for t in 0..3 {
-                self.w[t].extend((0..n).map(|i| wx[t][(i, j)]));
+                self.w[t].extend((0..n).map(|i| wx[(i, t * c + j)]));
             }
         }
         let rn = r + c;
-        // reduced matrices: new columns V_allᵀ (A x)
-        let vall = view(&self.v, n);
-        let mut grown = [0, 1, 2].map(|t| inner(vall, wx[t].as_ref()));
+        // reduced matrices: new columns V_allᵀ [Kx, Mx, Dx] (one pass)
+        let vw = inner(view(&self.v, n), wx.as_ref());
+        let cols = |t: usize| Mat::from_fn(rn, c, |k, l| vw[(k, t * c + l)]);
         let red = &mut self.red;
-        red.kr = grow_symmetric(&red.kr, &grown[0]);
-        red.mr = grow_symmetric(&red.mr, &grown[1]);
-        red.dr = grow_symmetric(&red.dr, &std::mem::replace(&mut grown[2], Mat::new()));
+        red.kr = grow_symmetric(&red.kr, &cols(0));
+        red.mr = grow_symmetric(&red.mr, &cols(1));
+        red.dr = grow_symmetric(&red.dr, &cols(2));
         let xb = inner(x.as_ref(), self.b.as_ref());
         let p = self.b.ncols();
         red.bin = Mat::from_fn(rn, p, |k, i| {
@@ -450,27 +479,26 @@ impl Basis<'_> {
                 }
             })
         });
-        // Gram: new columns (3r+ × 3c) from the 9 block products
+        // Gram: new columns (3rn × 3c), one pass over each of KV, MV, DV
         let mut gnew = Mat::<f64>::zeros(3 * rn, 3 * c);
         for t1 in 0..3 {
-            let wall = view(&self.w[t1], n);
-            for (t2, w2) in wx.iter().enumerate() {
-                let blk = inner(wall, w2.as_ref());
-                for k in 0..rn {
+            let blk = inner(view(&self.w[t1], n), wx.as_ref());
+            for k in 0..rn {
+                for t2 in 0..3 {
                     for l in 0..c {
-                        gnew[(3 * k + t1, 3 * l + t2)] = blk[(k, l)];
+                        gnew[(3 * k + t1, 3 * l + t2)] = blk[(k, t2 * c + l)];
                     }
                 }
             }
         }
         self.g = grow_symmetric(&self.g, &gnew);
-        let wbnew: [Mat<f64>; 3] = [0, 1, 2].map(|t| inner(wx[t].as_ref(), self.b.as_ref()));
+        let wbnew = inner(wx.as_ref(), self.b.as_ref());
         self.wb = Mat::from_fn(3 * rn, p, |k, i| {
             if k < 3 * r {
                 self.wb[(k, i)]
             } else {
                 let (l, t) = ((k - 3 * r) / 3, (k - 3 * r) % 3);
-                wbnew[t][(l, i)]
+                wbnew[(t * c + l, i)]
             }
         });
         self.wnorm = (0..3 * rn)
@@ -547,14 +575,15 @@ fn evaluate(basis: &Basis<'_>, w: f64, bnorm: &[f64], gamma: f64) -> Eval {
 }
 
 /// The explicit relative residuals `‖P(jω)Vy − b‖/‖b‖` (one sparse
-/// product with `P(jω)`).
+/// product with `P(jω)`) and their own rounding floor
+/// `4√m ε ‖ |P| |x̂| ‖ / ‖b‖` (`m` = most entries in a column).
 fn explicit_residual(
     basis: &Basis<'_>,
     pencil: &Pencil,
     w: f64,
     y: &Mat<c64>,
     bnorm: &[f64],
-) -> Vec<f64> {
+) -> (Vec<f64>, Vec<f64>) {
     let (n, p) = (basis.n, y.ncols());
     let yy = Mat::<f64>::from_fn(y.nrows(), 2 * p, |k, c| {
         if c < p {
@@ -575,23 +604,33 @@ fn explicit_residual(
     let mut vals = vec![c64::new(0.0, 0.0); pencil.pattern().nnz()];
     pencil.complex_values_into(c64::new(0.0, w), &mut vals);
     let sym = pencil.pattern().symbolic();
+    let m = (0..n)
+        .map(|j| sym.col_ptr()[j + 1] - sym.col_ptr()[j])
+        .max()
+        .unwrap_or(1) as f64;
     (0..p)
         .map(|i| {
             let mut res: Vec<c64> = (0..n).map(|d| c64::new(-basis.b[(d, i)], 0.0)).collect();
+            let mut abs: Vec<f64> = (0..n).map(|d| basis.b[(d, i)].abs()).collect();
             for j in 0..n {
                 let xj = c64::new(x[(j, i)], x[(j, i + p)]);
                 let (s, e) = (sym.col_ptr()[j], sym.col_ptr()[j + 1]);
                 for (&row, v) in sym.row_idx()[s..e].iter().zip(&vals[s..e]) {
                     res[row] += *v * xj;
+                    abs[row] += v.norm() * xj.norm();
                 }
             }
             if bnorm[i] > 0.0 {
-                res.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt() / bnorm[i]
+                let a = abs.iter().map(|z| z * z).sum::<f64>().sqrt();
+                (
+                    res.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt() / bnorm[i],
+                    4.0 * m.sqrt() * f64::EPSILON * a / bnorm[i],
+                )
             } else {
-                0.0
+                (0.0, 0.0)
             }
         })
-        .collect()
+        .unzip()
 }
 
 /// `P(jω)⁻¹B` (and the derivative direction) at one point, as real
@@ -748,8 +787,20 @@ pub fn krylov_with_progress(
         .collect();
     let pencil = Pencil::new(sys);
     let sym = CsymSymbolic::new(pencil.pattern())?;
+    // E = K + σM with σ = (lowest positive grid ω)²: SPD on a
+    // free-floating structure, and it weights the stiff (local) parts of
+    // the response that the residual sees and an M-norm would hide
+    let w_lo = params
+        .omegas
+        .iter()
+        .copied()
+        .filter(|w| *w > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let sigma = if w_lo.is_finite() { w_lo * w_lo } else { 1.0 };
+    let e = pencil.combine(sigma, 0.0, 1.0);
     let mut basis = Basis {
         sys,
+        e: &e,
         n,
         v: Vec::new(),
         w: [Vec::new(), Vec::new(), Vec::new()],
@@ -847,17 +898,18 @@ pub fn krylov_with_progress(
         let unsure: Vec<usize> = (0..fcount)
             .filter(|&f| {
                 let e = &evals[f];
-                (0..ni).any(|i| e.eta[i] + e.floor[i] > kp.tol)
+                (0..ni).any(|i| e.eta[i] + e.floor[i] > kp.tol && !above(e, i))
             })
             .collect();
         let any_above = evals.iter().any(|e| (0..ni).any(|i| above(e, i)));
         if !any_above && !unsure.is_empty() {
-            let exact: Vec<Vec<f64>> = unsure
+            let exact: Vec<(Vec<f64>, Vec<f64>)> = unsure
                 .par_iter()
                 .map(|&f| explicit_residual(&basis, &pencil, params.omegas[f], &evals[f].y, &bnorm))
                 .collect();
-            for (&f, eta) in unsure.iter().zip(exact) {
+            for (&f, (eta, floor)) in unsure.iter().zip(exact) {
                 evals[f].eta = eta;
+                evals[f].floor = floor;
                 evals[f].explicit = true;
             }
         }
@@ -868,10 +920,11 @@ pub fn krylov_with_progress(
             .iter()
             .map(|e| {
                 (0..ni).fold(0.0f64, |a, i| {
-                    let v = if e.explicit || above(e, i) || e.eta[i] <= kp.tol {
+                    // within its floor of the tolerance: not above it
+                    let v = if above(e, i) {
                         e.eta[i]
                     } else {
-                        kp.tol
+                        e.eta[i].min(kp.tol)
                     };
                     a.max(v)
                 })
@@ -889,7 +942,7 @@ pub fn krylov_with_progress(
             worst_omega: params.omegas[fw],
             explicit: evals.iter().filter(|e| e.explicit).count(),
         };
-        tracing::info!(
+        tracing::debug!(
             "krylov: {} points, r = {}, worst residual {:.3e} at {:.5} Hz ({} explicit)",
             step.points,
             step.dimension,
@@ -903,7 +956,8 @@ pub fn krylov_with_progress(
             break KrylovStatus::Converged;
         }
         let room = kp.max_points - points.len();
-        next = pick(&rho, kp.tol, &taken, kp.points_per_step.min(room));
+        let k = kp.points_per_step.max(points.len() / 2).min(room);
+        next = pick(&rho, kp.tol, &taken, k);
         if next.is_empty() {
             break KrylovStatus::PointLimit;
         }
@@ -915,15 +969,12 @@ pub fn krylov_with_progress(
     }
     let residuals: Vec<f64> = evals.iter().flat_map(|e| e.eta.iter().copied()).collect();
     let max_residual = residuals.iter().fold(0.0f64, |a, &x| a.max(x));
-    let floors: Vec<f64> = evals
+    let floors: Vec<f64> = evals.iter().flat_map(|e| e.floor.iter().copied()).collect();
+    let max_gram_floor = evals
         .iter()
-        .flat_map(|e| {
-            e.floor
-                .iter()
-                .map(move |&x| if e.explicit { 0.0 } else { x })
-        })
-        .collect();
-    let max_gram_floor = floors.iter().fold(0.0f64, |a, &x| a.max(x));
+        .filter(|e| !e.explicit)
+        .flat_map(|e| e.floor.iter().copied())
+        .fold(0.0f64, f64::max);
     let seconds = t0.elapsed().as_secs_f64();
     let r = basis.r();
     Ok(KrylovFrf {

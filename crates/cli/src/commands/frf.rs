@@ -1,9 +1,10 @@
 //! `dashpot frf MODEL [--controller C] --input … --output … [--from HZ --to HZ
-//! --points N] [--method direct|fast|both] [--csv F] [--json F]`: frequency
+//! --points N] [--method direct|krylov|fast|both] [--tol T] [--compare]
+//! [--csv F] [--json F]`: frequency
 //! responses `H(jω) = H_out(jω) (K − ω²M + jωD)⁻¹ B_in` of the plant, or
 //! of the closed loop `(Mt, Dt, Kt)` with a controller, between the chosen
 //! physical channels, on a log grid (`dashpot_frequency::frf`,
-//! `dashpot_frequency::projected`).
+//! `dashpot_frequency::krylov`, `dashpot_frequency::projected`).
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -13,6 +14,7 @@ use clap::{Args, ValueEnum};
 use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_fem::Mesh;
 use dashpot_frequency::frf::{self, Frf, FrfComparison, FrfParams, Input, Output, Quantity};
+use dashpot_frequency::krylov::{krylov_with_progress, KrylovFrf, KrylovParams, KrylovStatus};
 use dashpot_frequency::projected::{
     expansion_point, ProjectedFrf, ProjectionInfo, ProjectionParams,
 };
@@ -26,7 +28,9 @@ pub enum Method {
     Direct,
     /// Modal superposition with residual correction (second-order Galerkin projection).
     Fast,
-    /// Both, and the fast method's error against the direct one.
+    /// Adaptive multipoint Krylov projection with a certified residual (--tol).
+    Krylov,
+    /// Direct and fast, and the fast method's error against the direct one.
     Both,
 }
 
@@ -51,7 +55,16 @@ METHODS
           a controller, its virtual DOFs: V; then (VᵀMV, VᵀDV, VᵀKV) is solved
           densely per frequency. One modal solve, then each point is nearly
           free. Accurate well below the highest kept mode: check with both.
-  both    runs both and prints max |H_fast − H_direct| / max |H_direct|.
+  krylov  adaptive multipoint Krylov: at a few grid frequencies ω_i (the expansion
+          points, one LDLᵀ each) X_i = P(jω_i)⁻¹B; Re/Im X_i span a real basis V
+          (plus the geometric rigid-body motions of a free-floating model); the
+          reduced system is solved at every grid point and its residual
+          ‖P(jω)Vy − b‖/‖b‖ is computed; the worst frequency becomes the next
+          point until every residual is ≤ --tol. Exact at the points; x̂ is the
+          exact response to a load within --tol of the true one. Progress on
+          stderr; the residuals go to --json.
+  both    direct and fast; prints max |H_fast − H_direct| / max |H_direct|.
+  --compare (with krylov or fast) also runs direct and prints the error.
 
 EXAMPLES
   dashpot frf models/station_small.toml --input 101:uz --output 101:uz --output 205:uy:acc
@@ -84,6 +97,15 @@ pub struct FrfArgs {
     /// Undamped modes in the fast method's basis (rigid-body modes count).
     #[arg(long, value_name = "N", default_value_t = 40)]
     pub modes: usize,
+    /// Krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
+    #[arg(long, value_name = "T", default_value_t = 1e-6)]
+    pub tol: f64,
+    /// Krylov: cap on the number of expansion points (factorizations).
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub max_points: usize,
+    /// Also run the direct method and print the approximate method's error against it.
+    #[arg(long)]
+    pub compare: bool,
     /// Write the response as CSV: f, ω, then re/im/abs per method and channel pair.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -139,6 +161,51 @@ pub fn fast_response(
         modal_seconds,
         highest_mode_hz: modal.modes.last().map_or(0.0, |m| m.frequency_hz),
     })
+}
+
+/// The Krylov FRF of `sys` on `params` to relative residual `tol`, with
+/// the rigid-body motions `rigid` (of the plant's first DOFs, padded with
+/// zeros) that `K` annihilates as extra basis vectors; progress on stderr.
+pub fn krylov_response(
+    sys: &SecondOrderSystem,
+    params: &FrfParams,
+    rigid: &[Vec<f64>],
+    kp: &KrylovParams,
+) -> anyhow::Result<KrylovFrf> {
+    let n = sys.n();
+    let norm_k = dashpot_frequency::pencil::max_column_norm(&sys.K).max(f64::MIN_POSITIVE);
+    let extra: Vec<Vec<f64>> = rigid
+        .iter()
+        .map(|r| {
+            let mut v = r.clone();
+            v.resize(n, 0.0);
+            v
+        })
+        .filter(|v| {
+            // keep a motion only where K annihilates it (free-floating)
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let mut kv = vec![0.0; n];
+            dashpot_core::sparse::sym_matvec(sys.K.as_ref(), v, &mut kv);
+            let knorm = kv.iter().map(|x| x * x).sum::<f64>().sqrt();
+            norm > 0.0 && knorm <= 1e-8 * norm_k * norm
+        })
+        .collect();
+    let extra_refs: Vec<&[f64]> = extra.iter().map(|v| &v[..]).collect();
+    krylov_with_progress(sys, params, &extra_refs, kp, |st| {
+        tracing::info!(
+            "frf: krylov {} points, basis r = {}, worst residual {:.3e} at {:.5} Hz{}",
+            st.points,
+            st.dimension,
+            st.worst_residual,
+            st.worst_omega / (2.0 * std::f64::consts::PI),
+            if st.explicit > 0 {
+                format!(" ({} checked explicitly)", st.explicit)
+            } else {
+                String::new()
+            }
+        );
+    })
+    .context("Krylov frequency response")
 }
 
 /// A node's DOF from `NODE:DIR`, with errors that name what is missing.
@@ -238,11 +305,22 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     if args.modes == 0 {
         bail!("--modes must be at least 1");
     }
+    if !(args.tol > 0.0 && args.tol < 1.0) {
+        bail!("--tol {}: need 0 < tol < 1", args.tol);
+    }
+    if args.max_points == 0 {
+        bail!("--max-points must be at least 1");
+    }
     let t = Instant::now();
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     plant
         .validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
+    let rigid: Vec<Vec<f64>> = if args.method == Method::Krylov {
+        dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into()
+    } else {
+        Vec::new()
+    };
     let (plant, sys, keep_dofs) = match &args.controller {
         None => {
             let sys = plant.clone();
@@ -287,7 +365,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         outputs,
         omegas: frf::log_grid_hz(args.from, args.to, args.points),
     };
-    let direct = if args.method != Method::Fast {
+    let direct = if matches!(args.method, Method::Direct | Method::Both) || args.compare {
         tracing::info!(
             "frf: direct, one LDLᵀ of P(jω) per frequency on {} threads…",
             rayon::current_num_threads()
@@ -303,7 +381,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let fast = if args.method != Method::Direct {
+    let fast = if matches!(args.method, Method::Fast | Method::Both) {
         tracing::info!(
             "frf: fast, {} undamped modes + residual vectors…",
             args.modes
@@ -327,27 +405,78 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    let kry = if args.method == Method::Krylov {
+        let kp = KrylovParams {
+            tol: args.tol,
+            max_points: args.max_points,
+            ..Default::default()
+        };
+        let k = krylov_response(&sys, &params, &rigid, &kp)?;
+        tracing::info!(
+            "frf: krylov done in {:.2} s: {} expansion points, basis r = {}, max residual {:.3e} (tol {:e}; {} frequencies checked explicitly)",
+            k.info.seconds,
+            k.info.points.len(),
+            k.info.dimension,
+            k.info.max_residual,
+            k.info.tol,
+            k.info.explicit_checks
+        );
+        if k.info.status == KrylovStatus::PointLimit {
+            tracing::warn!(
+                "frf: krylov stopped at --max-points {} with max residual {:.3e} > --tol {:e}: the result is not certified to the tolerance",
+                args.max_points,
+                k.info.max_residual,
+                args.tol
+            );
+        }
+        Some(k)
+    } else {
+        None
+    };
     let comparison = match (&direct, &fast) {
         (Some(d), Some(f)) => Some(frf::compare(&f.frf, d)?),
+        _ => None,
+    };
+    let krylov_comparison = match (&direct, &kry) {
+        (Some(d), Some(k)) => Some(frf::compare(&k.frf, d)?),
         _ => None,
     };
     print_summary(
         &args.inputs,
         &args.outputs,
-        direct.as_ref().or(fast.as_ref().map(|f| &f.frf)),
+        direct
+            .as_ref()
+            .or(fast.as_ref().map(|f| &f.frf))
+            .or(kry.as_ref().map(|k| &k.frf)),
     );
-    if let Some(c) = &comparison {
+    if let Some(k) = &kry {
         println!(
-            "fast vs direct: max |H_fast − H_direct| / max |H_direct| = {:.3e}; worst pointwise relative error {:.3e} at {:.5} Hz",
-            c.max_relative_to_peak,
-            c.max_pointwise_relative,
-            c.worst_omega / (2.0 * std::f64::consts::PI)
+            "krylov: {} expansion points, basis r = {}, max relative residual ‖P x − b‖/‖b‖ = {:.3e} (tol {:e}, {})",
+            k.info.points.len(),
+            k.info.dimension,
+            k.info.max_residual,
+            k.info.tol,
+            match k.info.status {
+                KrylovStatus::Converged => "certified",
+                KrylovStatus::PointLimit => "NOT certified: point cap reached",
+            }
         );
+    }
+    for (name, c) in [("fast", &comparison), ("krylov", &krylov_comparison)] {
+        if let Some(c) = c {
+            println!(
+                "{name} vs direct: max |H_{name} − H_direct| / max |H_direct| = {:.3e}; worst pointwise relative error {:.3e} at {:.5} Hz",
+                c.max_relative_to_peak,
+                c.max_pointwise_relative,
+                c.worst_omega / (2.0 * std::f64::consts::PI)
+            );
+        }
     }
     let labels = |specs: &[String]| specs.to_vec();
     let runs: Vec<(&str, &Frf)> = [
         ("direct", direct.as_ref()),
         ("fast", fast.as_ref().map(|f| &f.frf)),
+        ("krylov", kry.as_ref().map(|k| &k.frf)),
     ]
     .into_iter()
     .filter_map(|(n, h)| h.map(|h| (n, h)))
@@ -382,6 +511,19 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         }
         if let Some(c) = &comparison {
             doc["fast_vs_direct"] = json!(c as &FrfComparison);
+        }
+        if let Some(k) = &kry {
+            doc["krylov"]["krylov"] = json!(k.info);
+            // [frequency][input] relative residuals, and whether explicit
+            doc["krylov"]["residuals"] = json!((0..k.frf.omegas.len())
+                .map(|f| (0..k.frf.inputs.len())
+                    .map(|i| k.residual(f, i))
+                    .collect::<Vec<_>>())
+                .collect::<Vec<_>>());
+            doc["krylov"]["explicit"] = json!(k.explicit);
+        }
+        if let Some(c) = &krylov_comparison {
+            doc["krylov_vs_direct"] = json!(c as &FrfComparison);
         }
         dashpot_core::atomic::write_atomic(path, |w| {
             serde_json::to_writer_pretty(w, &doc).map_err(std::io::Error::other)
