@@ -368,33 +368,49 @@ impl LuPath {
     }
 }
 
-/// `max_i |(P x − b)_i| / (‖P‖∞ ‖x‖∞ + ‖b‖∞)` for one column.
+/// The largest over the columns `c` of
+/// `max_i |(P X − B)_ic| / (‖P‖∞ ‖X_c‖∞ + ‖B_c‖∞)`, for `ncols`
+/// columns stored column major (`n × ncols`) in `x`; `r` holds `B` on
+/// entry and `B − P X` on exit. One pass over `P` for all columns.
 fn backward_error(
     pattern: &dashpot_core::sparse::Pattern,
     vals: &[c64],
     x: &[c64],
-    b: &[c64],
+    r: &mut [c64],
+    ncols: usize,
 ) -> f64 {
     let sym = pattern.symbolic();
-    let mut r: Vec<c64> = b.to_vec();
+    let n = pattern.n();
+    let inf = |v: &[c64]| v.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let norm_b: Vec<f64> = r.chunks_exact(n).map(inf).collect();
     let mut norm_p = 0.0f64;
-    for (j, &xj) in x.iter().enumerate() {
+    for j in 0..n {
         let (s, e) = (sym.col_ptr()[j], sym.col_ptr()[j + 1]);
         let mut col = 0.0;
         for (&i, v) in sym.row_idx()[s..e].iter().zip(&vals[s..e]) {
-            r[i] -= *v * xj;
+            for c in 0..ncols {
+                r[c * n + i] -= *v * x[c * n + j];
+            }
             col += v.norm();
         }
         // P is symmetric: the column sums are the row sums
         norm_p = norm_p.max(col);
     }
-    let inf = |v: &[c64]| v.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let den = norm_p * inf(x) + inf(b);
-    if den > 0.0 {
-        inf(&r) / den
-    } else {
-        0.0
+    let mut worst = 0.0f64;
+    for c in 0..ncols {
+        let den = norm_p * inf(&x[c * n..(c + 1) * n]) + norm_b[c];
+        let be = if den > 0.0 {
+            inf(&r[c * n..(c + 1) * n]) / den
+        } else {
+            0.0
+        };
+        // NaN propagates (a NaN solution must fail the check)
+        worst = if be.is_nan() { be } else { worst.max(be) };
+        if worst.is_nan() {
+            break;
+        }
     }
+    worst
 }
 
 /// Direct frequency response: one sparse factorization of
@@ -442,10 +458,11 @@ pub fn direct_with(
                     None::<MemBuffer>,
                     vec![c64::new(0.0, 0.0); nnz],
                     Mat::<c64>::zeros(n, ni),
-                    vec![c64::new(0.0, 0.0); n],
+                    vec![c64::new(0.0, 0.0); n * ni],
+                    vec![c64::new(0.0, 0.0); n * ni],
                 )
             },
-            |(ldlt, lu, buf, vals, rhs, col), &w| {
+            |(ldlt, lu, buf, vals, rhs, xb, res), &w| {
                 let s = c64::new(0.0, w);
                 pencil.complex_values_into(s, vals);
                 for j in 0..ni {
@@ -456,30 +473,27 @@ pub fn direct_with(
                 let mut done = false;
                 if let Some(f) = ldlt.as_mut() {
                     if f.factor(vals, PIVOT_TOL).is_ok() {
-                        done = true;
+                        // all inputs in one block solve and one residual pass
                         for j in 0..ni {
                             for i in 0..n {
-                                col[i] = rhs[(i, j)];
+                                xb[j * n + i] = rhs[(i, j)];
                             }
-                            f.solve_in_place(col);
-                            let b: Vec<c64> = (0..n).map(|i| rhs[(i, j)]).collect();
-                            let be = backward_error(pencil.pattern(), vals, col, &b);
-                            if be.is_nan() || be > BACKWARD_TOL {
-                                done = false;
-                                break;
-                            }
-                            for i in 0..n {
-                                rhs[(i, j)] = col[i];
+                        }
+                        res.copy_from_slice(xb);
+                        f.solve_block_in_place(xb, ni);
+                        let be = backward_error(pencil.pattern(), vals, xb, res, ni);
+                        if !be.is_nan() && be <= BACKWARD_TOL {
+                            done = true;
+                            for j in 0..ni {
+                                for i in 0..n {
+                                    rhs[(i, j)] = xb[j * n + i];
+                                }
                             }
                         }
                     }
                     if !done {
+                        // rhs still holds B for the LU
                         fallbacks.fetch_add(1, Ordering::Relaxed);
-                        for j in 0..ni {
-                            for i in 0..n {
-                                rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
-                            }
-                        }
                     }
                 }
                 if !done {

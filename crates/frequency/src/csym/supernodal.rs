@@ -2,7 +2,7 @@
 //! [parent module](super) for the mathematics and the pivot guard).
 //!
 //! The structure is faer's supernodal symbolic Cholesky of the real
-//! pattern (AMD ordering, relaxed supernodes): supernode `s` owns the
+//! pattern (AMD ordering, fundamental supernodes): supernode `s` owns the
 //! pivot columns `[s₀, s₁)` and a sorted row pattern `R_s` below them; its
 //! values are one dense column-major panel of `(s₁ − s₀ + |R_s|) × (s₁ − s₀)`.
 //! The numeric factorization is **left-looking**: for each supernode,
@@ -13,9 +13,10 @@
 //!    `L_{*,d} D_d L_{[s₀,s₁),d}ᵀ` — a dense product (faer `matmul` with no
 //!    conjugation on either side; a direct loop for small ones) scattered
 //!    by relative row indices;
-//! 3. the panel is factored in place by a blocked right-looking dense
-//!    LDLᵀ without pivoting (`L` below the diagonal, `D` on it), each
-//!    pivot checked by the guard `|d_k| > tol ‖(QPQᵀ) e_k‖₂`.
+//! 3. the panel is factored in place by a dense LDLᵀ without pivoting
+//!    (`L` below the diagonal, `D` on it): the diagonal block column by
+//!    column, each pivot checked by the guard `|d_k| > tol ‖(QPQᵀ) e_k‖₂`,
+//!    then the rows below by one triangular solve `L_bot = A_bot L_top⁻ᵀ D⁻¹`.
 //!
 //! The solve is the supernodal forward/backward substitution over the same
 //! panels. Everything is complex multiplication, never conjugation.
@@ -25,20 +26,20 @@ use dashpot_core::factor::SymbolicFactor;
 use dashpot_core::sparse::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::solve_unit_lower_triangular_in_place;
 use faer::sparse::linalg::cholesky::simplicial::{
     prefactorize_symbolic_cholesky, prefactorize_symbolic_cholesky_scratch,
 };
 use faer::sparse::linalg::cholesky::supernodal::{
     factorize_supernodal_symbolic_cholesky, factorize_supernodal_symbolic_cholesky_scratch,
 };
+use faer::sparse::linalg::SymbolicSupernodalParams;
 use faer::sparse::{FaerError, SymbolicSparseColMatRef};
 use faer::{c64, Accum, MatMut, MatRef, Par};
 
 use super::TinyPivot;
 use crate::error::{FrequencyError, Result};
 
-/// Width of the column blocks of the dense panel factorization.
-const BLOCK: usize = 32;
 /// Descendant updates with fewer complex multiply-adds than this are done
 /// by a direct scatter loop instead of a dense product (faer's `matmul`
 /// has a fixed cost that dominates tiny products).
@@ -53,6 +54,16 @@ struct Descendant {
     d: usize,
     start: usize,
     mid: usize,
+}
+
+/// One entry `(row, col)`, `row ≥ col`, of the lower triangle of `QPQᵀ`:
+/// its position in P's values and in the panels.
+#[derive(Clone, Copy, Debug)]
+struct Scatter {
+    src: usize,
+    dst: usize,
+    row: u32,
+    col: u32,
 }
 
 /// The pattern-only part of the supernodal complex-symmetric LDLᵀ.
@@ -73,15 +84,12 @@ pub struct CsymSymbolic {
     desc_ptr: Vec<usize>,
     desc: Vec<Descendant>,
     /// `(source in P's values, destination in the panels)` for the lower
-    /// triangle of `QPQᵀ`, grouped by supernode (`scatter_ptr`).
+    /// triangle of `QPQᵀ`, grouped by supernode (`scatter_ptr`), sources
+    /// increasing within a group (P's values are read in memory order).
     scatter_ptr: Vec<usize>,
-    scatter: Vec<(usize, usize)>,
-    /// Full column `k` of `QPQᵀ` as positions in P's values (guard norms).
-    col_ptr: Vec<usize>,
-    col_src: Vec<usize>,
+    scatter: Vec<Scatter>,
     /// Workspace sizes: the largest descendant product `m × mid` and the
-    /// largest scaled block `mid × width` (also the panel's trailing
-    /// `cols × BLOCK`).
+    /// largest scaled block `mid × width`.
     max_update: usize,
     max_scaled: usize,
 }
@@ -94,6 +102,12 @@ impl CsymSymbolic {
     /// The symbolic analysis failing (out of memory, index overflow).
     pub fn new(pattern: &Pattern) -> Result<Arc<CsymSymbolic>> {
         let n = pattern.n();
+        if u32::try_from(n).is_err() {
+            return Err(FrequencyError::Factorization {
+                at: "supernodal symbolic analysis".into(),
+                reason: format!("{n} unknowns exceed the 32-bit index of the scatter map"),
+            });
+        }
         let sym = pattern.symbolic();
         let perm =
             SymbolicFactor::analyze(&pattern.with_values(vec![1.0; pattern.nnz()]))?.permutation();
@@ -136,7 +150,11 @@ impl CsymSymbolic {
             etree,
             &counts,
             MemStack::new(&mut buf),
-            Default::default(),
+            // fundamental supernodes only: on frame/shell station patterns
+            // faer's default relaxation adds 21 % entries and 49 % flops to
+            // L for no gain (medium station, end-to-end direct FRF 0.54 s
+            // vs 0.63 s per frequency per thread, same run)
+            SymbolicSupernodalParams { relax: None },
         )
         .map_err(fail)?;
         let ns = sn.n_supernodes();
@@ -204,17 +222,10 @@ impl CsymSymbolic {
             desc[fill[s]] = r;
             fill[s] += 1;
         }
-        for s in 0..ns {
-            let nc = begin[s + 1] - begin[s];
-            max_scaled = max_scaled.max(nc.saturating_sub(BLOCK) * BLOCK.min(nc));
-        }
         // scatter map of the lower triangle and the guard's column map
         let mut scatter_ptr = Vec::with_capacity(ns + 1);
         let mut scatter = Vec::with_capacity(pattern.nnz() / 2 + n);
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut col_src = Vec::with_capacity(pattern.nnz());
         scatter_ptr.push(0);
-        col_ptr.push(0);
         for s in 0..ns {
             let (s0, s1) = (begin[s], begin[s + 1]);
             let nr = s1 - s0 + row_ptr[s + 1] - row_ptr[s];
@@ -223,7 +234,6 @@ impl CsymSymbolic {
                 let off = sym.col_ptr()[j];
                 for (q, &i) in sym.row_idx_of_col_raw(j).iter().enumerate() {
                     let pi = inv[i];
-                    col_src.push(off + q);
                     if pi < k {
                         continue;
                     }
@@ -235,11 +245,15 @@ impl CsymSymbolic {
                                 .binary_search(&pi)
                                 .expect("the symbolic pattern holds every entry of P")
                     };
-                    scatter.push((off + q, val_ptr[s] + (k - s0) * nr + local));
+                    scatter.push(Scatter {
+                        src: off + q,
+                        dst: val_ptr[s] + (k - s0) * nr + local,
+                        row: pi as u32,
+                        col: k as u32,
+                    });
                 }
-                col_ptr.push(col_src.len());
             }
-            scatter[scatter_ptr[s]..].sort_unstable_by_key(|&(_, dst)| dst);
+            scatter[scatter_ptr[s]..].sort_unstable_by_key(|e| e.src);
             scatter_ptr.push(scatter.len());
         }
         Ok(Arc::new(CsymSymbolic {
@@ -253,8 +267,6 @@ impl CsymSymbolic {
             desc,
             scatter_ptr,
             scatter,
-            col_ptr,
-            col_src,
             max_update,
             max_scaled,
         }))
@@ -313,7 +325,7 @@ pub struct CsymLdlt {
     sym: Arc<CsymSymbolic>,
     l: Vec<c64>,
     d: Vec<c64>,
-    /// Guard norms `‖(QPQᵀ) e_k‖₂` of the current values.
+    /// Squared guard norms `‖(QPQᵀ) e_k‖₂²` of the current values.
     col_norm: Vec<f64>,
     /// Global pivot index → row of the current panel (or `NONE`).
     local: Vec<usize>,
@@ -321,7 +333,8 @@ pub struct CsymLdlt {
     rel: Vec<usize>,
     update: Vec<c64>,
     scaled: Vec<c64>,
-    work: Vec<c64>,
+    /// Interleaved rows of the block solve (`n × min(ncols, 4)`).
+    block: Vec<c64>,
 }
 
 impl CsymLdlt {
@@ -338,7 +351,7 @@ impl CsymLdlt {
             rel: vec![0; n],
             update: vec![z; sym.max_update],
             scaled: vec![z; sym.max_scaled],
-            work: vec![z; n],
+            block: Vec::new(),
         }
     }
 
@@ -351,13 +364,10 @@ impl CsymLdlt {
     pub fn factor(&mut self, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
         let s_ = &*self.sym;
         let z = c64::new(0.0, 0.0);
-        for k in 0..s_.n {
-            self.col_norm[k] = s_.col_src[s_.col_ptr[k]..s_.col_ptr[k + 1]]
-                .iter()
-                .map(|&q| vals[q].norm_sqr())
-                .sum::<f64>()
-                .sqrt();
-        }
+        // squared guard norms, accumulated by the scatter: a lower entry
+        // (i, k) belongs to columns k and i of the symmetric QPQᵀ, and both
+        // are complete before their pivots are reached
+        self.col_norm.fill(0.0);
         for s in 0..s_.supernodes() {
             let (s0, s1) = (s_.begin[s], s_.begin[s + 1]);
             let (nr, nc) = s_.panel_shape(s);
@@ -369,8 +379,14 @@ impl CsymLdlt {
             let panel = &mut tail[..nr * nc];
             panel.fill(z);
             let base = s_.val_ptr[s];
-            for &(src, dst) in &s_.scatter[s_.scatter_ptr[s]..s_.scatter_ptr[s + 1]] {
-                panel[dst - base] += vals[src];
+            for e in &s_.scatter[s_.scatter_ptr[s]..s_.scatter_ptr[s + 1]] {
+                let v = vals[e.src];
+                panel[e.dst - base] += v;
+                let q = v.norm_sqr();
+                self.col_norm[e.col as usize] += q;
+                if e.row != e.col {
+                    self.col_norm[e.row as usize] += q;
+                }
             }
             for dsc in &s_.desc[s_.desc_ptr[s]..s_.desc_ptr[s + 1]] {
                 update_from(
@@ -385,12 +401,12 @@ impl CsymLdlt {
                     &mut self.scaled,
                 );
             }
-            factor_panel(panel, nr, nc, &self.col_norm[s0..s1], tol, &mut self.scaled).map_err(
-                |(j, ratio)| TinyPivot {
+            factor_panel(panel, nr, nc, &self.col_norm[s0..s1], tol).map_err(|(j, ratio)| {
+                TinyPivot {
                     dof: s_.perm[s0 + j],
                     ratio,
-                },
-            )?;
+                }
+            })?;
             for j in 0..nc {
                 self.d[s0 + j] = panel[j * nr + j];
             }
@@ -403,11 +419,51 @@ impl CsymLdlt {
 
     /// Solves `P x = b` in place (after a successful [`Self::factor`]).
     pub fn solve_in_place(&mut self, x: &mut [c64]) {
-        let s_ = &*self.sym;
-        let w = &mut self.work;
-        for (k, &i) in s_.perm.iter().enumerate() {
-            w[k] = x[i];
+        self.solve_block_in_place(x, 1);
+    }
+
+    /// Solves `P X = B` in place for `ncols` right-hand sides stored
+    /// column major in `x` (`n × ncols`), reading the factor once for all
+    /// of them (after a successful [`Self::factor`]). Its workspace grows
+    /// on the first call with more columns than before and is reused.
+    ///
+    /// # Panics
+    /// `x.len() != n · ncols`.
+    pub fn solve_block_in_place(&mut self, x: &mut [c64], ncols: usize) {
+        let n = self.sym.n;
+        assert_eq!(x.len(), n * ncols, "right-hand sides must be n x ncols");
+        if self.block.len() < n * ncols.min(4) {
+            self.block.resize(n * ncols.min(4), c64::new(0.0, 0.0));
         }
+        let mut c0 = 0;
+        while c0 < ncols {
+            let r = (ncols - c0).min(4);
+            let xs = &mut x[c0 * n..(c0 + r) * n];
+            match r {
+                1 => self.solve_chunk::<1>(xs),
+                2 => self.solve_chunk::<2>(xs),
+                3 => self.solve_chunk::<3>(xs),
+                _ => self.solve_chunk::<4>(xs),
+            }
+            c0 += r;
+        }
+    }
+
+    /// [`Self::solve_block_in_place`] for `R` columns, the rows of the
+    /// permuted right-hand sides interleaved (`w[k·R + c]`).
+    fn solve_chunk<const R: usize>(&mut self, x: &mut [c64]) {
+        let s_ = &*self.sym;
+        let n = s_.n;
+        let z = c64::new(0.0, 0.0);
+        let w = &mut self.block[..n * R];
+        for (k, &i) in s_.perm.iter().enumerate() {
+            for c in 0..R {
+                w[k * R + c] = x[c * n + i];
+            }
+        }
+        let row = |w: &[c64], i: usize| -> [c64; R] {
+            w[i * R..(i + 1) * R].try_into().expect("R entries")
+        };
         for s in 0..s_.supernodes() {
             let s0 = s_.begin[s];
             let (nr, nc) = s_.panel_shape(s);
@@ -415,17 +471,25 @@ impl CsymLdlt {
             let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
             for j in 0..nc {
                 let col = &panel[j * nr..(j + 1) * nr];
-                let wj = w[s0 + j];
-                for r in j + 1..nc {
-                    w[s0 + r] -= col[r] * wj;
+                let wj = row(w, s0 + j);
+                for (r, l) in col.iter().enumerate().take(nc).skip(j + 1) {
+                    let o = &mut w[(s0 + r) * R..(s0 + r + 1) * R];
+                    for c in 0..R {
+                        o[c] -= *l * wj[c];
+                    }
                 }
-                for (v, &i) in col[nc..].iter().zip(pat) {
-                    w[i] -= *v * wj;
+                for (l, &i) in col[nc..].iter().zip(pat) {
+                    let o = &mut w[i * R..(i + 1) * R];
+                    for c in 0..R {
+                        o[c] -= *l * wj[c];
+                    }
                 }
             }
         }
-        for (wj, dj) in w.iter_mut().zip(&self.d) {
-            *wj /= *dj;
+        for (o, dj) in w.chunks_exact_mut(R).zip(&self.d) {
+            for v in o {
+                *v /= *dj;
+            }
         }
         for s in (0..s_.supernodes()).rev() {
             let s0 = s_.begin[s];
@@ -434,18 +498,29 @@ impl CsymLdlt {
             let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
             for j in (0..nc).rev() {
                 let col = &panel[j * nr..(j + 1) * nr];
-                let mut acc = w[s0 + j];
-                for (v, &i) in col[nc..].iter().zip(pat) {
-                    acc -= *v * w[i];
+                let mut acc = [z; R];
+                for (l, &i) in col[nc..].iter().zip(pat) {
+                    let v = row(w, i);
+                    for c in 0..R {
+                        acc[c] += *l * v[c];
+                    }
                 }
-                for r in j + 1..nc {
-                    acc -= col[r] * w[s0 + r];
+                for (r, l) in col.iter().enumerate().take(nc).skip(j + 1) {
+                    let v = row(w, s0 + r);
+                    for c in 0..R {
+                        acc[c] += *l * v[c];
+                    }
                 }
-                w[s0 + j] = acc;
+                let o = &mut w[(s0 + j) * R..(s0 + j + 1) * R];
+                for c in 0..R {
+                    o[c] -= acc[c];
+                }
             }
         }
         for (k, &i) in s_.perm.iter().enumerate() {
-            x[i] = w[k];
+            for c in 0..R {
+                x[c * n + i] = w[k * R + c];
+            }
         }
     }
 
@@ -523,67 +598,50 @@ fn update_from(
 }
 
 /// Dense LDLᵀ without pivoting of an `nr × nc` column-major panel in
-/// place (lower part read and written; `D` left on the diagonal), blocked
-/// by [`BLOCK`] columns. Returns the first pivot failing the guard and its
-/// ratio.
+/// place (lower part read and written; `D` left on the diagonal): the
+/// `nc × nc` diagonal block by a right-looking column loop (guarded), then
+/// the rows below by `L_bot = A_bot L_top⁻ᵀ D⁻¹`, one dense triangular
+/// solve (faer, no conjugation) and a column scaling. Returns the first
+/// pivot failing the guard and its ratio.
 fn factor_panel(
     p: &mut [c64],
     nr: usize,
     nc: usize,
     col_norm: &[f64],
     tol: f64,
-    scaled: &mut [c64],
 ) -> Result<(), (usize, f64)> {
     let one = c64::new(1.0, 0.0);
-    let mut jb = 0;
-    while jb < nc {
-        let je = (jb + BLOCK).min(nc);
-        for j in jb..je {
-            let dj = p[j * nr + j];
-            let ratio = dj.norm() / col_norm[j];
-            if ratio.is_nan() || ratio <= tol || !dj.is_finite() {
-                return Err((j, ratio));
+    for j in 0..nc {
+        let dj = p[j * nr + j];
+        let ratio = dj.norm() / col_norm[j].sqrt();
+        if ratio.is_nan() || ratio <= tol || !dj.is_finite() {
+            return Err((j, ratio));
+        }
+        let inv = one / dj;
+        let (left, right) = p.split_at_mut((j + 1) * nr);
+        let cj = &mut left[j * nr..];
+        for k in j + 1..nc {
+            let f = cj[k] * inv;
+            let ck = &mut right[(k - j - 1) * nr..(k - j) * nr];
+            for r in k..nc {
+                ck[r] -= cj[r] * f;
             }
-            let inv = one / dj;
-            let (left, right) = p.split_at_mut((j + 1) * nr);
-            let cj = &mut left[j * nr..];
-            for k in j + 1..je {
-                let f = cj[k] * inv;
-                let ck = &mut right[(k - j - 1) * nr..(k - j) * nr];
-                for r in k..nr {
-                    ck[r] -= cj[r] * f;
-                }
-            }
-            for v in &mut cj[j + 1..nr] {
+        }
+        for v in &mut cj[j + 1..nc] {
+            *v *= inv;
+        }
+    }
+    if nr > nc {
+        let mut m = MatMut::from_column_major_slice_mut(p, nr, nc);
+        let (top, bot) = m.as_mut().split_at_row_mut(nc);
+        solve_unit_lower_triangular_in_place(top.as_ref(), bot.transpose_mut(), Par::Seq);
+        let (top, mut bot) = m.split_at_row_mut(nc);
+        for j in 0..nc {
+            let inv = one / top[(j, j)];
+            for v in bot.as_mut().col_mut(j).iter_mut() {
                 *v *= inv;
             }
         }
-        if je < nc {
-            // trailing update: P[je.., je..nc] -= L[je.., jb..je] D L[je..nc, jb..je]ᵀ
-            let (w, t) = (je - jb, nc - je);
-            for k in 0..w {
-                let dk = p[(jb + k) * nr + jb + k];
-                let src = &p[(jb + k) * nr + je..(jb + k) * nr + je + t];
-                for (o, v) in scaled[k * t..(k + 1) * t].iter_mut().zip(src) {
-                    *o = *v * dk;
-                }
-            }
-            let (left, right) = p.split_at_mut(je * nr);
-            let lhs =
-                MatRef::from_column_major_slice_with_stride(&left[jb * nr + je..], nr - je, w, nr);
-            let rhs = MatRef::from_column_major_slice(&scaled[..t * w], t, w);
-            let dst =
-                MatMut::from_column_major_slice_with_stride_mut(&mut right[je..], nr - je, t, nr);
-            matmul(
-                dst,
-                Accum::Add,
-                lhs,
-                rhs.transpose(),
-                c64::new(-1.0, 0.0),
-                Par::Seq,
-            );
-        }
-        jb = je;
     }
     Ok(())
 }
@@ -679,7 +737,7 @@ mod tests {
             .map(|s| sym.panel_shape(s).1)
             .max()
             .unwrap();
-        assert!(widest > BLOCK, "widest supernode {widest}");
+        assert!(widest >= 12, "widest supernode {widest}");
         let big = (0..sym.supernodes())
             .flat_map(|s| sym.desc[sym.desc_ptr[s]..sym.desc_ptr[s + 1]].iter())
             .any(|d| {
