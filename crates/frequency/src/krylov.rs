@@ -1,6 +1,15 @@
 //! Fast frequency response by **adaptive multipoint (rational) Krylov
 //! projection** with a certified a-posteriori residual.
 //!
+//! **Status (2026-12-13): experimental.** On small models (the 94-DOF
+//! tests, the 1,842-DOF small station) it agrees with the direct solve to
+//! 1e-7 of the peak or better. On the 99,534-DOF medium station it hits
+//! the point cap and gives a wrong result, slower than direct
+//! (benches/results/frf.md). On the small station the residual stalls at
+//! ~1e-4, even at an expansion point, so the basis loses part of
+//! `P(jω_i)⁻¹B`. The status reports this (`PointLimit`); do not rely on it
+//! at scale.
+//!
 //! # The maths
 //!
 //! For `P(s) = s²M + sD + K` (real symmetric `M, D, K`) and a grid
