@@ -128,9 +128,13 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let mut placed_early = None;
     if let Some(want) = early_want {
         let guess = params.auto_shift * scale;
-        let bound = sturm_upper_bound(guess, want, 0, |t| {
-            factor(t, &mut info).map(|o| o.count_below())
-        })?;
+        let bound = sturm_upper_bound(
+            guess,
+            want.min(rank_bound),
+            0,
+            bracket_budget(n, &dk, &dm),
+            |t| factor(t, &mut info).map(|o| o.count_below()),
+        )?;
         if let Some(bound) = bound {
             match factor(-PROVEN_FRACTION * bound, &mut info) {
                 Ok(o) if o.count_below() == 0 => {
@@ -311,9 +315,14 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 // proven bound places σ without an iteration (else the
                 // Ritz check of the first run does, below)
                 bracketed = true;
-                if let Some(bound) = sturm_upper_bound(-op.sigma(), want, base, |t| {
-                    factor(t, &mut info).map(|o| o.count_below())
-                })? {
+                let finite = rank_bound.saturating_sub(base);
+                if let Some(bound) = sturm_upper_bound(
+                    -op.sigma(),
+                    want.min(finite),
+                    base,
+                    bracket_budget(n, &dk, &dm),
+                    |t| factor(t, &mut info).map(|o| o.count_below()),
+                )? {
                     if let Some(o) = place_shift(bound, PROVEN_FRACTION, op.sigma(), &mut info)? {
                         op = o;
                         info.reshifts += 1;
@@ -354,9 +363,14 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     // eigenvalues: the Ritz bound is loose (or of an
                     // eigenvalue below the want-th), so bracket λ_want
                     // with Sturm counts and move σ to a tenth of it
-                    let bound = sturm_upper_bound(estimate, want, base, |t| {
-                        factor(t, &mut info).map(|o| o.count_below())
-                    })?;
+                    let finite = rank_bound.saturating_sub(base);
+                    let bound = sturm_upper_bound(
+                        estimate,
+                        want.min(finite),
+                        base,
+                        bracket_budget(n, &dk, &dm),
+                        |t| factor(t, &mut info).map(|o| o.count_below()),
+                    )?;
                     let (est, fraction) = match bound {
                         Some(b) => (b, PROVEN_FRACTION),
                         None => (estimate, RESHIFT_FRACTION),
@@ -726,6 +740,28 @@ fn check_params(p: &ModalParams) -> Result<()> {
 /// Sturm counts at most this many times per shift placement.
 const MAX_BRACKET: usize = 4;
 
+/// Models up to this many DOF bracket λ_want thoroughly: a count costs
+/// microseconds there, and their automatic shift (`auto_shift · tr K/tr M`)
+/// can sit twelve decades below the spectrum.
+const SMALL_MODEL: usize = 2_000;
+
+/// The bracketing budget: counts, and the largest τ worth a count (for
+/// small models `10³ Σ K_ii/M_ii`, which is `10³ tr(M⁻¹K)` ≥ `10³ λ_max`
+/// for a diagonal M).
+fn bracket_budget(n: usize, dk: &[f64], dm: &[f64]) -> (usize, f64) {
+    if n <= SMALL_MODEL {
+        let top: f64 = dk
+            .iter()
+            .zip(dm)
+            .filter(|(_, &m)| m > 0.0)
+            .map(|(&k, &m)| k.abs() / m)
+            .sum();
+        (60, 1e3 * top.max(f64::MIN_POSITIVE))
+    } else {
+        (MAX_BRACKET, f64::INFINITY)
+    }
+}
+
 /// A Sturm-proven upper bound of λ_want from a rough estimate `est`:
 /// `count(τ)` (the negative pivots of `LDLᵀ(K − τM)`) is the exact number
 /// of eigenvalues below τ, so `count(τ) − base ≥ want` proves
@@ -739,8 +775,14 @@ fn sturm_upper_bound(
     est: f64,
     want: usize,
     base: usize,
+    (budget, tau_max): (usize, f64),
     mut count: impl FnMut(f64) -> Result<usize>,
 ) -> Result<Option<f64>> {
+    // a budget above MAX_BRACKET (small models, where a count costs
+    // nothing) searches from a guess any number of decades off: ×10³ steps
+    // while nothing is counted, down by 10³ from a first proven bound, then
+    // bisection until the bound is within 4× of a count below `want`
+    let thorough = budget > MAX_BRACKET;
     if !(est > 0.0 && est.is_finite()) || want == 0 {
         return Ok(None);
     }
@@ -749,7 +791,12 @@ fn sturm_upper_bound(
     let mut lo: Option<(f64, usize)> = None;
     let mut hi: Option<(f64, usize)> = None;
     let mut tau = est;
-    for _ in 0..MAX_BRACKET {
+    for _ in 0..budget {
+        // beyond the top of the finite spectrum the counts of a singular
+        // M are rounding (−τM swamps K)
+        if !tau.is_finite() || tau > tau_max {
+            break;
+        }
         let c = match count(tau) {
             Ok(c) => c.saturating_sub(base),
             Err(ModalError::Core(dashpot_core::CoreError::ZeroPivot { .. })) => {
@@ -761,7 +808,8 @@ fn sturm_upper_bound(
         tracing::debug!("modal: Sturm count {c} below τ = {tau:.4e} (want {want})");
         if c >= want {
             hi = Some((tau, c));
-            if c <= 2 * want {
+            let tight = !thorough || lo.is_some_and(|(tl, _)| tau <= 4.0 * tl);
+            if c <= 2 * want && tight {
                 break;
             }
         } else {
@@ -782,7 +830,9 @@ fn sturm_upper_bound(
                     }
                 }
             }
+            (None, Some(_)) if thorough => tau * 1e-3,
             (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
+            (Some((tl, 0)), None) if thorough => tl * 1e3,
             (Some((tl, cl)), None) => tl * (target / cl.max(1) as f64).powi(2).max(4.0),
             (None, None) => unreachable!("one side is set"),
         };
@@ -905,7 +955,7 @@ mod tests {
         // from far above, far below, on the bound and from a loose guess
         for (est, want) in [(1e6, 21), (3.0, 21), (441.5, 21), (50.0, 5), (1e3, 1)] {
             let mut calls = 0;
-            let tau = sturm_upper_bound(est, want, 0, |t| {
+            let tau = sturm_upper_bound(est, want, 0, (MAX_BRACKET, f64::INFINITY), |t| {
                 calls += 1;
                 Ok(squares_below(t))
             })
@@ -918,15 +968,29 @@ mod tests {
             assert!(calls <= MAX_BRACKET);
         }
         // counts above a base (eigenvalues below σ₀) are what count
-        let tau = sturm_upper_bound(1e4, 10, 3, |t| Ok(squares_below(t)))
-            .unwrap()
-            .unwrap();
+        let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY), |t| {
+            Ok(squares_below(t))
+        })
+        .unwrap()
+        .unwrap();
         assert!(squares_below(tau) >= 13 && squares_below(tau) <= 23);
         // a guess twenty decades off is not bracketed within the budget:
         // no bound is claimed
         assert_eq!(
-            sturm_upper_bound(1e-20, 21, 0, |t| Ok(squares_below(t))).unwrap(),
+            sturm_upper_bound(1e-20, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| Ok(
+                squares_below(t)
+            ))
+            .unwrap(),
             None
         );
+        // the thorough budget of small models finds it from any decade, and
+        // within 4× of λ_want (a spectrum with a gap: 1, 4, …, 441, then 10⁶)
+        let gapped = |t: f64| squares_below(t.min(450.0)) + usize::from(t > 1e6);
+        for est in [1e-20, 1e-3, 1e8] {
+            let tau = sturm_upper_bound(est, 21, 0, (60, 1e9), |t| Ok(gapped(t)))
+                .unwrap()
+                .unwrap_or_else(|| panic!("no bound from {est}"));
+            assert!(tau > 441.0 && tau <= 4.0 * 441.0, "{est}: τ = {tau}");
+        }
     }
 }

@@ -219,6 +219,8 @@ fn a_tiny_free_chain_returns_its_lowest_modes_for_every_count() {
         ([1.0, 2.0, 3.0], 1.0e6),
         ([100.0, 1.0, 0.01], 1.0),
         ([100.0, 1.0, 0.01], 1.0e6),
+        // failed until session 4 (the bracketing of small models)
+        ([100.0, 1.0, 0.01], 1.0e3),
     ] {
         let (K, M) = free_chain3(m, k);
         let flex = free_chain3_flexible(m, k);
@@ -247,6 +249,37 @@ fn a_tiny_free_chain_returns_its_lowest_modes_for_every_count() {
                     mode.eigenvalue
                 );
                 assert!(mode.residual <= 1e-8);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_two_mass_free_chain_returns_both_modes() {
+    // masses m1, m2 and one spring k: λ = 0 and k (1/m1 + 1/m2); until
+    // session 4 the automatic shift (auto_shift · tr K/tr M = 5e-13 here)
+    // stayed twelve decades below λ₂ and "no more could be generated"
+    for k in [1.0, 10.0, 1e3, 1e6] {
+        let (m1, m2) = (3.0, 1.0);
+        let K = sym_from(2, &[(0, 0, k), (0, 1, -k), (1, 1, k)]);
+        let M = sym_from(2, &[(0, 0, m1), (1, 1, m2)]);
+        let flex = k * (1.0 / m1 + 1.0 / m2);
+        for count in 1..=3usize {
+            let r = solve(&K, &M, &ModalParams::lowest(count))
+                .unwrap_or_else(|e| panic!("k {k}, count {count}: {e}"));
+            let want = count.min(2);
+            assert_eq!(
+                (r.completeness.found, r.completeness.expected),
+                (want, want),
+                "k {k}, count {count}"
+            );
+            assert!(r.modes[0].rigid_body && r.modes[0].eigenvalue.abs() < 1e-10 * flex);
+            if want == 2 {
+                assert!(
+                    rel(r.modes[1].eigenvalue, flex) < 1e-10,
+                    "k {k}: {} vs {flex}",
+                    r.modes[1].eigenvalue
+                );
             }
         }
     }
