@@ -254,6 +254,10 @@ fn channel_errors_name_the_node_or_dof_and_write_nothing() {
             "'uq' is not a direction",
         ),
         (
+            vec!["--input", "wing1_tip:uz", "--output", "lab_end:uz"],
+            "node set 'wing1_tip' holds 2 nodes",
+        ),
+        (
             vec!["--input", "1:uz", "--output", "1:uz:jerk"],
             "'jerk' is not a quantity",
         ),

@@ -42,7 +42,8 @@ CHANNELS
   --input  actuator:J | LABEL  column J (0-based) of the controller's B, or its label
   --output NODE:DIR[:disp|vel|acc]  displacement (default), velocity or acceleration
   --output sensor:J | LABEL    row J (0-based) of s²Ha + sHv + Hd, or its label
-  NODE is the node number of the model file. Repeat --input/--output for a
+  NODE is a node number of the model file, or the name of a node set that
+  holds one node (`dashpot info` lists the sets). Repeat --input/--output for a
   matrix of responses; every output is computed for every input.
 
 METHODS
@@ -76,7 +77,7 @@ pub struct FrfArgs {
     /// Close the loop with this controller spec; the channels stay the plant's.
     #[arg(long, value_name = "CTRL.toml")]
     pub controller: Option<PathBuf>,
-    /// An excitation: NODE:DIR, actuator:J, or an actuator label (repeatable).
+    /// An excitation: NODE:DIR (NODE a number or a one-node set such as lab_end), actuator:J, or an actuator label (repeatable).
     #[arg(long = "input", value_name = "CHANNEL", required = true)]
     pub inputs: Vec<String>,
     /// A response: NODE:DIR[:disp|vel|acc], sensor:J, or a sensor label (repeatable).
@@ -216,15 +217,9 @@ fn node_dof(
     dir: &str,
     what: &str,
 ) -> anyhow::Result<usize> {
-    let id: u64 = node
-        .trim()
-        .parse()
-        .with_context(|| format!("{what}: '{node}' is not a node number"))?;
+    let id = crate::model::resolve_node(mesh, node).with_context(|| what.to_string())?;
     let dir = Direction::parse(dir)
         .with_context(|| format!("{what}: '{dir}' is not a direction (ux uy uz rx ry rz)"))?;
-    if !mesh.nodes.iter().any(|n| n.id == id) {
-        bail!("{what}: node {id} does not exist in the model");
-    }
     sys.dofs.index_of(id, dir).with_context(|| {
         format!(
             "{what}: node {id} has no free {dir} DOF (constrained, or the element type has none)"
