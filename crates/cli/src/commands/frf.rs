@@ -28,7 +28,7 @@ pub enum Method {
     Direct,
     /// Modal superposition with residual correction (second-order Galerkin projection).
     Fast,
-    /// Adaptive multipoint Krylov projection with a certified residual (--tol).
+    /// EXPERIMENTAL adaptive multipoint Krylov projection with a residual check (--tol).
     Krylov,
     /// Direct and fast, and the fast method's error against the direct one.
     Both,
@@ -63,7 +63,10 @@ METHODS
           ‖P(jω)Vy − b‖/‖b‖ is computed; the worst frequency becomes the next
           point until every residual is ≤ --tol. Exact at the points; x̂ is the
           exact response to a load within --tol of the true one. Progress on
-          stderr; the residuals go to --json.
+          stderr; the residuals go to --json. EXPERIMENTAL: on the bundled
+          medium station it stops at the point cap without reaching --tol and
+          is slower than direct (benches/results/frf.md); it warns when it
+          stops uncertified. Use direct or fast for production numbers.
   both    direct and fast; prints max |H_fast − H_direct| / max |H_direct|.
   --compare (with krylov or fast) also runs direct and prints the error.
 
