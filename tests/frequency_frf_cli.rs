@@ -210,7 +210,7 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
         // at ~1e-4 (a residual that large even at an expansion point: the
         // energy-norm basis loses part of P(jω_i)⁻¹B; see benches/results/frf.md)
         let points = info["points"].as_array().unwrap().len();
-        assert!(points >= 4 && points < 60, "{points} expansion points");
+        assert!((4..60).contains(&points), "{points} expansion points");
         let res = doc["krylov"]["residuals"].as_array().unwrap();
         assert_eq!(res.len(), 120);
         let worst = res

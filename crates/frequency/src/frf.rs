@@ -145,6 +145,29 @@ pub struct FrfInfo {
     pub lu_fallbacks: usize,
     pub threads: usize,
     pub seconds: f64,
+    /// Direct LDLᵀ only, per frequency: the relative change of the
+    /// responses under one step of iterative refinement,
+    /// `max_oi |H_o δ_i| / |H_oi|` with `δ = P̂⁻¹(B − P X)` — the usual
+    /// first-order estimate of the relative error of `H` at that point
+    /// (NaN where the LU fallback solved it). Backward stability bounds the
+    /// residual, not this: near a resonance narrower than the model's
+    /// rounding (`2ζω² ≲ ε ‖K‖/‖M‖` on an ill-conditioned free-floating
+    /// frame) the response is determined only to this many digits.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub error_estimate: Vec<f64>,
+}
+
+impl FrfInfo {
+    /// The largest [`error_estimate`](Self::error_estimate) and its
+    /// frequency index (`None` when there is none).
+    pub fn worst_error_estimate(&self) -> Option<(usize, f64)> {
+        self.error_estimate
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, e)| e.is_finite())
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
 }
 
 /// A frequency response `H[f][o][i]`.
@@ -447,7 +470,7 @@ pub fn direct_with(
         lu_path.get_or_init(|| LuPath::new(&pencil, ni));
     }
     let fallbacks = AtomicUsize::new(0);
-    let per_freq: Vec<Result<Vec<c64>>> = params
+    let per_freq: Vec<Result<(Vec<c64>, f64)>> = params
         .omegas
         .par_iter()
         .map_init(
@@ -471,6 +494,7 @@ pub fn direct_with(
                     }
                 }
                 let mut done = false;
+                let mut refine = false;
                 if let Some(f) = ldlt.as_mut() {
                     if f.factor(vals, PIVOT_TOL).is_ok() {
                         // all inputs in one block solve and one residual pass
@@ -489,6 +513,10 @@ pub fn direct_with(
                                     rhs[(i, j)] = xb[j * n + i];
                                 }
                             }
+                            // one refinement step as an error estimate:
+                            // res = B − PX on exit, δ = P̂⁻¹ res
+                            f.solve_block_in_place(res, ni);
+                            refine = true;
                         }
                     }
                     if !done {
@@ -505,15 +533,35 @@ pub fn direct_with(
                     path.solve(lu, buf, pencil.pattern(), vals, rhs, w)?;
                 }
                 let mut out = vec![c64::new(0.0, 0.0); no * ni];
+                let mut change = vec![c64::new(0.0, 0.0); no * ni];
                 let (s2, s1) = (s * s, s);
                 for (o, row) in sel.rows.iter().enumerate() {
                     for &(d, c) in row {
                         let coef = s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
                         for i in 0..ni {
                             out[o * ni + i] += coef * rhs[(d, i)];
+                            if refine {
+                                change[o * ni + i] += coef * res[i * n + d];
+                            }
                         }
                     }
                 }
+                let estimate = if refine {
+                    out.iter()
+                        .zip(&change)
+                        .map(|(h, dh)| {
+                            if h.norm() > 0.0 {
+                                dh.norm() / h.norm()
+                            } else if dh.norm() > 0.0 {
+                                f64::INFINITY
+                            } else {
+                                0.0
+                            }
+                        })
+                        .fold(0.0, f64::max)
+                } else {
+                    f64::NAN
+                };
                 if out.iter().any(|z| !z.is_finite()) {
                     return Err(FrequencyError::Factorization {
                         at: format!("omega = {w:e} rad/s"),
@@ -522,13 +570,16 @@ pub fn direct_with(
                                 .into(),
                     });
                 }
-                Ok(out)
+                Ok((out, estimate))
             },
         )
         .collect();
     let mut values = Vec::with_capacity(params.omegas.len() * no * ni);
+    let mut error_estimate = Vec::with_capacity(params.omegas.len());
     for r in per_freq {
-        values.extend(r?);
+        let (v, e) = r?;
+        values.extend(v);
+        error_estimate.push(e);
     }
     Ok(Frf {
         omegas: params.omegas.clone(),
@@ -550,6 +601,10 @@ pub fn direct_with(
             },
             threads: rayon::current_num_threads(),
             seconds: t0.elapsed().as_secs_f64(),
+            error_estimate: match solver {
+                DirectSolver::Ldlt => error_estimate,
+                DirectSolver::Lu => Vec::new(),
+            },
         },
     })
 }
@@ -725,6 +780,7 @@ impl ModalFrf {
                 lu_fallbacks: 0,
                 threads: 1,
                 seconds: t0.elapsed().as_secs_f64(),
+                error_estimate: Vec::new(),
             },
         })
     }

@@ -1004,6 +1004,7 @@ pub fn krylov_with_progress(
                 lu_fallbacks: 0,
                 threads: rayon::current_num_threads(),
                 seconds,
+                error_estimate: Vec::new(),
             },
         },
         residuals,

@@ -453,6 +453,7 @@ impl ProjectedFrf {
                 lu_fallbacks: 0,
                 threads: rayon::current_num_threads(),
                 seconds: t0.elapsed().as_secs_f64() + self.info.seconds,
+                error_estimate: Vec::new(),
             },
         })
     }

@@ -24,7 +24,7 @@ use serde_json::json;
 /// Which method(s) compute the response.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Method {
-    /// One sparse complex-symmetric LDLᵀ of P(jω) per frequency (exact to rounding).
+    /// One sparse complex-symmetric LDLᵀ of P(jω) per frequency, with a per-point error estimate.
     Direct,
     /// Modal superposition with residual correction (second-order Galerkin projection).
     Fast,
@@ -50,7 +50,10 @@ METHODS
   direct  P(jω) = K − ω²M + jωD factored per frequency (complex-symmetric
           LDLᵀ without pivoting on the AMD ordering; a frequency that fails
           its pivot or backward-error check is redone by a pivoting LU and
-          counted). Exact to rounding; cost ∝ points.
+          counted). Backward stable; cost ∝ points. One refinement step
+          per frequency estimates each point's relative error, and the
+          summary line says where it exceeds 1e-3 (narrow resonances of an
+          ill-conditioned model are determined to fewer digits).
   fast    the lowest --modes undamped modes of (K, M) (rigid-body modes
           included), plus the static residual vectors P(s0)⁻¹[B, Hᵀ] and, with
           a controller, its virtual DOFs: V; then (VᵀMV, VᵀDV, VᵀKV) is solved
@@ -210,6 +213,34 @@ pub fn krylov_response(
         );
     })
     .context("Krylov frequency response")
+}
+
+/// What the direct method's one-step refinement estimate says about the
+/// accuracy of its points, in one line (also used by the report).
+pub fn direct_accuracy_line(h: &Frf) -> String {
+    const DIGITS3: f64 = 1e-3;
+    let Some((k, worst)) = h.info.worst_error_estimate() else {
+        return "direct: no refinement estimate (LU at every frequency)".into();
+    };
+    let f = h.omegas[k] / (2.0 * std::f64::consts::PI);
+    let above = h
+        .info
+        .error_estimate
+        .iter()
+        .filter(|e| **e > DIGITS3)
+        .count();
+    if above == 0 {
+        format!(
+            "direct: estimated relative error (one refinement step) at most {worst:.1e} (at {f:.5} Hz)"
+        )
+    } else {
+        format!(
+            "direct: estimated relative error above {DIGITS3:.0e} at {above} of {} frequencies (worst {worst:.1e} at {f:.5} Hz): \
+             there the response is not determined to 3 digits in double precision (a resonance narrower than \
+             the model's rounding, or an antiresonance)",
+            h.omegas.len()
+        )
+    }
 }
 
 /// A node's DOF from `NODE:DIR`, with errors that name what is missing.
@@ -447,6 +478,9 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             .or(fast.as_ref().map(|f| &f.frf))
             .or(kry.as_ref().map(|k| &k.frf)),
     );
+    if let Some(h) = &direct {
+        println!("{}", direct_accuracy_line(h));
+    }
     if let Some(k) = &kry {
         println!(
             "krylov: {} expansion points, basis r = {}, max relative residual ‖P x − b‖/‖b‖ = {:.3e} (tol {:e}, {})",

@@ -239,8 +239,8 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
 
     // FRF between the first actuator and the first sensor, open vs closed,
     // by the direct method (one complex-symmetric LDLᵀ of P(jω) per
-    // frequency, guarded LU fallback): exact to rounding, no modal
-    // truncation to state
+    // frequency, guarded LU fallback): no modal truncation to state; the
+    // refinement estimate says how many digits each curve holds
     let t = Instant::now();
     let mut frf_curves = Vec::new();
     let mut frf_label = "frequency responses".to_string();
@@ -275,6 +275,12 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
             open_frf.info.lu_fallbacks,
             closed_frf.info.lu_fallbacks
         );
+        for (which, h) in [("open", &open_frf), ("closed", &closed_frf)] {
+            frf_label.push_str(&format!(
+                "; {which} loop: {}",
+                crate::commands::frf::direct_accuracy_line(h).trim_start_matches("direct: ")
+            ));
+        }
     }
     timings.push((frf_label, t.elapsed().as_secs_f64()));
 
