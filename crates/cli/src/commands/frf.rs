@@ -236,8 +236,8 @@ pub fn direct_accuracy_line(h: &Frf) -> String {
     } else {
         format!(
             "direct: estimated relative error above {DIGITS3:.0e} at {above} of {} frequencies (worst {worst:.1e} at {f:.5} Hz): \
-             there the response is not determined to 3 digits in double precision (a resonance narrower than \
-             the model's rounding, or an antiresonance)",
+             there the response is determined to fewer than 3 digits in double precision (the model's own \
+             rounding: the rigid-body floor at low frequency, resonances narrower than it, antiresonances)",
             h.omegas.len()
         )
     }
