@@ -32,6 +32,7 @@ pub mod error;
 pub mod factor;
 pub mod sparse;
 pub mod system;
+pub mod tall;
 
 pub use dof::{Direction, Dof, DofMap, NodeId};
 pub use error::{CoreError, Result};

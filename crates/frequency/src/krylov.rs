@@ -117,7 +117,7 @@
 use std::time::Instant;
 
 use dashpot_core::sparse::SparseMat;
-use dashpot_core::SecondOrderSystem;
+use dashpot_core::{tall, SecondOrderSystem};
 use faer::linalg::matmul::matmul;
 use faer::sparse::linalg::matmul::sparse_dense_matmul;
 use faer::{c64, Accum, Mat, MatRef, Par, Side};
@@ -252,60 +252,16 @@ impl KrylovFrf {
     }
 }
 
-/// Rows per chunk of the tall-skinny products.
-const ROW_CHUNK: usize = 8192;
-
-/// `AᵀB` for tall-skinny `A` (`n × k`), `B` (`n × c`): row chunks in
-/// parallel, each a sequential gemm into its own partial sum.
+/// `AᵀB` for tall-skinny `A` (`n × k`), `B` (`n × c`).
 fn inner(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
-    let (n, k, c) = (a.nrows(), a.ncols(), b.ncols());
-    (0..n.div_ceil(ROW_CHUNK))
-        .into_par_iter()
-        .map(|ch| {
-            let (r0, rows) = (ch * ROW_CHUNK, ROW_CHUNK.min(n - ch * ROW_CHUNK));
-            let mut part = Mat::<f64>::zeros(k, c);
-            matmul(
-                part.as_mut(),
-                Accum::Replace,
-                a.subrows(r0, rows).transpose(),
-                b.subrows(r0, rows),
-                1.0,
-                Par::Seq,
-            );
-            part
-        })
-        .reduce(
-            || Mat::<f64>::zeros(k, c),
-            |mut s, p| {
-                s += &p;
-                s
-            },
-        )
+    let mut h = Mat::<f64>::zeros(a.ncols(), b.ncols());
+    tall::inner(a, b, h.as_mut(), Par::rayon(0));
+    h
 }
 
-/// `X ← X − V C` for tall-skinny `V`, row chunks in parallel.
+/// `X ← X − V C` for tall-skinny `V`.
 fn subtract(v: MatRef<'_, f64>, c: MatRef<'_, f64>, x: &mut Mat<f64>) {
-    let n = x.nrows();
-    let mut rest = x.as_mut();
-    let mut chunks = Vec::new();
-    while rest.nrows() > 0 {
-        let rows = ROW_CHUNK.min(rest.nrows());
-        let (top, bottom) = rest.split_at_row_mut(rows);
-        chunks.push(top);
-        rest = bottom;
-    }
-    debug_assert_eq!(chunks.iter().map(|m| m.nrows()).sum::<usize>(), n);
-    chunks.into_par_iter().enumerate().for_each(|(ch, xc)| {
-        let rows = xc.nrows();
-        matmul(
-            xc,
-            Accum::Add,
-            v.subrows(ch * ROW_CHUNK, rows),
-            c,
-            -1.0,
-            Par::Seq,
-        );
-    });
+    tall::subtract(v, c, x.as_mut(), Par::rayon(0));
 }
 
 /// `A X` for a sparse `A` (both triangles stored) and dense `X`.
