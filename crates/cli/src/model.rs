@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use dashpot_core::SecondOrderSystem;
+use dashpot_core::{Direction, SecondOrderSystem};
 use dashpot_fem::{MassFormulation, Mesh};
 
 /// Reads a model file into a mesh, by extension.
@@ -90,6 +90,37 @@ pub fn resolve_node(mesh: &Mesh, text: &str) -> anyhow::Result<dashpot_core::Nod
             )
         }
     }
+}
+
+/// The DOF a user names as `NODE:DIR` (already split at the colon): the
+/// node by [`resolve_node`], the direction, and its index in `sys`'s DOF
+/// map; the error of a constrained or absent direction lists the node's
+/// free DOFs.
+pub fn node_dof(
+    mesh: &Mesh,
+    sys: &SecondOrderSystem,
+    node: &str,
+    dir: &str,
+) -> anyhow::Result<(dashpot_core::NodeId, Direction, usize)> {
+    let id = resolve_node(mesh, node)?;
+    let dir = Direction::parse(dir)
+        .with_context(|| format!("'{dir}' is not a direction (ux, uy, uz, rx, ry, rz)"))?;
+    let Some(index) = sys.dofs.index_of(id, dir) else {
+        let free: Vec<String> = Direction::ALL
+            .iter()
+            .filter(|d| sys.dofs.index_of(id, **d).is_some())
+            .map(|d| d.to_string())
+            .collect();
+        bail!(
+            "node {id} has no free {dir} DOF (constrained, or the element type has none; its free DOFs: {})",
+            if free.is_empty() {
+                "none".to_string()
+            } else {
+                free.join(", ")
+            }
+        );
+    };
+    Ok((id, dir, index))
 }
 
 /// `plant` instrumented for the controller spec at `controller` (ports

@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
-use dashpot_core::{Direction, SecondOrderSystem};
+use dashpot_core::SecondOrderSystem;
 use dashpot_fem::Mesh;
 use dashpot_frequency::frf::{self, Frf, FrfComparison, FrfParams, Input, Output, Quantity};
 use dashpot_frequency::krylov::{krylov_with_progress, KrylovFrf, KrylovParams, KrylovStatus};
@@ -243,7 +243,8 @@ pub fn direct_accuracy_line(h: &Frf) -> String {
     }
 }
 
-/// A node's DOF from `NODE:DIR`, with errors that name what is missing.
+/// A node's DOF from `NODE:DIR` ([`crate::model::node_dof`]), its errors
+/// prefixed with the flag.
 fn node_dof(
     mesh: &Mesh,
     sys: &SecondOrderSystem,
@@ -251,14 +252,9 @@ fn node_dof(
     dir: &str,
     what: &str,
 ) -> anyhow::Result<usize> {
-    let id = crate::model::resolve_node(mesh, node).with_context(|| what.to_string())?;
-    let dir = Direction::parse(dir)
-        .with_context(|| format!("{what}: '{dir}' is not a direction (ux uy uz rx ry rz)"))?;
-    sys.dofs.index_of(id, dir).with_context(|| {
-        format!(
-            "{what}: node {id} has no free {dir} DOF (constrained, or the element type has none)"
-        )
-    })
+    let (_, _, index) =
+        crate::model::node_dof(mesh, sys, node, dir).with_context(|| what.to_string())?;
+    Ok(index)
 }
 
 fn parse_input(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Input> {

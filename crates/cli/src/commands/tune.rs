@@ -116,27 +116,8 @@ fn locate(
     let Some((node, dir)) = text.split_once(':') else {
         bail!("{flag} {text:?}: expected NODE:DIR, e.g. 12:uz or lab_end:uz");
     };
-    let node: NodeId = crate::model::resolve_node(mesh, node)
+    let (node, dir, index) = crate::model::node_dof(mesh, sys, node, dir)
         .with_context(|| format!("{flag} {text:?} ({})", model.display()))?;
-    let dir = Direction::parse(dir).with_context(|| {
-        format!("{flag} {text:?}: {dir:?} is not a direction (ux, uy, uz, rx, ry, rz)")
-    })?;
-    let Some(index) = sys.dofs.index_of(node, dir) else {
-        let have: Vec<String> = Direction::ALL
-            .iter()
-            .filter(|d| sys.dofs.index_of(node, **d).is_some())
-            .map(|d| d.to_string())
-            .collect();
-        bail!(
-            "{flag}: node {node} has no free {dir} DOF in {} (its free DOFs: {})",
-            model.display(),
-            if have.is_empty() {
-                "none".to_string()
-            } else {
-                have.join(", ")
-            }
-        );
-    };
     Ok(Location { node, dir, index })
 }
 
