@@ -79,6 +79,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     // M ⪰ 0: a zero diagonal entry is a zero row, so n minus their number
     // bounds rank(M), the number of finite eigenvalues
     let rank_bound = n - dm.iter().filter(|&&d| d == 0.0).count();
+    let bracket = bracket_budget(n, &dk, &dm);
     sink.emit(&ModalEvent::Ordering { dof: n });
     let pencil = ShiftedPencil::new(K, M)?;
     let mut info = ModalInfo {
@@ -128,13 +129,9 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let mut placed_early = None;
     if let Some(want) = early_want {
         let guess = params.auto_shift * scale;
-        let bound = sturm_upper_bound(
-            guess,
-            want.min(rank_bound),
-            0,
-            bracket_budget(n, &dk, &dm),
-            |t| factor(t, &mut info).map(|o| o.count_below()),
-        )?;
+        let bound = sturm_upper_bound(guess, want.min(rank_bound), 0, bracket, |t| {
+            factor(t, &mut info).map(|o| o.count_below())
+        })?;
         if let Some(bound) = bound {
             match factor(-PROVEN_FRACTION * bound, &mut info) {
                 Ok(o) if o.count_below() == 0 => {
@@ -316,13 +313,11 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 // Ritz check of the first run does, below)
                 bracketed = true;
                 let finite = rank_bound.saturating_sub(base);
-                if let Some(bound) = sturm_upper_bound(
-                    -op.sigma(),
-                    want.min(finite),
-                    base,
-                    bracket_budget(n, &dk, &dm),
-                    |t| factor(t, &mut info).map(|o| o.count_below()),
-                )? {
+                if let Some(bound) =
+                    sturm_upper_bound(-op.sigma(), want.min(finite), base, bracket, |t| {
+                        factor(t, &mut info).map(|o| o.count_below())
+                    })?
+                {
                     if let Some(o) = place_shift(bound, PROVEN_FRACTION, op.sigma(), &mut info)? {
                         op = o;
                         info.reshifts += 1;
@@ -364,13 +359,10 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     // eigenvalue below the want-th), so bracket λ_want
                     // with Sturm counts and move σ to a tenth of it
                     let finite = rank_bound.saturating_sub(base);
-                    let bound = sturm_upper_bound(
-                        estimate,
-                        want.min(finite),
-                        base,
-                        bracket_budget(n, &dk, &dm),
-                        |t| factor(t, &mut info).map(|o| o.count_below()),
-                    )?;
+                    let bound =
+                        sturm_upper_bound(estimate, want.min(finite), base, bracket, |t| {
+                            factor(t, &mut info).map(|o| o.count_below())
+                        })?;
                     let (est, fraction) = match bound {
                         Some(b) => (b, PROVEN_FRACTION),
                         None => (estimate, RESHIFT_FRACTION),
