@@ -18,6 +18,28 @@ fn root(p: &str) -> String {
     format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
 }
 
+/// `dashpot modes MODEL --controller CTRL --damped --count N --json`
+/// (paths relative to the workspace), asserted to succeed; the JSON.
+fn damped_modes_json(model: &str, controller: &str, count: usize) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("modes.json");
+    let out = bin()
+        .args([
+            "modes",
+            &root(model),
+            "--controller",
+            &root(controller),
+            "--damped",
+        ])
+        .args(["--count", &count.to_string(), "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "modes --damped failed: {stderr}");
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
 /// Roots of a polynomial (highest coefficient first).
 fn roots(c: &[f64]) -> Vec<c64> {
     let deg = c.len() - 1;
@@ -33,26 +55,11 @@ fn roots(c: &[f64]) -> Vec<c64> {
 
 #[test]
 fn example1_damped_closed_loop_modes_are_the_characteristic_roots() {
-    let dir = tempfile::tempdir().unwrap();
-    let json = dir.path().join("modes.json");
-    let out = bin()
-        .args([
-            "modes",
-            &root("models/paper_example1.toml"),
-            "--controller",
-            &root("models/controllers/paper_example1.toml"),
-            "--damped",
-            "--count",
-            "2",
-            "--json",
-        ])
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "modes --damped failed: {stderr}");
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let doc = damped_modes_json(
+        "models/paper_example1.toml",
+        "models/controllers/paper_example1.toml",
+        2,
+    );
     assert_eq!(doc["dof"], 2);
     assert_eq!(doc["controller_dof"], 1);
     assert_eq!(doc["damped"], true);
@@ -131,26 +138,11 @@ fn damped_option_combinations_are_refused_with_a_message() {
 /// and no mode — in particular no rigid-body artefact — has Re λ > 0.
 #[test]
 fn free_floating_station_reports_exact_rigid_poles_and_no_unstable_artefacts() {
-    let dir = tempfile::tempdir().unwrap();
-    let json = dir.path().join("modes.json");
-    let out = bin()
-        .args([
-            "modes",
-            &root("models/station_small.toml"),
-            "--controller",
-            &root("models/controllers/station.toml"),
-            "--damped",
-            "--count",
-            "14",
-            "--json",
-        ])
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "modes --damped failed: {stderr}");
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let doc = damped_modes_json(
+        "models/station_small.toml",
+        "models/controllers/station.toml",
+        14,
+    );
     let defl = &doc["rigid_body_deflation"];
     assert_eq!(defl["motions"], 6, "{defl}");
     assert_eq!(defl["coupled"], true, "dashpots to ground couple: {defl}");

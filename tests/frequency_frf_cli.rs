@@ -18,6 +18,13 @@ fn small() -> String {
     format!("{}/models/station_small.toml", env!("CARGO_MANIFEST_DIR"))
 }
 
+fn station_controller() -> String {
+    format!(
+        "{}/models/controllers/station.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
 fn value(doc: &serde_json::Value, method: &str, f: usize, o: usize, i: usize) -> (f64, f64) {
     let z = &doc[method]["values"][f][o][i];
     (z[0].as_f64().unwrap(), z[1].as_f64().unwrap())
@@ -93,10 +100,7 @@ fn frf_is_reciprocal_and_the_fast_method_states_its_error() {
 fn closed_loop_frf_between_actuator_and_sensor() {
     let dir = tempfile::tempdir().unwrap();
     let model = small();
-    let ctrl = format!(
-        "{}/models/controllers/station.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let ctrl = station_controller();
     let out = dashpot(
         dir.path(),
         &[
@@ -150,10 +154,7 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
     // residuals and points, and agrees with direct to < 1e-4 of the peak
     let dir = tempfile::tempdir().unwrap();
     let model = small();
-    let ctrl = format!(
-        "{}/models/controllers/station.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let ctrl = station_controller();
     for controller in [false, true] {
         let mut args = vec![
             "frf",
