@@ -26,7 +26,8 @@
 //! values into the panels) is done once by [`CsymSymbolic::new`];
 //! [`CsymLdlt::factor`] runs per frequency with no allocation. The
 //! simplicial up-looking kernel of the previous version is
-//! [`simplicial`], the tests' independent reference.
+//! `csym/simplicial.rs`, compiled for the tests only: their independent
+//! reference.
 //!
 //! ```
 //! use dashpot_core::sparse::Pattern;
@@ -44,7 +45,8 @@
 //! assert!((x[0] - c64::new(3.0 / 7.0, 0.0)).norm() < 1e-15);
 //! assert!((x[1] - c64::new(0.0, -1.0 / 7.0)).norm() < 1e-15);
 //! ```
-pub mod simplicial;
+#[cfg(test)]
+mod simplicial;
 pub mod supernodal;
 
 pub use supernodal::{CsymLdlt, CsymSymbolic};

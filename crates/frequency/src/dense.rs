@@ -14,7 +14,7 @@ use num_complex::Complex64 as c64;
 /// `zlahqr` on `H`, accumulating the rotations into `Z = Q ·`:
 /// Wilkinson shifts (the eigenvalue of the trailing 2×2 block nearer its
 /// last diagonal entry), an exceptional shift every
-/// [`EXCEPTIONAL_EVERY`] iterations without deflation, and the
+/// `EXCEPTIONAL_EVERY` (10) iterations without deflation, and the
 /// Ahues–Tisseur deflation test — a subdiagonal entry `h_{i,i−1}` is set
 /// to zero when
 ///

@@ -107,23 +107,9 @@ impl SimplicialSymbolic {
         }))
     }
 
-    /// Dimension.
-    pub fn n(&self) -> usize {
-        self.n
-    }
-
     /// Entries of `L` below the diagonal (the diagonal `D` not counted).
     pub fn nnz_l(&self) -> usize {
         self.l_ptr[self.n]
-    }
-
-    /// `Σ_j c_j²` over the column counts of `L` (complex multiply-adds of
-    /// one factorization, the usual estimate).
-    pub fn flops(&self) -> f64 {
-        self.l_ptr
-            .windows(2)
-            .map(|w| ((w[1] - w[0]) as f64).powi(2))
-            .sum()
     }
 }
 
