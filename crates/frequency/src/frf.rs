@@ -152,7 +152,11 @@ pub struct FrfInfo {
     /// (NaN where the LU fallback solved it). Backward stability bounds the
     /// residual, not this: near a resonance narrower than the model's
     /// rounding (`2ζω² ≲ ε ‖K‖/‖M‖` on an ill-conditioned free-floating
-    /// frame) the response is determined only to this many digits.
+    /// frame) the response is determined only to this many digits. The
+    /// residual is formed in working precision, so the estimate cannot see
+    /// an error below what that rounding resolves: on a 2 × 2 with
+    /// κ ≈ 2·10¹⁰ whose point was off by 5·10⁻¹¹ it was 0. Read it as a
+    /// flag for points that are clearly not determined, not as a bound.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub error_estimate: Vec<f64>,
 }
