@@ -408,7 +408,11 @@ fn backward_error(
 ) -> f64 {
     let sym = pattern.symbolic();
     let n = pattern.n();
-    let inf = |v: &[c64]| v.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    // |z| as sqrt(re² + im²): libm's overflow-safe `hypot` (what `norm`
+    // calls) was 12 % of a medium-station frequency, and these magnitudes
+    // are far from overflow
+    let abs = |z: &c64| z.norm_sqr().sqrt();
+    let inf = |v: &[c64]| v.iter().map(abs).fold(0.0, f64::max);
     let norm_b: Vec<f64> = r.chunks_exact(n).map(inf).collect();
     let mut norm_p = 0.0f64;
     for j in 0..n {
@@ -418,7 +422,7 @@ fn backward_error(
             for c in 0..ncols {
                 r[c * n + i] -= *v * x[c * n + j];
             }
-            col += v.norm();
+            col += abs(v);
         }
         // P is symmetric: the column sums are the row sums
         norm_p = norm_p.max(col);

@@ -613,7 +613,7 @@ fn factor_panel(
     let one = c64::new(1.0, 0.0);
     for j in 0..nc {
         let dj = p[j * nr + j];
-        let ratio = dj.norm() / col_norm[j].sqrt();
+        let ratio = (dj.norm_sqr() / col_norm[j]).sqrt();
         if ratio.is_nan() || ratio <= tol || !dj.is_finite() {
             return Err((j, ratio));
         }
