@@ -15,18 +15,9 @@
 //!   converges to the exact path and to the direct check as N grows.
 //! - Bad input: an unknown node, a missing DOF, mass ≤ 0, a band above the
 //!   modes computed: non-zero exit, a message naming it, no file written.
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod cli_common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
+use cli_common::{dashpot, read_json as json, write};
 
 const SDOF: &str = "[chain]\nmasses = [2.0]\n[[chain.link]]\na = 1\nk = 50.0\n";
 
@@ -46,10 +37,6 @@ fn free_chain() -> String {
     t
 }
 
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
 fn f(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
@@ -66,7 +53,7 @@ fn sdof_tuning_is_den_hartog_and_the_controller_certifies() {
         let ctrl = dir.path().join(format!("absorber-{mu}.toml"));
         let out_json = dir.path().join(format!("tune-{mu}.json"));
         let mass = format!("{}", mu * m);
-        let out = bin()
+        let stdout = dashpot()
             .arg("tune")
             .arg(&model)
             .args(["--at", "1:ux", "--mass", &mass, "--band", &band])
@@ -74,14 +61,9 @@ fn sdof_tuning_is_den_hartog_and_the_controller_certifies() {
             .arg(&ctrl)
             .arg("--json")
             .arg(&out_json)
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "tune failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+            .run()
+            .ok()
+            .stdout;
         let doc = json(&out_json);
         assert_eq!(doc["exact"], true);
         let t = &doc["tuned"];
@@ -139,19 +121,14 @@ fn sdof_tuning_is_den_hartog_and_the_controller_certifies() {
             Some("at"),
             "relative dashpot port-to-mass"
         );
-        let cert = bin()
+        let cs = dashpot()
             .arg("certify")
             .arg(&model)
             .arg("--controller")
             .arg(&ctrl)
-            .output()
-            .unwrap();
-        let cs = String::from_utf8_lossy(&cert.stdout);
-        assert!(
-            cert.status.success(),
-            "certify failed: {cs} {}",
-            String::from_utf8_lossy(&cert.stderr)
-        );
+            .run()
+            .ok()
+            .stdout;
         assert!(
             cs.contains("verdict: asymptotically stable") || cs.contains("verdict: stable"),
             "{cs}"
@@ -165,20 +142,15 @@ fn free_chain_modal_path_matches_the_exact_path() {
     let model = write(dir.path(), "free12.toml", &free_chain());
     let run = |extra: &[&str], name: &str| {
         let j = dir.path().join(name);
-        let out = bin()
+        dashpot()
             .arg("tune")
             .arg(&model)
             .args(["--at", "12:ux", "--mass", "0.5", "--band", "0.25:0.5"])
             .args(extra)
             .arg("--json")
             .arg(&j)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "tune {extra:?} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+            .run()
+            .ok();
         json(&j)
     };
     // 12 DOF: exact receptances; --modes N: the rigid-body mode and N − 1
@@ -225,64 +197,41 @@ fn bad_input_is_refused_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let sdof = write(dir.path(), "sdof.toml", SDOF);
     let free12 = write(dir.path(), "free12.toml", &free_chain());
-    let station = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_small.toml");
+    let station = cli_common::root().join("models/station_small.toml");
     let ctrl = dir.path().join("out.toml");
-    let cases: [(&Path, Vec<&str>, &str); 7] = [
+    // (model, the arguments after it, what stderr must say)
+    let cases = [
         // a node set names a node only when it holds one
         (
             &station,
-            vec!["--at", "wing1_tip:uz", "--mass", "1", "--band", "0.1:0.3"],
+            "--at wing1_tip:uz --mass 1 --band 0.1:0.3",
             "node set 'wing1_tip' holds 2 nodes",
         ),
         (
             &station,
-            vec!["--at", "wing9_tip:uz", "--mass", "1", "--band", "0.1:0.3"],
+            "--at wing9_tip:uz --mass 1 --band 0.1:0.3",
             "neither a node number nor a node set",
         ),
-        (
-            &sdof,
-            vec!["--at", "99:ux", "--mass", "0.1", "--band", "0.5:1.5"],
-            "node 99",
-        ),
-        (
-            &sdof,
-            vec!["--at", "1:uz", "--mass", "0.1", "--band", "0.5:1.5"],
-            "no free uz",
-        ),
-        (
-            &sdof,
-            vec!["--at", "1:ux", "--mass", "0", "--band", "0.5:1.5"],
-            "mass",
-        ),
-        (
-            &sdof,
-            vec!["--at", "1:ux", "--mass", "-1", "--band", "0.5:1.5"],
-            "mass",
-        ),
+        (&sdof, "--at 99:ux --mass 0.1 --band 0.5:1.5", "node 99"),
+        (&sdof, "--at 1:uz --mass 0.1 --band 0.5:1.5", "no free uz"),
+        (&sdof, "--at 1:ux --mass 0 --band 0.5:1.5", "mass"),
+        (&sdof, "--at 1:ux --mass -1 --band 0.5:1.5", "mass"),
         // three modes computed (0, 0.340, 0.668 Hz), band reaching 0.9 Hz
         (
             &free12,
-            vec![
-                "--at", "1:ux", "--mass", "0.1", "--band", "0.3:0.9", "--modes", "3",
-            ],
+            "--at 1:ux --mass 0.1 --band 0.3:0.9 --modes 3",
             "raise --modes",
         ),
     ];
     for (model, args, needle) in cases {
-        let out = bin()
+        dashpot()
             .arg("tune")
             .arg(model)
-            .args(&args)
+            .args(args.split_whitespace())
             .arg("-o")
             .arg(&ctrl)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{args:?} was accepted");
-        assert!(
-            stderr.contains(needle),
-            "{args:?}: {stderr:?} does not say {needle:?}"
-        );
+            .run()
+            .refused(&[needle]);
         assert!(!ctrl.exists(), "{args:?} wrote {}", ctrl.display());
     }
 }
