@@ -4,20 +4,12 @@
 //! whole batch; SIGKILL of the batch process midway then `--resume` runs
 //! every unfinished case once and leaves finished ones untouched; the PETSc
 //! export reads back to the assembled K, M, D.
+mod cli_common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-fn dashpot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use cli_common::{dashpot, root, run};
 
 /// A batch over Example 1 written into `dir`: plant mass × controller dashpot.
 fn write_batch(dir: &Path, masses: &str, dashpots: &str) -> PathBuf {
@@ -84,15 +76,15 @@ fn example1_sweep_gives_analytic_frequencies_and_certificates() {
     let dir = tempfile::tempdir().unwrap();
     let batch = write_batch(dir.path(), "[1.0, 2.0, 4.0]", "[0.1, 1.0]");
     let out = dir.path().join("out");
-    let o = dashpot(&[
+    run([
         "batch",
         batch.to_str().unwrap(),
         "--jobs",
         "2",
         "--out",
         out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ])
+    .ok();
     let (h, r) = rows(&out.join("summary.csv"));
     assert_eq!(r.len(), 6);
     let (m, c, zeta) = (
@@ -132,9 +124,8 @@ fn example1_sweep_gives_analytic_frequencies_and_certificates() {
         assert!(row[peak].parse::<f64>().unwrap() > 1.0);
     }
     // --list prints the same cases, one line each
-    let l = dashpot(&["batch", batch.to_str().unwrap(), "--list"]);
-    assert!(l.status.success());
-    assert_eq!(String::from_utf8_lossy(&l.stdout).lines().count(), 6);
+    let l = run(["batch", batch.to_str().unwrap(), "--list"]).ok();
+    assert_eq!(l.stdout.lines().count(), 6);
 }
 
 #[test]
@@ -144,7 +135,7 @@ fn a_bad_case_fails_alone_and_shards_merge() {
     let batch = write_batch(dir.path(), "[1.0, -1.0, 3.0]", "[0.5]");
     let out = dir.path().join("out");
     for i in 0..2 {
-        let o = dashpot(&[
+        let o = run([
             "batch",
             batch.to_str().unwrap(),
             "--shard",
@@ -155,22 +146,17 @@ fn a_bad_case_fails_alone_and_shards_merge() {
         let shard_csv = out.join(format!("summary.shard-{i}-of-2.csv"));
         assert!(shard_csv.exists());
         // shard 0 holds cases 0 and 2 (fine), shard 1 the bad case 1
-        assert_eq!(
-            o.status.success(),
-            i == 0,
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        assert_eq!(o.success(), i == 0, "{o:?}");
     }
     let merged = dir.path().join("merged");
-    let o = dashpot(&[
+    run([
         "batch",
         "--merge",
         out.to_str().unwrap(),
         "--out",
         merged.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ])
+    .ok();
     let (h, r) = rows(&merged.join("summary.csv"));
     assert_eq!(r.len(), 3);
     let (status, m, err) = (
@@ -197,17 +183,14 @@ fn sigkill_then_resume_loses_nothing_and_repeats_nothing() {
         "[0.1, 0.2, 0.4, 0.8]",
     );
     let out = dir.path().join("out");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    let mut child = dashpot()
         .args([
             "batch",
             batch.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
         ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        .spawn_quiet();
     let results = |out: &Path| -> Vec<(String, String)> {
         let Ok(rd) = std::fs::read_dir(out.join("cases")) else {
             return vec![];
@@ -234,15 +217,15 @@ fn sigkill_then_resume_loses_nothing_and_repeats_nothing() {
     std::thread::sleep(Duration::from_millis(300)); // orphaned analyses end
     let before = results(&out);
     assert!(before.len() >= 3, "{} results", before.len());
-    let o = dashpot(&[
+    let o = run([
         "batch",
         batch.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--resume",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    ])
+    .ok();
+    let stdout = &o.stdout;
     let after = results(&out);
     assert_eq!(after.len(), 28);
     // finished cases untouched (same bytes: not run again) ...
@@ -268,15 +251,15 @@ fn petsc_export_reads_back_to_the_assembled_matrices() {
     let dir = tempfile::tempdir().unwrap();
     let model = root().join("models/paper_example2.toml");
     let out = dir.path().join("petsc");
-    let o = dashpot(&[
+    run([
         "export",
         model.to_str().unwrap(),
         "--format",
         "petsc",
         "-o",
         out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ])
+    .ok();
     let mesh = dashpot_fem::spec::load_spec_file(&model).unwrap();
     let sys = dashpot_fem::assembly::assemble(&mesh).unwrap();
     for (name, a) in [("K", &sys.K), ("M", &sys.M), ("D", &sys.D)] {
@@ -288,15 +271,15 @@ fn petsc_export_reads_back_to_the_assembled_matrices() {
     // the closed loop with a controller: more DOF, still symmetric
     let ctrl = root().join("models/controllers/paper_example2.toml");
     let out2 = dir.path().join("closed");
-    let o = dashpot(&[
+    run([
         "export",
         model.to_str().unwrap(),
         "--controller",
         ctrl.to_str().unwrap(),
         "-o",
         out2.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ])
+    .ok();
     let kt = dashpot_io::petsc::read_petsc_mat(&out2.join("K.petsc")).unwrap();
     assert!(kt.nrows() > sys.n());
     assert!(dashpot_core::sparse::max_asymmetry(&kt)
@@ -304,13 +287,11 @@ fn petsc_export_reads_back_to_the_assembled_matrices() {
     // a bad model is an error naming the file, not a panic
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[chain]\nmasses = [1.0]\nbogus = 3\n").unwrap();
-    let o = dashpot(&[
+    run([
         "export",
         bad.to_str().unwrap(),
         "-o",
         dir.path().join("x").to_str().unwrap(),
-    ]);
-    assert!(!o.status.success());
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("bad.toml") && e.contains("bogus"), "{e}");
+    ])
+    .refused(&["bad.toml", "bogus"]);
 }
