@@ -4,15 +4,13 @@
 //! (violated placement, a negative virtual spring) is a `not certified`
 //! verdict with the reason in the JSON and a non-zero exit, and a usage
 //! error leaves no JSON behind.
+mod cli_common;
+
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Output};
 
+use cli_common::{dashpot, read_json as read, workspace as root, Run};
 use serde_json::Value;
-
-fn root(p: &str) -> String {
-    format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
-}
 
 fn keys(v: &Value) -> BTreeSet<&str> {
     v.as_object()
@@ -22,19 +20,14 @@ fn keys(v: &Value) -> BTreeSet<&str> {
         .collect()
 }
 
-fn certify(model: &str, controller: &Path, json: &Path, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
+fn certify(model: &str, controller: &Path, json: &Path, extra: &[&str]) -> Run {
+    dashpot()
         .args(["-q", "certify", model, "--controller"])
         .arg(controller)
         .arg("--json")
         .arg(json)
         .args(extra)
-        .output()
-        .unwrap()
-}
-
-fn read(json: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+        .run()
 }
 
 /// Checks the issue's schema exactly and returns the document.
@@ -78,18 +71,14 @@ fn total(v: &Value, m: &str) -> u64 {
 fn certify_json_has_the_issue_schema_and_consistent_counts() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("cert.json");
-    let out = certify(
+    let stdout = certify(
         &root("models/station_small.toml"),
         Path::new(&root("models/controllers/station.toml")),
         &json,
         &[],
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    )
+    .ok()
+    .stdout;
     let v = read(&json);
     check_schema(&v);
     // 1,842 plant DOF + 24 absorber masses
@@ -144,16 +133,14 @@ fn non_passive_designs_are_not_certified_with_the_reason_and_a_nonzero_exit() {
         let ctrl = dir.path().join(format!("{name}.toml"));
         std::fs::write(&ctrl, spec).unwrap();
         let json = dir.path().join(format!("{name}.json"));
-        let out = certify(&model, &ctrl, &json, &[]);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{name}: exit 0");
-        assert!(stderr.contains("not certified"), "{name}: {stderr}");
+        certify(&model, &ctrl, &json, &[])
+            .refused(&["not certified"])
+            .no_panic();
         let v = read(&json);
         check_schema(&v);
         assert_eq!(v["verdict"], "not certified", "{name}");
         let reason = v["reason"].as_str().unwrap();
         assert!(reason.contains(expect), "{name}: {reason}");
-        assert!(!stderr.contains("panicked"), "{stderr}");
     }
 }
 
@@ -161,14 +148,12 @@ fn non_passive_designs_are_not_certified_with_the_reason_and_a_nonzero_exit() {
 fn a_bad_zero_frequency_is_a_usage_error_and_writes_no_json() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("cert.json");
-    let out = certify(
+    certify(
         &root("models/paper_example1.toml"),
         Path::new(&root("models/controllers/paper_example1.toml")),
         &json,
         &["--zero-frequency=0"],
-    );
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("--zero-frequency"), "{stderr}");
+    )
+    .refused(&["--zero-frequency"]);
     assert!(!json.exists());
 }
