@@ -4,14 +4,16 @@
 //! ω = √λ, f = ω/2π, found = expected = number of modes, six flagged
 //! rigid-body modes first, effective-mass fractions in [0, 1] summing to at
 //! most 1), and `--vtu` writes one `.vtu` per mode plus a `.pvd` naming them.
+mod cli_common;
+
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::Command;
 
+use cli_common::{dashpot, read_json, workspace};
 use serde_json::Value;
 
 fn model() -> String {
-    format!("{}/models/station_small.toml", env!("CARGO_MANIFEST_DIR"))
+    workspace("models/station_small.toml")
 }
 
 fn keys(v: &Value) -> BTreeSet<&str> {
@@ -27,25 +29,20 @@ fn modes_json_matches_the_issue_schema_and_is_consistent() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("modes.json");
     let vtu = dir.path().join("shape.vtu");
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    let stdout = dashpot()
         .args(["-q", "modes", &model(), "--count", "12", "--json"])
         .arg(&json)
         .arg("--vtu")
         .arg(&vtu)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .run()
+        .ok()
+        .stdout;
     assert!(
         stdout.contains("completeness: found 12 of 12 eigenvalues below"),
         "{stdout}"
     );
 
-    let doc: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let doc = read_json(&json);
     assert_eq!(
         keys(&doc),
         BTreeSet::from(["dof", "rigid_body_modes", "modes", "completeness", "info"])

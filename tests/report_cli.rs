@@ -6,15 +6,16 @@
 //! closed-loop pole the damped-mode solver found lies in the closed left
 //! half plane (an independent check of the certificate); the open-loop
 //! table carries its Sturm-count completeness proof.
-use std::process::Command;
+mod cli_common;
+
+use cli_common::{dashpot, workspace};
 
 #[test]
 fn report_on_the_small_station_writes_a_consistent_self_contained_page() {
     let dir = tempfile::tempdir().unwrap();
-    let root = env!("CARGO_MANIFEST_DIR");
-    let model = format!("{root}/models/station_small.toml");
-    let ctrl = format!("{root}/models/controllers/station.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    let model = workspace("models/station_small.toml");
+    let ctrl = workspace("models/controllers/station.toml");
+    dashpot()
         .current_dir(dir.path())
         .args([
             "--quiet",
@@ -27,11 +28,9 @@ fn report_on_the_small_station_writes_a_consistent_self_contained_page() {
             "--md",
             "report.md",
         ])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "report failed: {stderr}");
-    assert!(!stderr.contains("panicked"));
+        .run()
+        .ok()
+        .no_panic();
 
     let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
     roxmltree::Document::parse_with_options(
