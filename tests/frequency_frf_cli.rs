@@ -4,25 +4,21 @@
 //! states the fast method's error against direct, which is small inside
 //! the kept modes' band; the closed loop runs between actuator and sensor
 //! channels; user errors name the node or DOF and leave no file behind.
-use std::process::Command;
+mod cli_common;
 
-fn dashpot(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .unwrap()
+use cli_common::{read_json, workspace, Run};
+
+/// `dashpot ARGS` run in `dir` (the outputs' relative paths land there).
+fn dashpot(dir: &std::path::Path, args: &[&str]) -> Run {
+    cli_common::dashpot().current_dir(dir).args(args).run()
 }
 
 fn small() -> String {
-    format!("{}/models/station_small.toml", env!("CARGO_MANIFEST_DIR"))
+    workspace("models/station_small.toml")
 }
 
 fn station_controller() -> String {
-    format!(
-        "{}/models/controllers/station.toml",
-        env!("CARGO_MANIFEST_DIR")
-    )
+    workspace("models/controllers/station.toml")
 }
 
 fn value(doc: &serde_json::Value, method: &str, f: usize, o: usize, i: usize) -> (f64, f64) {
@@ -34,26 +30,21 @@ fn value(doc: &serde_json::Value, method: &str, f: usize, o: usize, i: usize) ->
 fn frf_is_reciprocal_and_the_fast_method_states_its_error() {
     let dir = tempfile::tempdir().unwrap();
     let model = small();
-    let out = dashpot(
+    let stdout = dashpot(
         dir.path(),
         &[
             "--quiet", "frf", &model, "--input", "1:uz", "--input", "5:uy", "--output", "1:uz",
             "--output", "5:uy", "--output", "5:uy:acc", "--from", "0.05", "--to", "0.3",
             "--points", "40", "--method", "both", "--json", "h.json", "--csv", "h.csv",
         ],
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    )
+    .ok()
+    .stdout;
     assert!(
         stdout.contains("fast vs direct: max |H_fast − H_direct| / max |H_direct| = "),
         "{stdout}"
     );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("h.json")).unwrap()).unwrap();
+    let doc = read_json(&dir.path().join("h.json"));
     let hz: Vec<f64> = doc["frequency_hz"]
         .as_array()
         .unwrap()
@@ -101,7 +92,7 @@ fn closed_loop_frf_between_actuator_and_sensor() {
     let dir = tempfile::tempdir().unwrap();
     let model = small();
     let ctrl = station_controller();
-    let out = dashpot(
+    dashpot(
         dir.path(),
         &[
             "--quiet",
@@ -124,14 +115,9 @@ fn closed_loop_frf_between_actuator_and_sensor() {
             "--json",
             "h.json",
         ],
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("h.json")).unwrap()).unwrap();
+    )
+    .ok();
+    let doc = read_json(&dir.path().join("h.json"));
     // the closed loop has the controller DOFs; the fast basis keeps them
     let dof = doc["dof"].as_u64().unwrap();
     assert!(dof > 1842, "{dof}");
@@ -184,12 +170,7 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
         if controller {
             args.extend(["--controller", ctrl.as_str()]);
         }
-        let out = dashpot(dir.path(), &args);
-        let (stdout, stderr) = (
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr),
-        );
-        assert!(out.status.success(), "{stderr}");
+        let Run { stdout, stderr, .. } = dashpot(dir.path(), &args).ok();
         // progress on stderr, the certificate and the error on stdout
         assert!(
             stderr.contains("krylov") && stderr.contains("worst residual"),
@@ -203,9 +184,7 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
             stdout.contains("krylov vs direct: max |H_krylov − H_direct|"),
             "{stdout}"
         );
-        let doc: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.path().join("k.json")).unwrap())
-                .unwrap();
+        let doc = read_json(&dir.path().join("k.json"));
         let info = &doc["krylov"]["krylov"];
         // NOT asserted: convergence to 1e-6. On this station the loop stalls
         // at ~1e-4 (a residual that large even at an expansion point: the
@@ -229,15 +208,14 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
         assert!(err < 1e-4, "krylov error {err:e}");
     }
     // a typed error for a bad tolerance, nothing written
-    let out = dashpot(
+    dashpot(
         dir.path(),
         &[
             "frf", &model, "--input", "1:uz", "--output", "1:uz", "--method", "krylov", "--tol",
             "0", "--json", "bad.json",
         ],
-    );
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--tol 0"));
+    )
+    .refused(&["--tol 0"]);
     assert!(!dir.path().join("bad.json").exists());
 }
 
@@ -245,42 +223,34 @@ fn krylov_method_reports_its_residual_and_matches_direct() {
 fn channel_errors_name_the_node_or_dof_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let model = small();
+    // (the arguments after the model, what stderr must say)
     for (args, needle) in [
         (
-            vec!["--input", "999999:uz", "--output", "1:uz"],
+            "--input 999999:uz --output 1:uz",
             "node 999999 does not exist",
         ),
+        ("--input 1:uq --output 1:uz", "'uq' is not a direction"),
         (
-            vec!["--input", "1:uq", "--output", "1:uz"],
-            "'uq' is not a direction",
-        ),
-        (
-            vec!["--input", "wing1_tip:uz", "--output", "lab_end:uz"],
+            "--input wing1_tip:uz --output lab_end:uz",
             "node set 'wing1_tip' holds 2 nodes",
         ),
         (
-            vec!["--input", "1:uz", "--output", "1:uz:jerk"],
+            "--input 1:uz --output 1:uz:jerk",
             "'jerk' is not a quantity",
         ),
         (
-            vec!["--input", "actuator:0", "--output", "1:uz"],
+            "--input actuator:0 --output 1:uz",
             "actuator 0 does not exist",
         ),
         (
-            vec![
-                "--input", "1:uz", "--output", "1:uz", "--from", "2", "--to", "1",
-            ],
+            "--input 1:uz --output 1:uz --from 2 --to 1",
             "need 0 < from < to",
         ),
     ] {
         let mut all = vec!["frf", model.as_str()];
-        all.extend(args.iter().copied());
+        all.extend(args.split_whitespace());
         all.extend(["--csv", "h.csv", "--json", "h.json"]);
-        let out = dashpot(dir.path(), &all);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{args:?} succeeded");
-        assert!(stderr.contains(needle), "{args:?}: {stderr}");
-        assert!(!stderr.contains("panicked"), "{stderr}");
+        dashpot(dir.path(), &all).refused(&[needle]).no_panic();
         assert!(!dir.path().join("h.csv").exists() && !dir.path().join("h.json").exists());
     }
 }
