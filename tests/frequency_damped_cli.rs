@@ -6,24 +6,17 @@
 //! `det(λ²Mt + λDt + Kt) = (mλ² + k + kc)(mc λ² + dc λ + kc) − kc²`
 //! (solved here independently, by the eigenvalues of its companion
 //! matrix). Bad combinations of options are refused with a message.
-use std::process::Command;
+mod cli_common;
 
+use cli_common::{dashpot, read_json, run, workspace as root};
 use faer::{c64, Mat};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
-}
-
-fn root(p: &str) -> String {
-    format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
-}
 
 /// `dashpot modes MODEL --controller CTRL --damped --count N --json`
 /// (paths relative to the workspace), asserted to succeed; the JSON.
 fn damped_modes_json(model: &str, controller: &str, count: usize) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("modes.json");
-    let out = bin()
+    dashpot()
         .args([
             "modes",
             &root(model),
@@ -33,11 +26,9 @@ fn damped_modes_json(model: &str, controller: &str, count: usize) -> serde_json:
         ])
         .args(["--count", &count.to_string(), "--json"])
         .arg(&json)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "modes --damped failed: {stderr}");
-    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+        .run()
+        .ok();
+    read_json(&json)
 }
 
 /// Roots of a polynomial (highest coefficient first).
@@ -103,32 +94,23 @@ fn example1_damped_closed_loop_modes_are_the_characteristic_roots() {
 #[test]
 fn damped_option_combinations_are_refused_with_a_message() {
     // --controller without --damped: a usage error
-    let out = bin()
-        .args([
-            "modes",
-            &root("models/paper_example1.toml"),
-            "--controller",
-            &root("models/controllers/paper_example1.toml"),
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--damped"));
+    run([
+        "modes",
+        &root("models/paper_example1.toml"),
+        "--controller",
+        &root("models/controllers/paper_example1.toml"),
+    ])
+    .refused(&["--damped"]);
     // a frequency band is not a damped-mode selection
-    let out = bin()
-        .args([
-            "modes",
-            &root("models/paper_example1.toml"),
-            "--damped",
-            "--max-freq",
-            "1",
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("--count"), "{stderr}");
-    assert!(!stderr.contains("panicked"));
+    run([
+        "modes",
+        &root("models/paper_example1.toml"),
+        "--damped",
+        "--max-freq",
+        "1",
+    ])
+    .refused(&["--count"])
+    .no_panic();
 }
 
 /// The free-floating small station closed with the bundled controller
