@@ -4,29 +4,17 @@
 //! in h (CSV and MCAP); the energy account carries the numerical
 //! dissipation; the scene respects `scene_max_segments` and says what it
 //! dropped; `-q` silences the progress log.
+mod cli_common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use cli_common::{dashpot, root};
 
+/// `dashpot simulate ARGS`, asserted to succeed; (stdout, stderr).
 fn simulate(args: &[&str]) -> (String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
-        .arg("simulate")
-        .args(args)
-        .output()
-        .unwrap();
-    let (so, se) = (
-        String::from_utf8_lossy(&out.stdout).to_string(),
-        String::from_utf8_lossy(&out.stderr).to_string(),
-    );
-    assert!(
-        out.status.success(),
-        "simulate {args:?} failed:\n{so}\n{se}"
-    );
-    (so, se)
+    let out = dashpot().arg("simulate").args(args).run().ok();
+    (out.stdout, out.stderr)
 }
 
 /// Header and rows of a CSV file.
