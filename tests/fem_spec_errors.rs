@@ -2,8 +2,9 @@
 //! malformed number, unknown key (named), undefined node set, undefined
 //! mass, zero-length member, bad side — and through the CLI binary a
 //! non-zero exit with that message and no panic.
-use std::process::Command;
+mod cli_common;
 
+use cli_common::{read_json, run};
 use dashpot_fem::spec::parse_spec;
 
 const GOOD: &str = r#"[station]
@@ -123,13 +124,6 @@ fn missing_station_or_chain_is_an_error() {
     assert!(err.contains("heavy"), "{err}");
 }
 
-fn dashpot(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dashpot"))
-        .args(args)
-        .output()
-        .expect("run dashpot")
-}
-
 #[test]
 fn cli_exits_non_zero_with_file_and_line_and_no_panic() {
     let dir = tempfile::tempdir().unwrap();
@@ -151,16 +145,13 @@ fn cli_exits_non_zero_with_file_and_line_and_no_panic() {
     for (text, want) in cases {
         let path = dir.path().join("bad.toml");
         std::fs::write(&path, text).unwrap();
-        let out = dashpot(&["info", path.to_str().unwrap()]);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "must fail: {stderr}");
-        assert_ne!(out.status.code(), Some(101), "panicked: {stderr}");
-        assert!(!stderr.contains("panicked"), "{stderr}");
-        assert!(stderr.contains(want), "expected {want} in: {stderr}");
+        let out = run(["info", path.to_str().unwrap()])
+            .failed()
+            .no_panic()
+            .says(&[want]);
+        assert_ne!(out.status.code(), Some(101), "panicked: {}", out.stderr);
     }
-    let out = dashpot(&["info", dir.path().join("missing.toml").to_str().unwrap()]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"));
+    run(["info", dir.path().join("missing.toml").to_str().unwrap()]).refused(&["missing.toml"]);
 }
 
 #[test]
@@ -169,24 +160,19 @@ fn cli_info_reports_the_model() {
     let path = dir.path().join("good.toml");
     std::fs::write(&path, GOOD).unwrap();
     let json = dir.path().join("info.json");
-    let out = dashpot(&[
+    let stdout = run([
         "info",
         path.to_str().unwrap(),
         "--json",
         json.to_str().unwrap(),
-    ]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ])
+    .ok()
+    .stdout;
     assert!(
         stdout.contains("DOF") && stdout.contains("total mass"),
         "{stdout}"
     );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v = read_json(&json);
     let mesh = parse_spec(GOOD, "good.toml").unwrap();
     let sys = dashpot_fem::assembly::assemble(&mesh).unwrap();
     assert_eq!(v["summary"]["dofs"].as_u64(), Some(sys.n() as u64));
