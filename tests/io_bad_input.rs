@@ -3,9 +3,12 @@
 //! message with the file name and the right line, and through the CLI
 //! (`dashpot generate bad.inp -o OUT`) a non-zero exit, no panic, and no
 //! output file left behind.
+mod cli_common;
+
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::Command;
+
+use cli_common::{dashpot, Run};
 
 const HEAD: &str = "*HEADING\nbad deck\n*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n3, 1, 1, 0\n*MATERIAL, NAME=AL\n*ELASTIC\n70e9, 0.33\n*DENSITY\n2700\n";
 // HEAD has 11 lines; the first line after it is line 12.
@@ -36,17 +39,9 @@ fn library_errors_name_file_and_line() {
     }
 }
 
-fn run_cli(dir: &Path, args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_dashpot"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap();
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+/// `dashpot ARGS` run in `dir`.
+fn run_cli(dir: &Path, args: &[&str]) -> Run {
+    dashpot().current_dir(dir).args(args).run()
 }
 
 #[test]
@@ -55,13 +50,10 @@ fn cli_exits_non_zero_without_panic_or_output() {
     for (what, deck, line, text) in cases() {
         std::fs::write(dir.path().join("bad.inp"), &deck).unwrap();
         for out in ["out.inp", "out.vtu", "outdir"] {
-            let (ok, _, stderr) = run_cli(dir.path(), &["generate", "bad.inp", "-o", out]);
-            assert!(!ok, "{what} -> {out}: exit status 0");
-            assert!(!stderr.contains("panicked"), "{what}: {stderr}");
-            assert!(
-                stderr.contains(&format!("bad.inp:{line}:")) && stderr.contains(text),
-                "{what}: {stderr}"
-            );
+            run_cli(dir.path(), &["generate", "bad.inp", "-o", out])
+                .failed()
+                .no_panic()
+                .says(&[&format!("bad.inp:{line}:"), text]);
             assert!(!dir.path().join(out).exists(), "{what}: {out} left behind");
         }
     }
@@ -77,18 +69,20 @@ fn cli_exits_non_zero_without_panic_or_output() {
 fn cli_generate_writes_every_format_from_a_spec_and_a_deck() {
     let dir = tempfile::tempdir().unwrap();
     let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_small.toml");
-    let (ok, stdout, stderr) = run_cli(
+    let stdout = run_cli(
         dir.path(),
         &["generate", spec.to_str().unwrap(), "-o", "s.inp"],
-    );
-    assert!(ok, "{stderr}");
+    )
+    .ok()
+    .stdout;
     assert!(
         stdout.contains("nodes") && stdout.contains("DOF") && stdout.contains("s.inp"),
         "{stdout}"
     );
     let dof: Vec<&str> = stdout.split_whitespace().collect();
-    let (ok, stdout2, stderr) = run_cli(dir.path(), &["generate", "s.inp", "-o", "s.vtu"]);
-    assert!(ok, "{stderr}");
+    let stdout2 = run_cli(dir.path(), &["generate", "s.inp", "-o", "s.vtu"])
+        .ok()
+        .stdout;
     // the deck has the spec's nodes, elements and DOF
     let summary = |s: &str| {
         s.split(':')
@@ -101,16 +95,15 @@ fn cli_generate_writes_every_format_from_a_spec_and_a_deck() {
             .to_string()
     };
     assert_eq!(summary(&stdout), summary(&stdout2), "{dof:?}");
-    let (ok, _, stderr) = run_cli(
+    run_cli(
         dir.path(),
         &["generate", "s.inp", "-o", "mtx/", "--mass", "lumped"],
-    );
-    assert!(ok, "{stderr}");
+    )
+    .ok();
     for f in ["K.mtx", "M.mtx", "D.mtx", "B.mtx", "dofs.csv"] {
         assert!(dir.path().join("mtx").join(f).is_file(), "{f}");
     }
-    let (ok, _, stderr) = run_cli(dir.path(), &["generate", "s.inp", "-o", "s.xyz"]);
-    assert!(!ok && stderr.contains("unknown output format"), "{stderr}");
+    run_cli(dir.path(), &["generate", "s.inp", "-o", "s.xyz"]).refused(&["unknown output format"]);
     assert!(!dir.path().join("s.xyz").exists());
 }
 
@@ -137,32 +130,25 @@ fn cli_calculix_flavour_refuses_what_calculix_cannot_run() {
     for (what, deck, text) in decks {
         std::fs::write(dir.path().join("m.inp"), deck).unwrap();
         // the Abaqus flavour writes it
-        let (ok, _, stderr) = run_cli(dir.path(), &["generate", "m.inp", "-o", "a.inp"]);
-        assert!(ok, "{what}: {stderr}");
+        run_cli(dir.path(), &["generate", "m.inp", "-o", "a.inp"]).ok();
         std::fs::remove_file(dir.path().join("a.inp")).unwrap();
-        let (ok, _, stderr) = run_cli(
+        run_cli(
             dir.path(),
             &["generate", "m.inp", "-o", "c.inp", "--flavour", "calculix"],
-        );
-        assert!(!ok, "{what}: exit status 0");
-        assert!(!stderr.contains("panicked"), "{what}: {stderr}");
-        assert!(
-            stderr.contains("c.inp") && stderr.contains(text),
-            "{what}: {stderr}"
-        );
+        )
+        .failed()
+        .no_panic()
+        .says(&["c.inp", text]);
         assert!(
             !dir.path().join("c.inp").exists(),
             "{what}: c.inp left behind"
         );
     }
-    let (ok, _, stderr) = run_cli(
+    run_cli(
         dir.path(),
         &["generate", "m.inp", "-o", "c.vtu", "--flavour", "calculix"],
-    );
-    assert!(
-        !ok && stderr.contains("applies to an .inp deck only"),
-        "{stderr}"
-    );
+    )
+    .refused(&["applies to an .inp deck only"]);
     let names: BTreeSet<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
