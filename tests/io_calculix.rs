@@ -20,6 +20,7 @@
 //! Skipped (with a note) only when `ccx` is missing and
 //! `DASHPOT_REQUIRE_EXTERNAL` is unset; with `DASHPOT_REQUIRE_EXTERNAL=1`
 //! a missing `ccx` fails.
+mod cli_common;
 mod io_common;
 
 use std::path::Path;
@@ -311,19 +312,13 @@ fn dashpot_modes(model: &Path, count: usize, dir: &Path) -> Vec<f64> {
         "{}.json",
         model.file_stem().unwrap().to_string_lossy()
     ));
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    cli_common::dashpot()
         .arg("modes")
         .arg(model)
         .args(["--count", &count.to_string(), "-q", "--json"])
         .arg(&json)
-        .output()
-        .expect("dashpot runs");
-    assert!(
-        out.status.success(),
-        "dashpot modes {}: {}",
-        model.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .run()
+        .ok();
     let v: serde_json::Value = serde_json::from_str(&read(&json)).unwrap();
     let modes = v["modes"].as_array().expect("modes");
     assert_eq!(modes.len(), count);
@@ -419,16 +414,15 @@ fn small_station_calculix_deck_lowest_flexible_modes_match_dashpot_modes() {
     // CalculiX side: the deck `dashpot generate --flavour calculix` writes
     // (default 4 B32R per frame), asking ccx for 6 + n modes instead of
     // the default 10
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    let stderr = cli_common::dashpot()
         .arg("generate")
         .arg(&spec)
         .arg("-o")
         .arg(dir.path().join("station.inp"))
         .args(["--flavour", "calculix"])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "dashpot generate: {stderr}");
+        .run()
+        .ok()
+        .stderr;
     assert!(
         !stderr.contains("dropped"),
         "the docked vehicle's rotary inertia is carried, not dropped: {stderr}"

@@ -18,6 +18,7 @@
 //!
 //! Skipped only when no python3 with `vtk` is found and
 //! `DASHPOT_REQUIRE_EXTERNAL` is unset; fails when it is `1`.
+mod cli_common;
 mod io_common;
 
 use std::collections::BTreeSet;
@@ -139,18 +140,13 @@ fn vtk_reads_mode_shape_vtu_and_pvd_as_written() {
     let mesh = load_spec_file(&spec).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let count = 8;
-    let out = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    cli_common::dashpot()
         .arg("modes")
         .arg(&spec)
         .args(["--count", &count.to_string(), "-q", "--vtu"])
         .arg(dir.path().join("shape.vtu"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .run()
+        .ok();
     let pvd = dir.path().join("shape.pvd");
     let run = Command::new(py)
         .args(["-c", SCRIPT])
