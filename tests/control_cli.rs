@@ -9,16 +9,8 @@ mod cli_common;
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use cli_common::{dashpot, read_json as read, workspace as root, Run};
+use cli_common::{dashpot, keys, read_json as read, workspace as root, Run};
 use serde_json::Value;
-
-fn keys(v: &Value) -> BTreeSet<&str> {
-    v.as_object()
-        .expect("object")
-        .keys()
-        .map(|k| k.as_str())
-        .collect()
-}
 
 fn certify(model: &str, controller: &Path, json: &Path, extra: &[&str]) -> Run {
     dashpot()

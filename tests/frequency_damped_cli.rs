@@ -7,9 +7,11 @@
 //! (solved here independently, by the eigenvalues of its companion
 //! matrix). Bad combinations of options are refused with a message.
 mod cli_common;
+mod frequency_common;
 
 use cli_common::{dashpot, read_json, run, workspace as root};
-use faer::{c64, Mat};
+use faer::c64;
+use frequency_common::roots;
 
 /// `dashpot modes MODEL --controller CTRL --damped --count N --json`
 /// (paths relative to the workspace), asserted to succeed; the JSON.
@@ -29,19 +31,6 @@ fn damped_modes_json(model: &str, controller: &str, count: usize) -> serde_json:
         .run()
         .ok();
     read_json(&json)
-}
-
-/// Roots of a polynomial (highest coefficient first).
-fn roots(c: &[f64]) -> Vec<c64> {
-    let deg = c.len() - 1;
-    let mut a = Mat::<f64>::zeros(deg, deg);
-    for j in 0..deg {
-        a[(0, j)] = -c[j + 1] / c[0];
-    }
-    for i in 1..deg {
-        a[(i, i - 1)] = 1.0;
-    }
-    a.eigenvalues().unwrap()
 }
 
 #[test]

@@ -7,7 +7,8 @@ mod frequency_common;
 use dashpot_core::sparse::Pattern;
 use dashpot_core::{DofMap, SecondOrderSystem};
 use dashpot_frequency::qep::{damped_modes, QepParams};
-use faer::{c64, Mat};
+use faer::c64;
+use frequency_common::roots;
 
 fn two_dof(m: [[f64; 2]; 2], d: [[f64; 2]; 2], k: [[f64; 2]; 2]) -> SecondOrderSystem {
     let p = Pattern::from_blocks(2, [[0usize, 1]].iter().map(|b| &b[..]));
@@ -38,20 +39,6 @@ fn char_poly(m: [[f64; 2]; 2], d: [[f64; 2]; 2], k: [[f64; 2]; 2]) -> [f64; 5] {
         a[3] - b[3],
         a[4] - b[4],
     ]
-}
-
-/// Roots of a polynomial (highest coefficient first) from its companion
-/// matrix.
-fn roots(c: &[f64]) -> Vec<c64> {
-    let deg = c.len() - 1;
-    let mut a = Mat::<f64>::zeros(deg, deg);
-    for j in 0..deg {
-        a[(0, j)] = -c[j + 1] / c[0];
-    }
-    for i in 1..deg {
-        a[(i, i - 1)] = 1.0;
-    }
-    a.eigenvalues().unwrap()
 }
 
 fn check_poles(m: [[f64; 2]; 2], d: [[f64; 2]; 2], k: [[f64; 2]; 2]) {

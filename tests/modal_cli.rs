@@ -9,19 +9,10 @@ mod cli_common;
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use cli_common::{dashpot, read_json, workspace};
-use serde_json::Value;
+use cli_common::{dashpot, keys, read_json, workspace};
 
 fn model() -> String {
     workspace("models/station_small.toml")
-}
-
-fn keys(v: &Value) -> BTreeSet<&str> {
-    v.as_object()
-        .expect("object")
-        .keys()
-        .map(|k| k.as_str())
-        .collect()
 }
 
 #[test]

@@ -12,6 +12,7 @@
 //! let out = dashpot().current_dir(dir).arg("report").arg(&model).run();
 //! ```
 #![allow(dead_code)]
+use std::collections::BTreeSet;
 use std::ffi::{OsStr, OsString};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -37,6 +38,15 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The keys of a JSON object (for exact-schema checks).
+pub fn keys(v: &serde_json::Value) -> BTreeSet<&str> {
+    v.as_object()
+        .unwrap_or_else(|| panic!("not a JSON object: {v}"))
+        .keys()
+        .map(|k| k.as_str())
+        .collect()
 }
 
 /// `dashpot` with its arguments, not yet run.

@@ -164,6 +164,20 @@ pub fn dense_undamped(sys: &SecondOrderSystem) -> Vec<f64> {
     w
 }
 
+/// Roots of a polynomial (highest coefficient first): the eigenvalues of
+/// its companion matrix (dense, independent of dashpot's solvers).
+pub fn roots(c: &[f64]) -> Vec<c64> {
+    let deg = c.len() - 1;
+    let mut a = Mat::<f64>::zeros(deg, deg);
+    for j in 0..deg {
+        a[(0, j)] = -c[j + 1] / c[0];
+    }
+    for i in 1..deg {
+        a[(i, i - 1)] = 1.0;
+    }
+    a.eigenvalues().unwrap()
+}
+
 /// `P(s) = s²M + sD + K` densely (complex).
 pub fn dense_pencil(sys: &SecondOrderSystem, s: c64) -> Mat<c64> {
     let n = sys.n();
