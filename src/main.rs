@@ -7,7 +7,7 @@ fn main() -> ExitCode {
     match dashpot_cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", dashpot_cli::error_message(&e));
             ExitCode::FAILURE
         }
     }

@@ -37,3 +37,52 @@ fn init_logging(verbose: u8, quiet: bool) {
         .with_target(false)
         .try_init();
 }
+
+/// The one-line message of an error and its causes, `outer: cause: …`,
+/// as `{e:#}` would print it but without repeating a cause that its
+/// parent's message already ends with (library errors such as
+/// `"{path}: {source}"` show their source and also return it from
+/// `source()`, for callers that print only the top message).
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.ends_with(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_message;
+
+    #[test]
+    fn a_cause_already_in_its_parents_message_is_printed_once() {
+        #[derive(Debug)]
+        struct Io {
+            source: std::io::Error,
+        }
+        impl std::fmt::Display for Io {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "m.toml: {}", self.source)
+            }
+        }
+        impl std::error::Error for Io {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.source)
+            }
+        }
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Io { source: io }).context("loading the controller");
+        assert_eq!(
+            error_message(&e),
+            "loading the controller: m.toml: no such file"
+        );
+        // a cause the parent does not show is kept
+        let e = anyhow::anyhow!("disk full").context("writing report.html");
+        assert_eq!(error_message(&e), "writing report.html: disk full");
+    }
+}
