@@ -57,14 +57,13 @@ fn direct_frf_equals_dense_complex_solve() {
             // the complex-symmetric LDLᵀ needed no LU at these frequencies
             assert_eq!(h.info.lu_fallbacks, 0, "{:?}", h.info);
             assert!(h.info.nnz_l > 0);
-            // one refinement estimate per frequency: this model is well
-            // conditioned, so every point is good to ~10 digits or better
-            assert_eq!(h.info.error_estimate.len(), omegas.len());
-            for &e in &h.info.error_estimate {
-                assert!(e.is_finite() && (0.0..1e-10).contains(&e), "{e}");
-            }
-        } else {
-            assert!(h.info.error_estimate.is_empty());
+        }
+        // one refinement estimate per frequency with either factorization:
+        // this model is well conditioned, so every point is good to ~10
+        // digits or better
+        assert_eq!(h.info.error_estimate.len(), omegas.len());
+        for &e in &h.info.error_estimate {
+            assert!(e.is_finite() && (0.0..1e-10).contains(&e), "{e}");
         }
         check_against_dense(&sys, &h, &omegas);
     }

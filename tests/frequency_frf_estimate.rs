@@ -20,11 +20,16 @@
 //! `f64` entries of `K`, `M`, `D` and the `f64` frequency; its error is
 //! ≈ 10⁻³² times the same amplification (≤ 10¹⁴ here), and it is checked
 //! against the same elimination run from the other end of the chain.
+//!
+//! Both factorizations of the direct method are checked: the
+//! complex-symmetric LDLᵀ and the pivoting LU it falls back to (whose
+//! points get the same refinement step; with the LU on every point the
+//! estimate tracks the true error within the same bounds).
 mod frequency_common;
 
 use dashpot_core::sparse::{self, Pattern};
 use dashpot_core::{DofMap, SecondOrderSystem};
-use dashpot_frequency::frf::{direct, Frf, FrfParams, Input, Output, Quantity};
+use dashpot_frequency::frf::{direct_with, DirectSolver, Frf, FrfParams, Input, Output, Quantity};
 use faer::c64;
 use frequency_common::Lcg;
 
@@ -383,45 +388,51 @@ fn error_estimate_tracks_the_true_error_of_an_ill_conditioned_resonance() {
             .chain(OFF.iter().map(|c| c * w0))
             .chain(GOOD.iter().map(|c| c * w_top))
             .collect();
-        let h = direct(
-            &sys,
-            &FrfParams {
-                inputs: vec![Input::Dof(inp)],
-                outputs: outs
-                    .iter()
-                    .map(|&o| Output::Dof(o, Quantity::Displacement))
-                    .collect(),
-                omegas: omegas.clone(),
-            },
-        )
-        .unwrap();
-        // every point by the LDLᵀ, so every point has an estimate
-        assert_eq!(h.info.lu_fallbacks, 0, "{:?}", h.info);
-        let mut errors = Vec::new();
-        for (f, &w) in omegas.iter().enumerate() {
-            let (top_down, bottom_up) = reference(&sys, w, inp);
-            // the reference is determined: the other elimination order agrees
-            for &d in &outs {
-                let dev = (top_down[d] - bottom_up[d]).norm() / top_down[d].norm();
-                assert!(dev < 1e-14, "reference at {w}: orders differ by {dev:e}");
+        let params = FrfParams {
+            inputs: vec![Input::Dof(inp)],
+            outputs: outs
+                .iter()
+                .map(|&o| Output::Dof(o, Quantity::Displacement))
+                .collect(),
+            omegas: omegas.clone(),
+        };
+        // the LDLᵀ, and the pivoting LU the LDLᵀ falls back to (its points
+        // get the same refinement step)
+        for solver in [DirectSolver::Ldlt, DirectSolver::Lu] {
+            let h = direct_with(&sys, &params, solver).unwrap();
+            let lu_points = if solver == DirectSolver::Lu {
+                omegas.len()
+            } else {
+                0
+            };
+            assert_eq!(h.info.lu_fallbacks, lu_points, "{:?}", h.info);
+            let mut errors = Vec::new();
+            for (f, &w) in omegas.iter().enumerate() {
+                let (top_down, bottom_up) = reference(&sys, w, inp);
+                // the reference is determined: the other elimination order agrees
+                for &d in &outs {
+                    let dev = (top_down[d] - bottom_up[d]).norm() / top_down[d].norm();
+                    assert!(dev < 1e-14, "reference at {w}: orders differ by {dev:e}");
+                }
+                let t = true_error(&h, f, &top_down, &outs);
+                let e = h.info.error_estimate[f];
+                eprintln!("{solver:?} k_s/k_g {contrast:e}, zeta {zeta:e}: omega {w:.9e}: true {t:.2e}, estimate {e:.2e}");
+                errors.push((t, e));
             }
-            let t = true_error(&h, f, &top_down, &outs);
-            let e = h.info.error_estimate[f];
-            eprintln!("k_s/k_g {contrast:e}, zeta {zeta:e}: omega {w:.9e}: true {t:.2e}, estimate {e:.2e}");
-            errors.push((t, e));
-        }
-        let case = format!("k_s/k_g = {contrast:e}, zeta = {zeta:e}, peak at {wp} rad/s");
-        if let Err(why) = verdict(&errors) {
-            panic!("{case}: {why}");
-        }
-        // the checks can fail: an estimate that is always 0, always tiny or
-        // always "not determined" does not pass them
-        for fake in [0.0, 1e-13, 1e-3, 1.0] {
-            let faked: Vec<(f64, f64)> = errors.iter().map(|&(t, _)| (t, fake)).collect();
-            assert!(
-                verdict(&faked).is_err(),
-                "{case}: a constant estimate {fake:e} passes"
-            );
+            let case =
+                format!("{solver:?}: k_s/k_g = {contrast:e}, zeta = {zeta:e}, peak at {wp} rad/s");
+            if let Err(why) = verdict(&errors) {
+                panic!("{case}: {why}");
+            }
+            // the checks can fail: an estimate that is always 0, always tiny or
+            // always "not determined" does not pass them
+            for fake in [0.0, 1e-13, 1e-3, 1.0] {
+                let faked: Vec<(f64, f64)> = errors.iter().map(|&(t, _)| (t, fake)).collect();
+                assert!(
+                    verdict(&faked).is_err(),
+                    "{case}: a constant estimate {fake:e} passes"
+                );
+            }
         }
     }
 }

@@ -145,11 +145,12 @@ pub struct FrfInfo {
     pub lu_fallbacks: usize,
     pub threads: usize,
     pub seconds: f64,
-    /// Direct LDLᵀ only, per frequency: the relative change of the
+    /// Direct method only, per frequency: the relative change of the
     /// responses under one step of iterative refinement,
-    /// `max_oi |H_o δ_i| / |H_oi|` with `δ = P̂⁻¹(B − P X)` — the usual
-    /// first-order estimate of the relative error of `H` at that point
-    /// (NaN where the LU fallback solved it). Backward stability bounds the
+    /// `max_oi |H_o δ_i| / |H_oi|` with `δ = P̂⁻¹(B − P X)` and `P̂` the
+    /// factorization that solved the point (LDLᵀ, or the LU where it fell
+    /// back) — the usual first-order estimate of the relative error of `H`
+    /// at that point. Backward stability bounds the
     /// residual, not this: near a resonance narrower than the model's
     /// rounding (`2ζω² ≲ ε ‖K‖/‖M‖` on an ill-conditioned free-floating
     /// frame) the response is determined only to this many digits. The
@@ -371,7 +372,10 @@ impl LuPath {
         Ok(LuPath { symbolic, scratch })
     }
 
-    /// Factors `P` (values `vals`) and solves for every column of `rhs`.
+    /// Factors `P` (values `vals`), solves for every column of `rhs` and
+    /// does the same refinement step as the LDLᵀ path: `delta` (`n × ni`,
+    /// column major) receives `P̂⁻¹(B − P X)`.
+    #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
         lu: &mut NumericLu<usize, c64>,
@@ -379,6 +383,7 @@ impl LuPath {
         pattern: &dashpot_core::sparse::Pattern,
         vals: &[c64],
         rhs: &mut Mat<c64>,
+        delta: &mut [c64],
         w: f64,
     ) -> Result<()> {
         let buf = buf.get_or_insert_with(|| MemBuffer::new(self.scratch));
@@ -390,7 +395,25 @@ impl LuPath {
                 at: format!("omega = {w:e} rad/s"),
                 reason: format!("{e:?}"),
             })?;
+        let (n, ni) = (rhs.nrows(), rhs.ncols());
+        for j in 0..ni {
+            for i in 0..n {
+                delta[j * n + i] = rhs[(i, j)];
+            }
+        }
         lu_ref.solve_in_place_with_conj(Conj::No, rhs.as_mut(), Par::Seq, MemStack::new(buf));
+        let x: Vec<c64> = (0..ni)
+            .flat_map(|j| (0..n).map(move |i| (i, j)))
+            .map(|ij| rhs[ij])
+            .collect();
+        backward_error(pattern, vals, &x, delta, ni);
+        let mut r = Mat::<c64>::from_fn(n, ni, |i, j| delta[j * n + i]);
+        lu_ref.solve_in_place_with_conj(Conj::No, r.as_mut(), Par::Seq, MemStack::new(buf));
+        for j in 0..ni {
+            for i in 0..n {
+                delta[j * n + i] = r[(i, j)];
+            }
+        }
         Ok(())
     }
 }
@@ -501,8 +524,9 @@ pub fn direct_with(
                         rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
                     }
                 }
+                // every path leaves the refinement step δ = P̂⁻¹(B − PX)
+                // in res for the error estimate
                 let mut done = false;
-                let mut refine = false;
                 if let Some(f) = ldlt.as_mut() {
                     if f.factor(vals, PIVOT_TOL).is_ok() {
                         // all inputs in one block solve and one residual pass
@@ -524,7 +548,6 @@ pub fn direct_with(
                             // one refinement step as an error estimate:
                             // res = B − PX on exit, δ = P̂⁻¹ res
                             f.solve_block_in_place(res, ni);
-                            refine = true;
                         }
                     }
                     if !done {
@@ -538,7 +561,7 @@ pub fn direct_with(
                         at: "symbolic analysis".into(),
                         reason: e.to_string(),
                     })?;
-                    path.solve(lu, buf, pencil.pattern(), vals, rhs, w)?;
+                    path.solve(lu, buf, pencil.pattern(), vals, rhs, res, w)?;
                 }
                 let mut out = vec![c64::new(0.0, 0.0); no * ni];
                 let mut change = vec![c64::new(0.0, 0.0); no * ni];
@@ -548,28 +571,23 @@ pub fn direct_with(
                         let coef = s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
                         for i in 0..ni {
                             out[o * ni + i] += coef * rhs[(d, i)];
-                            if refine {
-                                change[o * ni + i] += coef * res[i * n + d];
-                            }
+                            change[o * ni + i] += coef * res[i * n + d];
                         }
                     }
                 }
-                let estimate = if refine {
-                    out.iter()
-                        .zip(&change)
-                        .map(|(h, dh)| {
-                            if h.norm() > 0.0 {
-                                dh.norm() / h.norm()
-                            } else if dh.norm() > 0.0 {
-                                f64::INFINITY
-                            } else {
-                                0.0
-                            }
-                        })
-                        .fold(0.0, f64::max)
-                } else {
-                    f64::NAN
-                };
+                let estimate = out
+                    .iter()
+                    .zip(&change)
+                    .map(|(h, dh)| {
+                        if h.norm() > 0.0 {
+                            dh.norm() / h.norm()
+                        } else if dh.norm() > 0.0 {
+                            f64::INFINITY
+                        } else {
+                            0.0
+                        }
+                    })
+                    .fold(0.0, f64::max);
                 if out.iter().any(|z| !z.is_finite()) {
                     return Err(FrequencyError::Factorization {
                         at: format!("omega = {w:e} rad/s"),
@@ -609,10 +627,7 @@ pub fn direct_with(
             },
             threads: rayon::current_num_threads(),
             seconds: t0.elapsed().as_secs_f64(),
-            error_estimate: match solver {
-                DirectSolver::Ldlt => error_estimate,
-                DirectSolver::Lu => Vec::new(),
-            },
+            error_estimate,
         },
     })
 }

@@ -220,7 +220,7 @@ pub fn krylov_response(
 pub fn direct_accuracy_line(h: &Frf) -> String {
     const DIGITS3: f64 = 1e-3;
     let Some((k, worst)) = h.info.worst_error_estimate() else {
-        return "direct: no refinement estimate (LU at every frequency)".into();
+        return "direct: no finite refinement estimate (a response exactly zero at every frequency?)".into();
     };
     let f = h.omegas[k] / (2.0 * std::f64::consts::PI);
     let above = h
