@@ -3,8 +3,7 @@
 //! dense tall-skinny products through faer's gemm, and a small
 //! deterministic random generator for start vectors.
 use dashpot_core::SparseMat;
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::{MatMut, MatRef, Par};
 use rayon::prelude::*;
 
 pub use dashpot_core::tall::{combine, inner, row_chunks, subtract, ROW_CHUNK};
@@ -193,34 +192,24 @@ pub fn transformed_gram(
     par: Par,
 ) -> faer::Mat<f64> {
     let (n, b) = (w.nrows(), r.ncols());
+    // one chunk: cache-sized blocks of `W R` and `MW R` (reused buffers,
+    // so no allocation the size of a chunk), each block's Gram matrix
+    // added into the chunk's
     let part = |r0: usize, rows: usize| {
-        let mut q = faer::Mat::<f64>::zeros(rows, b);
-        let mut mq = faer::Mat::<f64>::zeros(rows, b);
-        matmul(
-            q.as_mut(),
-            Accum::Replace,
-            w.subrows(r0, rows),
-            r,
-            1.0,
-            Par::Seq,
-        );
-        matmul(
-            mq.as_mut(),
-            Accum::Replace,
-            mw.subrows(r0, rows),
-            r,
-            1.0,
-            Par::Seq,
-        );
+        let mut q = faer::Mat::<f64>::zeros(GRAM_ROWS.min(rows), b);
+        let mut mq = faer::Mat::<f64>::zeros(GRAM_ROWS.min(rows), b);
         let mut g = faer::Mat::<f64>::zeros(b, b);
-        matmul(
-            g.as_mut(),
-            Accum::Replace,
-            q.transpose(),
-            mq.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let mut gb = faer::Mat::<f64>::zeros(b, b);
+        let mut s = 0;
+        while s < rows {
+            let m = GRAM_ROWS.min(rows - s);
+            let (mut qs, mut mqs) = (q.as_mut().subrows_mut(0, m), mq.as_mut().subrows_mut(0, m));
+            combine(w.subrows(r0 + s, m), r, qs.as_mut(), Par::Seq);
+            combine(mw.subrows(r0 + s, m), r, mqs.as_mut(), Par::Seq);
+            inner(qs.as_ref(), mqs.as_ref(), gb.as_mut(), Par::Seq);
+            g += &gb;
+            s += m;
+        }
         g
     };
     let chunks = n.div_ceil(ROW_CHUNK);
@@ -241,6 +230,10 @@ pub fn transformed_gram(
             .reduce(|| faer::Mat::zeros(b, b), add)
     }
 }
+
+/// Rows per cache block of [`transformed_gram`] (two `GRAM_ROWS × b`
+/// blocks stay in L1/L2 between their write and their Gram product).
+const GRAM_ROWS: usize = 512;
 
 /// Below this length the level-1 kernels ([`dot`], [`axpy`]) run
 /// sequentially: they are memory-bound, and the within-block
