@@ -45,6 +45,21 @@ fn block_product<const ABS: bool>(
     if b == 0 {
         return;
     }
+    if b > MAX_WIDTH {
+        // wider blocks go in balanced column groups of at most MAX_WIDTH
+        // (one more pass over A per group, but each with its row of
+        // accumulators in registers: the run-time-width loop keeps them in
+        // memory and was 3-5x slower per column at b = 21)
+        let groups = b.div_ceil(MAX_WIDTH);
+        let mut c0 = 0;
+        for gi in 0..groups {
+            let g = (b - c0).div_ceil(groups - gi);
+            let cols = c0 * n..(c0 + g) * n;
+            block_product::<ABS>(a, &x[cols.clone()], &mut y[cols], g, scratch);
+            c0 += g;
+        }
+        return;
+    }
     scratch.resize(2 * n * b, 0.0);
     let (xr, out_r) = scratch.split_at_mut(n * b);
     let csc = Csc {
@@ -71,6 +86,7 @@ fn block_product<const ABS: bool>(
     let prod = |(r0, out): (usize, &mut [f64])| {
         let j0 = r0 * STAGE_ROWS;
         match b {
+            1 => product_rows::<1, ABS>(csc, xr, out, j0),
             2 => product_rows::<2, ABS>(csc, xr, out, j0),
             3 => product_rows::<3, ABS>(csc, xr, out, j0),
             4 => product_rows::<4, ABS>(csc, xr, out, j0),
@@ -78,7 +94,7 @@ fn block_product<const ABS: bool>(
             6 => product_rows::<6, ABS>(csc, xr, out, j0),
             7 => product_rows::<7, ABS>(csc, xr, out, j0),
             8 => product_rows::<8, ABS>(csc, xr, out, j0),
-            _ => product_rows_dyn::<ABS>(csc, xr, out, j0, b),
+            _ => unreachable!("b ≤ MAX_WIDTH"),
         }
     };
     if n < PAR_MIN_ROWS {
@@ -99,6 +115,10 @@ fn block_product<const ABS: bool>(
         y.par_chunks_mut(n).enumerate().for_each(back);
     }
 }
+
+/// The widest block [`sym_matmat`] and [`abs_matmat`] run in one pass
+/// (the widths with a compiled kernel).
+const MAX_WIDTH: usize = 8;
 
 /// Rows per parallel task of the block products (large tasks: few
 /// synchronisations on a loaded machine).
@@ -141,21 +161,6 @@ fn product_rows<const B: usize, const ABS: bool>(
             }
         }
         o.copy_from_slice(&acc);
-    }
-}
-
-/// [`product_rows`] for a width known only at run time.
-#[inline]
-fn product_rows_dyn<const ABS: bool>(a: Csc<'_>, xr: &[f64], out: &mut [f64], j0: usize, b: usize) {
-    for (jj, o) in out.chunks_exact_mut(b).enumerate() {
-        let j = j0 + jj;
-        o.fill(0.0);
-        for k in a.cp[j]..a.cp[j + 1] {
-            let (i, v) = a.entry::<ABS>(k);
-            for (oc, xc) in o.iter_mut().zip(&xr[i * b..(i + 1) * b]) {
-                *oc += v * xc;
-            }
-        }
     }
 }
 
