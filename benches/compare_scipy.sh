@@ -52,7 +52,27 @@ M = scipy.io.mmread(f"{work}/mtx/M.mtx").tocsc()
 t1 = time.perf_counter()
 vals = sla.eigsh(K, k=20, M=M, sigma=sigma, which="LM", return_eigenvectors=True)[0]
 t2 = time.perf_counter()
-json.dump({"read_s": t1 - t0, "eigsh_s": t2 - t1, "sigma": sigma,
+# the same solve again, split: SuperLU of K - sigma M alone, then eigsh with
+# that factorization as OPinv, its solves counted and timed (what is left
+# is ARPACK itself and the M products)
+t3 = time.perf_counter()
+A = (K - sigma * M).tocsc()
+lu = sla.splu(A)
+t4 = time.perf_counter()
+solves = [0, 0.0]
+def opinv(x):
+    s = time.perf_counter()
+    y = lu.solve(np.asarray(x).ravel())
+    solves[0] += 1
+    solves[1] += time.perf_counter() - s
+    return y
+OP = sla.LinearOperator(K.shape, matvec=opinv, dtype=float)
+vals2 = sla.eigsh(K, k=20, M=M, sigma=sigma, which="LM", OPinv=OP, return_eigenvectors=True)[0]
+t5 = time.perf_counter()
+split = {"form_and_splu_s": t4 - t3, "nnz_lu": int(lu.L.nnz + lu.U.nnz),
+         "solves": solves[0], "solves_s": solves[1],
+         "arpack_rest_s": (t5 - t4) - solves[1], "total_s": t5 - t3}
+json.dump({"read_s": t1 - t0, "eigsh_s": t2 - t1, "sigma": sigma, "split": split,
            "eigenvalues": sorted(float(v) for v in vals), "n": int(K.shape[0]),
            "scipy": scipy.__version__, "numpy": np.__version__},
           open(f"{work}/scipy-{rep}.json", "w"))
@@ -102,8 +122,11 @@ res = {
                 "nnz_l": solver["nnz_l"], "flops_per_factorization": solver["flops"],
                 "completeness": d["completeness"]},
     "scipy": {"eigsh_s": med(x["eigsh_s"] for x in S), "read_mtx_s": med(x["read_s"] for x in S),
-              "process_wall_s": med(x for x, _ in st), "peak_rss_gb": max(x for _, x in st),
-              "version": S[0]["scipy"], "numpy": S[0]["numpy"]},
+              # the process also ran the instrumented second eigsh: not counted
+              "process_wall_s": med(x - s["split"]["total_s"] for (x, _), s in zip(st, S)),
+              "peak_rss_gb": max(x for _, x in st),
+              "version": S[0]["scipy"], "numpy": S[0]["numpy"],
+              "split": {key: med(x["split"][key] for x in S) for key in S[0]["split"]}},
     "load_average_1min": {"min": min(loads), "max": max(loads)},
     "max_relative_eigenvalue_difference_flexible": diff,
     "max_zero_mode_difference_over_first_flexible": zero_diff,
@@ -127,11 +150,16 @@ Lanczos used after its shift placement). scipy {sp['version']}, numpy {sp['numpy
 
 - speed-up, solve: **{res['speedup_solve']:.1f}×**; whole process: {res['speedup_process']:.1f}×
   (dashpot's process includes model generation and assembly; scipy's includes
-  reading the .mtx files, {sp['read_mtx_s']:.2f} s).
+  reading the .mtx files, {sp['read_mtx_s']:.2f} s, and excludes the instrumented
+  second eigsh below).
 - dashpot solve split: ordering {dp['time_split_s']['ordering']:.2f} s, factorization
   {dp['time_split_s']['factorization']:.2f} s ({dp['factorizations']} factorizations),
   solves {dp['time_split_s']['solves']:.2f} s, orthogonalization {dp['time_split_s']['orthogonalization']:.2f} s;
   nnz(L) = {dp['nnz_l']}.
+- scipy split (a second, instrumented eigsh per run, medians): forming
+  K − σM and SuperLU {sp['split']['form_and_splu_s']:.2f} s (nnz(L+U) = {sp['split']['nnz_lu']:.0f}),
+  {sp['split']['solves']:.0f} solves {sp['split']['solves_s']:.2f} s, ARPACK and M products
+  {sp['split']['arpack_rest_s']:.2f} s (total {sp['split']['total_s']:.2f} s).
 - completeness (dashpot): found {dp['completeness']['found']} of {dp['completeness']['expected']}
   below λ = {dp['completeness']['below_eigenvalue']:.6e}; scipy gives no such proof.
 - largest relative eigenvalue difference of the flexible modes: {diff:.1e};
