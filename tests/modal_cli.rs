@@ -131,3 +131,69 @@ fn modes_json_matches_the_issue_schema_and_is_consistent() {
     }
     assert!(!Path::new(&dir.path().join("shape-013.vtu")).exists());
 }
+
+/// Every mode of a 1,002-DOF station (the medium layout with one element
+/// per member): Lanczos slicing used to stop near the top of the spectrum
+/// ("902 eigenvalue(s) found ... no more could be generated"); at least
+/// half of a small model's spectrum is now solved as a dense pencil and
+/// proven by the same Sturm count.
+#[test]
+fn every_mode_of_a_small_station_is_found_and_proven() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = std::fs::read_to_string(workspace("models/station_medium.toml")).unwrap();
+    let spec: String = spec
+        .lines()
+        .map(|l| {
+            if l.trim_start().starts_with("refine =") {
+                "refine = 1"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let model = cli_common::write(dir.path(), "station_r1.toml", &spec);
+    let json = dir.path().join("all.json");
+    let out = dashpot()
+        .args(["-q", "modes"])
+        .arg(&model)
+        .args(["--count", "1002", "--json"])
+        .arg(&json)
+        .run()
+        .ok()
+        .stdout;
+    assert!(
+        out.contains("completeness: found 1002 of 1002 eigenvalues below"),
+        "{out}"
+    );
+    assert!(out.contains("dense pencil"), "{out}");
+    let doc = read_json(&json);
+    assert_eq!(doc["dof"], 1002);
+    assert_eq!(doc["rigid_body_modes"], 6);
+    let modes = doc["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 1002);
+    let lambda: Vec<f64> = modes
+        .iter()
+        .map(|m| m["eigenvalue"].as_f64().unwrap())
+        .collect();
+    assert!(lambda.windows(2).all(|w| w[0] <= w[1]), "not sorted");
+    for m in modes {
+        let r = m["residual"].as_f64().unwrap();
+        assert!(r < 1e-7, "mode {}: residual {r:e}", m["index"]);
+        let g = m["generalized_mass"].as_f64().unwrap();
+        assert!(
+            (g - 1.0).abs() < 1e-12,
+            "mode {}: generalized mass {g}",
+            m["index"]
+        );
+    }
+    // the effective masses of the whole spectrum add up to the total mass
+    // in every direction
+    for d in 0..6 {
+        let sum: f64 = modes
+            .iter()
+            .map(|m| m["effective_mass_fraction"][d].as_f64().unwrap())
+            .sum();
+        assert!((sum - 1.0).abs() < 1e-6, "direction {d}: {sum}");
+    }
+}

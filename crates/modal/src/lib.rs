@@ -40,6 +40,7 @@
 pub mod analysis;
 mod dense;
 pub mod error;
+mod full;
 pub mod kernels;
 mod lanczos;
 pub mod operator;

@@ -193,6 +193,11 @@ pub struct ModalInfo {
     /// Upper bound on the number of finite eigenvalues (`n` minus the zero
     /// diagonal entries of `M`).
     pub rank_bound: usize,
+    /// The pencil was solved densely instead of by Lanczos: a small model
+    /// (≤ 2,000 DOF) with at least half of its finite spectrum requested
+    /// (completeness is proven by the same Sturm count). Its time is
+    /// counted as orthogonalization.
+    pub dense: bool,
     /// Rounding level of the zero modes against the first flexible
     /// eigenvalue (`None` without both).
     pub conditioning: Option<Conditioning>,

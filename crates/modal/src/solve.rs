@@ -19,6 +19,7 @@ use faer::Mat;
 
 use crate::dense::sym_gen_eig;
 use crate::error::{ModalError, Result};
+use crate::full;
 use crate::kernels::{self, par_for, view, view_mut, SplitMix64};
 use crate::lanczos::{self, LanczosConfig, Locked, Stats};
 use crate::operator::{ShiftInvert, ShiftedPencil};
@@ -286,6 +287,70 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
 
     if goal == 0 {
         final_check = Some((lam_hi.unwrap_or(sigma0), base));
+    }
+    // most of a small model's finite spectrum: the dense pencil (see
+    // `full`), proven by the same Sturm count; Lanczos if it disagrees
+    let dense_wanted = n <= full::DENSE_MAX
+        && open_below
+        && base == 0
+        && lam_hi.is_none()
+        && goal as f64 >= full::DENSE_FRACTION * rank_bound as f64;
+    if final_check.is_none() && dense_wanted {
+        let t = Instant::now();
+        if let Some(all) = full::finite_spectrum(K, M, sigma0, params.rigid_tol) {
+            info.dense = true;
+            let lam = &all.lambda;
+            let zero_level = all.zero_level.iter().copied().fold(0.0, f64::max);
+            let mut t_end = goal.min(lam.len());
+            while t_end > 0
+                && t_end < lam.len()
+                && in_cluster(lam[t_end - 1], lam[t_end], params, zero_level)
+            {
+                t_end += 1;
+            }
+            let sigma_c = match (t_end, lam.len()) {
+                (0, _) => None,
+                (t, len) if t < len => Some(0.5 * (lam[t - 1] + lam[t])),
+                (t, _) => {
+                    let last = lam[t - 1];
+                    Some(last + (last - sigma0).abs().max(lambda_floor))
+                }
+            };
+            stats.orth_seconds += t.elapsed().as_secs_f64();
+            if let Some(sigma_c) = sigma_c {
+                let op_c = factor(sigma_c, &mut info)?;
+                let expected = op_c.count_below() - base;
+                let got = lam.iter().filter(|&&l| l < op_c.sigma()).count();
+                sink.emit(&ModalEvent::SturmCheck {
+                    lower: sigma0,
+                    sigma: op_c.sigma(),
+                    expected,
+                    found: got,
+                });
+                if got == expected {
+                    if t_end < goal && op_c.count_below() < rank_bound {
+                        // fewer finite eigenvalues than asked, and no count
+                        // reaches the bound on their number: as for Lanczos,
+                        // a short list is not called complete
+                        return Err(ModalError::Unproven {
+                            found: expected,
+                            wanted: goal,
+                            upper: op_c.sigma(),
+                            count: op_c.count_below(),
+                            rank_bound,
+                        });
+                    }
+                    final_check = Some((op_c.sigma(), op_c.count_below()));
+                    locked = all;
+                } else {
+                    tracing::warn!(
+                        "modal: the dense solve found {got} eigenvalue(s) below σ = {:.4e}, the Sturm count {expected}: solving by Lanczos instead",
+                        op_c.sigma()
+                    );
+                    info.dense = false;
+                }
+            }
+        }
     }
     'slices: while final_check.is_none() {
         let first_slice = sigma_cur == sigma0;

@@ -284,3 +284,38 @@ fn a_two_mass_free_chain_returns_both_modes() {
         }
     }
 }
+
+#[test]
+fn most_of_a_small_spectrum_is_solved_densely_and_proven() {
+    // three free–free chains of 60: 180 finite eigenvalues in exact
+    // triples. Asking for all of them (or more than half) takes the
+    // dense path; the Sturm count still proves the list, clusters stay
+    // whole, and every eigenvalue matches the analytic one
+    let (K, M) = three_chains();
+    let exact = free_free_eigenvalues(60, 1.0e6, 1.0);
+    for (count, returned) in [(180, 180), (100, 102), (400, 180)] {
+        let r = solve(&K, &M, &ModalParams::lowest(count)).unwrap();
+        assert!(r.info.dense, "count {count}: Lanczos was used");
+        assert_eq!(r.modes.len(), returned, "count {count}");
+        assert_eq!(r.completeness.found, r.completeness.expected);
+        assert_eq!(r.completeness.expected, returned);
+        assert_eq!(r.rigid_body_modes, 3);
+        for m in &r.modes {
+            let want = exact[(m.index - 1) / 3];
+            if m.rigid_body {
+                assert!(m.eigenvalue.abs() < 1e-6, "{}", m.eigenvalue);
+            } else {
+                assert!(
+                    rel(m.eigenvalue, want) < 1e-10,
+                    "{} vs {want}",
+                    m.eigenvalue
+                );
+            }
+            assert!(rel_residual(&K, &M, m.eigenvalue, &m.vector) < 1e-8 || m.rigid_body);
+            assert!((m_inner(&M, &m.vector, &m.vector) - 1.0).abs() < 1e-12);
+        }
+    }
+    // a few modes of the same model stay with Lanczos
+    let r = solve(&K, &M, &ModalParams::lowest(12)).unwrap();
+    assert!(!r.info.dense);
+}

@@ -180,6 +180,11 @@ fn print_table(r: &ModalResult, part: &Participation) {
         i.time.solves,
         i.time.orthogonalization
     );
+    if i.dense {
+        println!(
+            "solved as a dense pencil (at least half of a small model's spectrum requested; its time is under orthogonalization), proven by the same Sturm count"
+        );
+    }
     if let Some(c) = &i.conditioning {
         println!(
             "zero-mode rounding floor {:.3e} (largest zero eigenvalue {:.3e}); first flexible eigenvalue {:.6e}: ratio {:.3e}{}",
