@@ -19,7 +19,9 @@ fn model() -> String {
 fn modes_json_matches_the_issue_schema_and_is_consistent() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("modes.json");
-    let vtu = dir.path().join("shape.vtu");
+    // into a folder that does not exist yet: `modes` makes it
+    let shapes = dir.path().join("shapes");
+    let vtu = shapes.join("shape.vtu");
     let stdout = dashpot()
         .args(["-q", "modes", &model(), "--count", "12", "--json"])
         .arg(&json)
@@ -121,15 +123,15 @@ fn modes_json_matches_the_issue_schema_and_is_consistent() {
     assert!(stdout.contains("zero-mode rounding floor"), "{stdout}");
 
     // mode shapes
-    let pvd = std::fs::read_to_string(dir.path().join("shape.pvd")).unwrap();
+    let pvd = std::fs::read_to_string(shapes.join("shape.pvd")).unwrap();
     for k in 1..=12 {
         let name = format!("shape-{k:03}.vtu");
-        let file = dir.path().join(&name);
+        let file = shapes.join(&name);
         let text = std::fs::read_to_string(&file).unwrap();
         assert!(text.contains("<VTKFile") && text.contains("mode_shape"));
         assert!(pvd.contains(&name), "{name} not in the collection");
     }
-    assert!(!Path::new(&dir.path().join("shape-013.vtu")).exists());
+    assert!(!Path::new(&shapes.join("shape-013.vtu")).exists());
 }
 
 /// Every mode of a 1,002-DOF station (the medium layout with one element

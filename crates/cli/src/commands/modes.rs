@@ -19,6 +19,27 @@ use super::generate::MassArg;
 
 /// Arguments of `dashpot modes` (a plain struct: other analyses extend it).
 #[derive(Debug, Args)]
+#[command(after_long_help = "\
+OUTPUT
+  A table per mode: f [Hz], ω [rad/s], generalised mass (1: the vectors are
+  M-normalised), effective mass % in Tx Ty Tz Rx Ry Rz and their cumulative
+  sums; rigid-body modes (zero to the model's rounding) are flagged, and more
+  of them than a free body has is reported as a mechanism with its nodes.
+  The completeness line `found k of k eigenvalues below λ` is a proof: the
+  Sturm count (inertia of LDLᵀ(K − λM)) says how many eigenvalues lie below λ,
+  and the solver keeps searching until it has found all of them.
+
+METHOD
+  Block shift-invert Lanczos on one sparse LDLᵀ of K − σM, σ placed below the
+  spectrum from Sturm counts (negative for a free-floating model), spectrum
+  slicing for long requests and bands. On a model of at most 2,000 DOF a
+  request for at least half of its modes is solved as a dense pencil instead,
+  with the same Sturm-count proof.
+
+EXAMPLES
+  dashpot modes models/station_small.toml --count 20
+  dashpot modes models/station_medium.toml --max-freq 0.5 --json modes.json --vtu shapes/mode
+  dashpot modes models/station_small.toml --controller models/controllers/station.toml --damped")]
 pub struct ModesArgs {
     /// The model: a generator spec (.toml) or an input deck (.inp).
     pub model: PathBuf,
@@ -47,8 +68,8 @@ pub struct ModesArgs {
     /// Close the loop with this controller spec (needs --damped).
     #[arg(long, value_name = "CTRL.toml", requires = "damped")]
     pub controller: Option<PathBuf>,
-    /// Damped modes (λ²M + λD + K) φ = 0 instead: adds "real", "imag",
-    /// "damping_ratio" per mode (see `damped.rs`).
+    /// Damped modes (λ²M + λD + K) φ = 0 instead (TOAR shift-invert in
+    /// second-order form): adds "real", "imag", "damping_ratio" per mode.
     #[arg(long)]
     pub damped: bool,
 }
@@ -325,17 +346,22 @@ fn write_shapes(
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "modes".into());
     let dir = path.parent().unwrap_or(Path::new(""));
+    if !dir.as_os_str().is_empty() {
+        // `--vtu shapes/mode`: the folder is made, as the example shows
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
     let mut entries = Vec::with_capacity(r.modes.len());
     for m in &r.modes {
         let file = dir.join(format!("{stem}-{:03}.vtu", m.index));
         let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
         dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
-            .with_context(|| format!("{}: cannot write mode shape", file.display()))?;
+            .context("cannot write a mode shape")?;
         entries.push((m.index as f64, file));
     }
     let pvd = path.with_extension("pvd");
     dashpot_io::vtu::write_pvd_file(&entries, &pvd)
-        .with_context(|| format!("{}: cannot write collection", pvd.display()))?;
+        .context("cannot write the mode-shape collection")?;
     eprintln!(
         "wrote {} mode shape(s) and {}",
         entries.len(),
