@@ -14,6 +14,22 @@ use dashpot_control::ControlError;
 
 /// Arguments of `dashpot certify`.
 #[derive(Debug, Args)]
+#[command(after_long_help = "\
+VERDICT
+  The closed loop (Mt, Dt, Kt) of a virtual passive controller is certified from
+  sparse LDLᵀ inertia counts (no eigenvalue problem, no 2n×2n matrix):
+  asymptotically stable  Mt > 0, Kt > 0 and every mode damped (Dt > 0, or
+                         Dt ≥ 0 and no undamped mode of (Kt, Mt));
+  stable                 energy never grows; the model's rigid-body motions,
+                         null vectors of Kt, are deflated exactly and reported
+                         (a free-floating structure drifts but never diverges);
+  not certified          with the reason (a negative pivot of Mt, Kt or Dt, or
+                         a zero mode the deflation cannot explain); exit code 1.
+  The inertia of each matrix (positive, zero, negative pivots) is printed.
+
+EXAMPLES
+  dashpot certify models/station_small.toml --controller models/controllers/station.toml
+  dashpot certify models/paper_example1.toml --controller models/controllers/paper_example1.toml --json cert.json")]
 pub struct CertifyArgs {
     /// The plant: a generator spec (.toml) or an input deck (.inp).
     pub model: PathBuf,

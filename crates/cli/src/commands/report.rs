@@ -37,6 +37,20 @@ const DEFAULT_CONTROLLER_NAME: &str = "models/controllers/station.toml (embedded
 
 /// Arguments of `dashpot report`.
 #[derive(Debug, Args)]
+#[command(after_long_help = "\
+CONTENTS
+  One self-contained HTML file (inline SVG, no network needed to read it):
+  the model summary, the stability certificate, open- and closed-loop mode
+  tables (f, ζ and the change of ζ) with their completeness statements, the
+  s-plane plot of open and closed poles, FRF magnitudes open versus closed
+  (with the direct method's per-point error estimate), line drawings of the
+  first mode shapes, the controller matrices needed to implement it, and the
+  run times and problem sizes.
+
+EXAMPLES
+  dashpot report                       (the bundled medium station, 99,534 DOF)
+  dashpot report models/station_small.toml --controller models/controllers/station.toml \\
+      -o small.html --md small.md --json small.json")]
 pub struct ReportArgs {
     /// The plant (.toml spec or .inp deck). Omit it, and --controller, to
     /// report on the bundled medium station with its bundled controller.

@@ -25,6 +25,19 @@ use toml::Spanned;
 
 /// Arguments of `dashpot simulate`.
 #[derive(Debug, Args)]
+#[command(after_long_help = "\
+SCENARIO
+  The scenario file (models/scenarios/) sets the scheme (Newmark, HHT-α,
+  generalised-α, central difference), dt, the duration, the load cases
+  (loads, initial conditions) and the node sets recorded. Each case is
+  integrated in second-order form, with the controller in the loop when
+  --controller is given, and its energy audit is printed: kinetic, strain,
+  dissipated and input energy and the balance error (a check of the run).
+  The MCAP file opens in Foxglove (plots, and the deformed structure in 3D).
+
+EXAMPLES
+  dashpot simulate models/station_small.toml --controller models/controllers/station.toml \\
+      --scenario models/scenarios/station_wing_impulse.toml -o run.mcap --csv histories")]
 pub struct SimulateArgs {
     /// The plant: a generator spec (.toml) or an input deck (.inp).
     pub model: PathBuf,
