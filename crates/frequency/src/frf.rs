@@ -402,10 +402,7 @@ impl LuPath {
             }
         }
         lu_ref.solve_in_place_with_conj(Conj::No, rhs.as_mut(), Par::Seq, MemStack::new(buf));
-        let x: Vec<c64> = (0..ni)
-            .flat_map(|j| (0..n).map(move |i| (i, j)))
-            .map(|ij| rhs[ij])
-            .collect();
+        let x: Vec<c64> = (0..ni).flat_map(|j| rhs.col(j).iter().copied()).collect();
         backward_error(pattern, vals, &x, delta, ni);
         let mut r = Mat::<c64>::from_fn(n, ni, |i, j| delta[j * n + i]);
         lu_ref.solve_in_place_with_conj(Conj::No, r.as_mut(), Par::Seq, MemStack::new(buf));

@@ -301,21 +301,8 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
             info.dense = true;
             let lam = &all.lambda;
             let zero_level = all.zero_level.iter().copied().fold(0.0, f64::max);
-            let mut t_end = goal.min(lam.len());
-            while t_end > 0
-                && t_end < lam.len()
-                && in_cluster(lam[t_end - 1], lam[t_end], params, zero_level)
-            {
-                t_end += 1;
-            }
-            let sigma_c = match (t_end, lam.len()) {
-                (0, _) => None,
-                (t, len) if t < len => Some(0.5 * (lam[t - 1] + lam[t])),
-                (t, _) => {
-                    let last = lam[t - 1];
-                    Some(last + (last - sigma0).abs().max(lambda_floor))
-                }
-            };
+            let t_end = cluster_end(lam, goal.min(lam.len()), params, zero_level);
+            let sigma_c = (t_end > 0).then(|| check_point_after(lam, t_end, sigma0, lambda_floor));
             stats.orth_seconds += t.elapsed().as_secs_f64();
             if let Some(sigma_c) = sigma_c {
                 let op_c = factor(sigma_c, &mut info)?;
@@ -519,16 +506,14 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                         continue;
                     }
                 } else {
-                    let mut t = tgt;
-                    while t < above.len() && in_cluster(above[t - 1], above[t], params, zero_level)
-                    {
-                        t += 1;
-                    }
+                    let t = cluster_end(&above, tgt, params, zero_level);
                     if t < above.len() {
-                        (0.5 * (above[t - 1] + above[t]), last_slice)
+                        (
+                            check_point_after(&above, t, sigma_cur, lambda_floor),
+                            last_slice,
+                        )
                     } else if exhausted {
-                        let last = above[t - 1];
-                        (last + (last - sigma_cur).abs().max(lambda_floor), true)
+                        (check_point_after(&above, t, sigma_cur, lambda_floor), true)
                     } else {
                         extra = 1 + (t - tgt);
                         continue;
@@ -914,6 +899,27 @@ fn found_above(locked: &Locked, sigma: f64) -> Vec<f64> {
 fn in_cluster(a: f64, b: f64, p: &ModalParams, zero_level: f64) -> bool {
     (a.abs() <= zero_level && b.abs() <= zero_level)
         || (b - a).abs() <= p.cluster_tol * a.abs().max(b.abs())
+}
+
+/// The end of the cluster that the first `t` of the ascending `lam` would
+/// split: `t` moved up while `lam[t]` is in a cluster with `lam[t − 1]`.
+fn cluster_end(lam: &[f64], mut t: usize, p: &ModalParams, zero_level: f64) -> usize {
+    while t > 0 && t < lam.len() && in_cluster(lam[t - 1], lam[t], p, zero_level) {
+        t += 1;
+    }
+    t
+}
+
+/// The Sturm check point after the first `t ≥ 1` of the ascending `lam`:
+/// halfway in the gap to the next one, or beyond the last by its distance
+/// from `from` (at least `floor`).
+fn check_point_after(lam: &[f64], t: usize, from: f64, floor: f64) -> f64 {
+    if t < lam.len() {
+        0.5 * (lam[t - 1] + lam[t])
+    } else {
+        let last = lam[t - 1];
+        last + (last - from).abs().max(floor)
+    }
 }
 
 /// A cached check factorization stays valid while it still sits in a gap
