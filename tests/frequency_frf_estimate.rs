@@ -24,7 +24,10 @@
 //! Both factorizations of the direct method are checked: the
 //! complex-symmetric LDLᵀ and the pivoting LU it falls back to (whose
 //! points get the same refinement step; with the LU on every point the
-//! estimate tracks the true error within the same bounds).
+//! estimate tracks the true error within the same bounds). The LDLᵀ runs
+//! twice: with one input (three outputs), where `δ` is solved for, and
+//! with three inputs, where `H_out δ` is read as `Yᵀ(B − PX)` from
+//! `Y = P̂⁻¹H_outᵀ` solved in the same block as `X`.
 mod frequency_common;
 
 use dashpot_core::sparse::{self, Pattern};
@@ -294,12 +297,16 @@ fn reference_peak(sys: &SecondOrderSystem, w0: f64, zeta: f64, inp: usize, out: 
     0.5 * (lo + hi)
 }
 
-/// `max_o |H_o − H_o^ref| / |H_o^ref|` at frequency index `f` (one input).
-fn true_error(h: &Frf, f: usize, reference: &[c64], outs: &[usize]) -> f64 {
-    outs.iter()
-        .enumerate()
-        .map(|(o, &dof)| (h.get(f, o, 0) - reference[dof]).norm() / reference[dof].norm())
-        .fold(0.0, f64::max)
+/// `max_{o,i} |H_oi − H_oi^ref| / |H_oi^ref|` at frequency index `f`
+/// (`reference[i]`: the response to input `i`).
+fn true_error(h: &Frf, f: usize, reference: &[Vec<c64>], outs: &[usize]) -> f64 {
+    let mut worst = 0.0f64;
+    for (i, r) in reference.iter().enumerate() {
+        for (o, &dof) in outs.iter().enumerate() {
+            worst = worst.max((h.get(f, o, i) - r[dof]).norm() / r[dof].norm());
+        }
+    }
+    worst
 }
 
 /// Points of the grid, in this order: [`BAND`] around the peak (index
@@ -388,17 +395,22 @@ fn error_estimate_tracks_the_true_error_of_an_ill_conditioned_resonance() {
             .chain(OFF.iter().map(|c| c * w0))
             .chain(GOOD.iter().map(|c| c * w_top))
             .collect();
-        let params = FrfParams {
-            inputs: vec![Input::Dof(inp)],
-            outputs: outs
-                .iter()
-                .map(|&o| Output::Dof(o, Quantity::Displacement))
-                .collect(),
-            omegas: omegas.clone(),
-        };
-        // the LDLᵀ, and the pivoting LU the LDLᵀ falls back to (its points
-        // get the same refinement step)
-        for solver in [DirectSolver::Ldlt, DirectSolver::Lu] {
+        // one input and three outputs: the LDLᵀ path solves again for
+        // δ; three inputs: it solves for Y = P̂⁻¹H_outᵀ with X and reads
+        // H_out δ as Yᵀ(B − PX)
+        for (ins, solver) in [
+            (vec![inp], DirectSolver::Ldlt),
+            (vec![inp, 0, n / 2], DirectSolver::Ldlt),
+            (vec![inp], DirectSolver::Lu),
+        ] {
+            let params = FrfParams {
+                inputs: ins.iter().map(|&i| Input::Dof(i)).collect(),
+                outputs: outs
+                    .iter()
+                    .map(|&o| Output::Dof(o, Quantity::Displacement))
+                    .collect(),
+                omegas: omegas.clone(),
+            };
             let h = direct_with(&sys, &params, solver).unwrap();
             let lu_points = if solver == DirectSolver::Lu {
                 omegas.len()
@@ -408,19 +420,24 @@ fn error_estimate_tracks_the_true_error_of_an_ill_conditioned_resonance() {
             assert_eq!(h.info.lu_fallbacks, lu_points, "{:?}", h.info);
             let mut errors = Vec::new();
             for (f, &w) in omegas.iter().enumerate() {
-                let (top_down, bottom_up) = reference(&sys, w, inp);
-                // the reference is determined: the other elimination order agrees
-                for &d in &outs {
-                    let dev = (top_down[d] - bottom_up[d]).norm() / top_down[d].norm();
-                    assert!(dev < 1e-14, "reference at {w}: orders differ by {dev:e}");
+                let mut refs = Vec::new();
+                for &i in &ins {
+                    let (top_down, bottom_up) = reference(&sys, w, i);
+                    // the reference is determined: the other elimination order agrees
+                    for &d in &outs {
+                        let dev = (top_down[d] - bottom_up[d]).norm() / top_down[d].norm();
+                        assert!(dev < 1e-14, "reference at {w}: orders differ by {dev:e}");
+                    }
+                    refs.push(top_down);
                 }
-                let t = true_error(&h, f, &top_down, &outs);
+                let t = true_error(&h, f, &refs, &outs);
                 let e = h.info.error_estimate[f];
                 eprintln!("{solver:?} k_s/k_g {contrast:e}, zeta {zeta:e}: omega {w:.9e}: true {t:.2e}, estimate {e:.2e}");
                 errors.push((t, e));
             }
-            let case =
-                format!("{solver:?}: k_s/k_g = {contrast:e}, zeta = {zeta:e}, peak at {wp} rad/s");
+            let case = format!(
+                "{solver:?}, inputs {ins:?}: k_s/k_g = {contrast:e}, zeta = {zeta:e}, peak at {wp} rad/s"
+            );
             if let Err(why) = verdict(&errors) {
                 panic!("{case}: {why}");
             }

@@ -45,6 +45,7 @@
 //! assert!((x[0] - c64::new(3.0 / 7.0, 0.0)).norm() < 1e-15);
 //! assert!((x[1] - c64::new(0.0, -1.0 / 7.0)).norm() < 1e-15);
 //! ```
+pub(crate) mod kernels;
 #[cfg(test)]
 mod simplicial;
 pub mod supernodal;

@@ -63,6 +63,9 @@ use num_complex::Complex64 as c64;
 use rayon::prelude::*;
 use serde::Serialize;
 
+#[cfg(target_arch = "x86_64")]
+use crate::csym::kernels::Avx;
+use crate::csym::kernels::{Kern, Scalar};
 use crate::csym::{CsymLdlt, CsymSymbolic};
 use crate::error::{FrequencyError, Result};
 use crate::pencil::Pencil;
@@ -426,26 +429,67 @@ fn backward_error(
     r: &mut [c64],
     ncols: usize,
 ) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(k) = Avx::detect() {
+        // SAFETY: `detect` found AVX2 and FMA
+        return unsafe { backward_error_avx(k, pattern, vals, x, r, ncols) };
+    }
+    backward_error_with(Scalar, pattern, vals, x, r, ncols)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn backward_error_avx(
+    k: Avx,
+    pattern: &dashpot_core::sparse::Pattern,
+    vals: &[c64],
+    x: &[c64],
+    r: &mut [c64],
+    ncols: usize,
+) -> f64 {
+    backward_error_with(k, pattern, vals, x, r, ncols)
+}
+
+/// [`backward_error`]: `P` is symmetric, so row `i` of `P X` is column
+/// `i` of `P` against the rows of `X` it names. `X` is first copied with
+/// its rows interleaved (`R` columns per row, at most 8 per pass), so each
+/// entry of `P` gathers one short contiguous row of `X` and each row of
+/// `r` is written once.
+#[inline(always)]
+fn backward_error_with<K: Kern>(
+    k: K,
+    pattern: &dashpot_core::sparse::Pattern,
+    vals: &[c64],
+    x: &[c64],
+    r: &mut [c64],
+    ncols: usize,
+) -> f64 {
     let sym = pattern.symbolic();
     let n = pattern.n();
-    // |z| as sqrt(re² + im²): libm's overflow-safe `hypot` (what `norm`
-    // calls) was 12 % of a medium-station frequency, and these magnitudes
-    // are far from overflow
     let abs = |z: &c64| z.norm_sqr().sqrt();
     let inf = |v: &[c64]| v.iter().map(abs).fold(0.0, f64::max);
     let norm_b: Vec<f64> = r.chunks_exact(n).map(inf).collect();
-    let mut norm_p = 0.0f64;
-    for j in 0..n {
-        let (s, e) = (sym.col_ptr()[j], sym.col_ptr()[j + 1]);
-        let mut col = 0.0;
-        for (&i, v) in sym.row_idx()[s..e].iter().zip(&vals[s..e]) {
-            for c in 0..ncols {
-                r[c * n + i] -= *v * x[c * n + j];
-            }
-            col += abs(v);
+    // P is symmetric: the column sums are the row sums
+    let norm_p = sym
+        .col_ptr()
+        .windows(2)
+        .map(|w| k.abs_sum(&vals[w[0]..w[1]]))
+        .fold(0.0, f64::max);
+    let mut xi = Vec::new();
+    let mut c0 = 0;
+    while c0 < ncols {
+        let cols = (ncols - c0).min(8);
+        match cols {
+            1 => residual_rows::<1, K>(k, sym, vals, x, r, c0, &mut xi),
+            2 => residual_rows::<2, K>(k, sym, vals, x, r, c0, &mut xi),
+            3 => residual_rows::<3, K>(k, sym, vals, x, r, c0, &mut xi),
+            4 => residual_rows::<4, K>(k, sym, vals, x, r, c0, &mut xi),
+            5 => residual_rows::<5, K>(k, sym, vals, x, r, c0, &mut xi),
+            6 => residual_rows::<6, K>(k, sym, vals, x, r, c0, &mut xi),
+            7 => residual_rows::<7, K>(k, sym, vals, x, r, c0, &mut xi),
+            _ => residual_rows::<8, K>(k, sym, vals, x, r, c0, &mut xi),
         }
-        // P is symmetric: the column sums are the row sums
-        norm_p = norm_p.max(col);
+        c0 += cols;
     }
     let mut worst = 0.0f64;
     for c in 0..ncols {
@@ -462,6 +506,35 @@ fn backward_error(
         }
     }
     worst
+}
+
+/// `r_{:, c0..c0+R} −= P X_{:, c0..c0+R}` (column-major `x`, `r`), through
+/// the interleaved copy `xi`.
+#[inline(always)]
+fn residual_rows<const R: usize, K: Kern>(
+    k: K,
+    sym: &faer::sparse::SymbolicSparseColMat<usize>,
+    vals: &[c64],
+    x: &[c64],
+    r: &mut [c64],
+    c0: usize,
+    xi: &mut Vec<c64>,
+) {
+    let n = sym.nrows();
+    xi.clear();
+    xi.resize(n * R, c64::new(0.0, 0.0));
+    for c in 0..R {
+        for (i, v) in x[(c0 + c) * n..(c0 + c + 1) * n].iter().enumerate() {
+            xi[i * R + c] = *v;
+        }
+    }
+    for (i, w) in sym.col_ptr().windows(2).enumerate() {
+        let rows = sym.row_idx()[w[0]..w[1]].iter().copied();
+        let px = k.dot_rows::<R, _>(&vals[w[0]..w[1]], rows, xi);
+        for c in 0..R {
+            r[(c0 + c) * n + i] -= px[c];
+        }
+    }
 }
 
 /// Direct frequency response: one sparse factorization of
@@ -498,6 +571,12 @@ pub fn direct_with(
         lu_path.get_or_init(|| LuPath::new(&pencil, ni));
     }
     let fallbacks = AtomicUsize::new(0);
+    // the error estimate is H_out δ with δ = P̂⁻¹(B − P X), one refinement
+    // step. With Y = P̂⁻¹ H_outᵀ (P̂ = LDLᵀ is symmetric) it is also
+    // Yᵀ(B − P X): solving for [B, H_outᵀ] in one block pass reads L once
+    // instead of twice, when there are no more outputs than inputs
+    let adjoint = no <= ni;
+    let nb = if adjoint { ni + no } else { ni };
     let per_freq: Vec<Result<(Vec<c64>, f64)>> = params
         .omegas
         .par_iter()
@@ -509,32 +588,44 @@ pub fn direct_with(
                     None::<MemBuffer>,
                     vec![c64::new(0.0, 0.0); nnz],
                     Mat::<c64>::zeros(n, ni),
+                    vec![c64::new(0.0, 0.0); n * nb],
                     vec![c64::new(0.0, 0.0); n * ni],
-                    vec![c64::new(0.0, 0.0); n * ni],
+                    vec![0.0f64; n],
                 )
             },
-            |(ldlt, lu, buf, vals, rhs, xb, res), &w| {
+            |(ldlt, lu, buf, vals, rhs, xb, res, norms), &w| {
                 let s = c64::new(0.0, w);
-                pencil.complex_values_into(s, vals);
+                let (s2, s1) = (s * s, s);
+                let coef = |c: &[f64; 3]| s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
+                pencil.complex_values_and_norms_into(s, vals, norms);
                 for j in 0..ni {
                     for i in 0..n {
                         rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
                     }
                 }
-                // every path leaves the refinement step δ = P̂⁻¹(B − PX)
-                // in res for the error estimate
+                let mut out = vec![c64::new(0.0, 0.0); no * ni];
+                let mut change = vec![c64::new(0.0, 0.0); no * ni];
                 let mut done = false;
                 if let Some(f) = ldlt.as_mut() {
-                    if f.factor(vals, PIVOT_TOL).is_ok() {
-                        // all inputs in one block solve and one residual pass
+                    if f.factor_with_norms(vals, norms, PIVOT_TOL).is_ok() {
+                        // all inputs (and with `adjoint` the output rows) in
+                        // one block solve, all inputs in one residual pass
                         for j in 0..ni {
                             for i in 0..n {
                                 xb[j * n + i] = rhs[(i, j)];
                             }
                         }
-                        res.copy_from_slice(xb);
-                        f.solve_block_in_place(xb, ni);
-                        let be = backward_error(pencil.pattern(), vals, xb, res, ni);
+                        res.copy_from_slice(&xb[..n * ni]);
+                        if adjoint {
+                            xb[n * ni..].fill(c64::new(0.0, 0.0));
+                            for (o, row) in sel.rows.iter().enumerate() {
+                                for (d, c) in row {
+                                    xb[(ni + o) * n + d] += coef(c);
+                                }
+                            }
+                        }
+                        f.solve_block_in_place(xb, nb);
+                        let be = backward_error(pencil.pattern(), vals, &xb[..n * ni], res, ni);
                         if !be.is_nan() && be <= BACKWARD_TOL {
                             done = true;
                             for j in 0..ni {
@@ -542,9 +633,22 @@ pub fn direct_with(
                                     rhs[(i, j)] = xb[j * n + i];
                                 }
                             }
-                            // one refinement step as an error estimate:
-                            // res = B − PX on exit, δ = P̂⁻¹ res
-                            f.solve_block_in_place(res, ni);
+                            if adjoint {
+                                // res = B − PX on exit: change = Yᵀ res
+                                for o in 0..no {
+                                    let y = &xb[(ni + o) * n..(ni + o + 1) * n];
+                                    for i in 0..ni {
+                                        change[o * ni + i] = y
+                                            .iter()
+                                            .zip(&res[i * n..(i + 1) * n])
+                                            .map(|(a, b)| *a * *b)
+                                            .sum();
+                                    }
+                                }
+                            } else {
+                                // one refinement step: δ = P̂⁻¹ res
+                                f.solve_block_in_place(res, ni);
+                            }
                         }
                     }
                     if !done {
@@ -552,6 +656,9 @@ pub fn direct_with(
                         fallbacks.fetch_add(1, Ordering::Relaxed);
                     }
                 }
+                // the LU path and the LDLᵀ path without `adjoint` leave the
+                // refinement step δ in res
+                let delta_in_res = !done || !adjoint;
                 if !done {
                     let path = lu_path.get_or_init(|| LuPath::new(&pencil, ni));
                     let path = path.as_ref().map_err(|e| FrequencyError::Factorization {
@@ -560,15 +667,14 @@ pub fn direct_with(
                     })?;
                     path.solve(lu, buf, pencil.pattern(), vals, rhs, res, w)?;
                 }
-                let mut out = vec![c64::new(0.0, 0.0); no * ni];
-                let mut change = vec![c64::new(0.0, 0.0); no * ni];
-                let (s2, s1) = (s * s, s);
                 for (o, row) in sel.rows.iter().enumerate() {
-                    for &(d, c) in row {
-                        let coef = s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
+                    for (d, c) in row {
+                        let k = coef(c);
                         for i in 0..ni {
-                            out[o * ni + i] += coef * rhs[(d, i)];
-                            change[o * ni + i] += coef * res[i * n + d];
+                            out[o * ni + i] += k * rhs[(*d, i)];
+                            if delta_in_res {
+                                change[o * ni + i] += k * res[i * n + d];
+                            }
                         }
                     }
                 }

@@ -116,6 +116,27 @@ impl Pencil {
         }
     }
 
+    /// [`Self::complex_values_into`], and `norms[j] = ‖P(s) e_j‖₂²` of
+    /// every column in the same pass (what
+    /// [`crate::csym::CsymLdlt::factor_with_norms`]'s pivot guard needs,
+    /// without a second read of the values).
+    pub fn complex_values_and_norms_into(&self, s: c64, out: &mut [c64], norms: &mut [f64]) {
+        let s2 = s * s;
+        for (j, w) in self.pattern.symbolic().col_ptr().windows(2).enumerate() {
+            let mut sum = 0.0;
+            let (m, d, k) = (
+                &self.m[w[0]..w[1]],
+                &self.d[w[0]..w[1]],
+                &self.k[w[0]..w[1]],
+            );
+            for (o, ((m, d), k)) in out[w[0]..w[1]].iter_mut().zip(m.iter().zip(d).zip(k)) {
+                *o = s2 * *m + s * *d + c64::new(*k, 0.0);
+                sum += o.norm_sqr();
+            }
+            norms[j] = sum;
+        }
+    }
+
     /// `P(s)` as a complex sparse matrix.
     pub fn complex(&self, s: c64) -> SparseColMat<usize, c64> {
         let mut v = vec![c64::new(0.0, 0.0); self.pattern.nnz()];

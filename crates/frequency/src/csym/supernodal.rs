@@ -19,7 +19,12 @@
 //!    then the rows below by one triangular solve `L_bot = A_bot L_top⁻ᵀ D⁻¹`.
 //!
 //! The solve is the supernodal forward/backward substitution over the same
-//! panels. Everything is complex multiplication, never conjugation.
+//! panels, up to [`BLOCK`] right-hand sides per pass with their rows
+//! interleaved; each row below a supernode is updated once, from all of
+//! the supernode's columns. Everything is complex multiplication, never
+//! conjugation. The multiply-adds (small descendant updates, the panel's
+//! diagonal block, both substitutions) go through [`super::kernels`]:
+//! AVX2/FMA on CPUs that have it, scalar code elsewhere.
 use std::sync::Arc;
 
 use dashpot_core::factor::SymbolicFactor;
@@ -37,6 +42,9 @@ use faer::sparse::linalg::SymbolicSupernodalParams;
 use faer::sparse::{FaerError, SymbolicSparseColMatRef};
 use faer::{c64, Accum, MatMut, MatRef, Par};
 
+#[cfg(target_arch = "x86_64")]
+use super::kernels::Avx;
+use super::kernels::{Kern, Scalar};
 use super::TinyPivot;
 use crate::error::{FrequencyError, Result};
 
@@ -45,6 +53,8 @@ use crate::error::{FrequencyError, Result};
 /// has a fixed cost that dominates tiny products).
 const SMALL_UPDATE: usize = 4096;
 const NONE: usize = usize::MAX;
+/// Right-hand sides per pass of the block solve (one pass reads `L` once).
+const BLOCK: usize = 8;
 
 /// One descendant `d` of a supernode `s`: the rows of `R_d` from
 /// `start` on are at or below `s₀`; the first `mid` of them lie in
@@ -56,14 +66,13 @@ struct Descendant {
     mid: usize,
 }
 
-/// One entry `(row, col)`, `row ≥ col`, of the lower triangle of `QPQᵀ`:
-/// its position in P's values and in the panels.
+/// One entry of the lower triangle of `QPQᵀ`: its position in P's values
+/// and in its supernode's panel (8 bytes: the scatter map is streamed once
+/// per factorization).
 #[derive(Clone, Copy, Debug)]
 struct Scatter {
-    src: usize,
-    dst: usize,
-    row: u32,
-    col: u32,
+    src: u32,
+    dst: u32,
 }
 
 /// The pattern-only part of the supernodal complex-symmetric LDLᵀ.
@@ -83,11 +92,15 @@ pub struct CsymSymbolic {
     /// Descendants of `s`: `desc[desc_ptr[s]..desc_ptr[s + 1]]`.
     desc_ptr: Vec<usize>,
     desc: Vec<Descendant>,
-    /// `(source in P's values, destination in the panels)` for the lower
+    /// `(source in P's values, destination in the panel)` for the lower
     /// triangle of `QPQᵀ`, grouped by supernode (`scatter_ptr`), sources
     /// increasing within a group (P's values are read in memory order).
     scatter_ptr: Vec<usize>,
     scatter: Vec<Scatter>,
+    /// P's column pointers (both triangles) and `inv[j]`: the pivot of
+    /// column `j`, for the guard's column norms.
+    col_ptr: Vec<usize>,
+    inv: Vec<usize>,
     /// Workspace sizes: the largest descendant product `m × mid` and the
     /// largest scaled block `mid × width`.
     max_update: usize,
@@ -102,10 +115,13 @@ impl CsymSymbolic {
     /// The symbolic analysis failing (out of memory, index overflow).
     pub fn new(pattern: &Pattern) -> Result<Arc<CsymSymbolic>> {
         let n = pattern.n();
-        if u32::try_from(n).is_err() {
+        if u32::try_from(pattern.nnz()).is_err() {
             return Err(FrequencyError::Factorization {
                 at: "supernodal symbolic analysis".into(),
-                reason: format!("{n} unknowns exceed the 32-bit index of the scatter map"),
+                reason: format!(
+                    "{} stored entries exceed the 32-bit index of the scatter map",
+                    pattern.nnz()
+                ),
             });
         }
         let sym = pattern.symbolic();
@@ -245,11 +261,13 @@ impl CsymSymbolic {
                                 .binary_search(&pi)
                                 .expect("the symbolic pattern holds every entry of P")
                     };
+                    let dst = (k - s0) * nr + local;
                     scatter.push(Scatter {
-                        src: off + q,
-                        dst: val_ptr[s] + (k - s0) * nr + local,
-                        row: pi as u32,
-                        col: k as u32,
+                        src: (off + q) as u32,
+                        dst: u32::try_from(dst).map_err(|_| FrequencyError::Factorization {
+                            at: "supernodal symbolic analysis".into(),
+                            reason: format!("a panel of {nr} x {} entries is too large", s1 - s0),
+                        })?,
                     });
                 }
             }
@@ -267,6 +285,8 @@ impl CsymSymbolic {
             desc,
             scatter_ptr,
             scatter,
+            col_ptr: sym.col_ptr().to_vec(),
+            inv,
             max_update,
             max_scaled,
         }))
@@ -333,7 +353,7 @@ pub struct CsymLdlt {
     rel: Vec<usize>,
     update: Vec<c64>,
     scaled: Vec<c64>,
-    /// Interleaved rows of the block solve (`n × min(ncols, 4)`).
+    /// Interleaved rows of the block solve (`n × min(ncols, BLOCK)`).
     block: Vec<c64>,
 }
 
@@ -363,11 +383,55 @@ impl CsymLdlt {
     /// exact zero or a non-finite value).
     pub fn factor(&mut self, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
         let s_ = &*self.sym;
+        // squared guard norms: P's columns (both triangles stored) in one
+        // streaming pass
+        let norms: Vec<f64> = s_
+            .col_ptr
+            .windows(2)
+            .map(|w| vals[w[0]..w[1]].iter().map(|v| v.norm_sqr()).sum())
+            .collect();
+        self.factor_with_norms(vals, &norms, tol)
+    }
+
+    /// [`Self::factor`] with the squared column norms `norms[j] =
+    /// ‖P e_j‖₂²` (original numbering) already computed, e.g. by
+    /// [`crate::pencil::Pencil::complex_values_and_norms_into`].
+    ///
+    /// # Errors
+    /// As [`Self::factor`].
+    ///
+    /// # Panics
+    /// `norms.len() != n`.
+    pub fn factor_with_norms(
+        &mut self,
+        vals: &[c64],
+        norms: &[f64],
+        tol: f64,
+    ) -> Result<(), TinyPivot> {
+        assert_eq!(norms.len(), self.sym.n, "one norm per column");
+        for (j, &v) in norms.iter().enumerate() {
+            self.col_norm[self.sym.inv[j]] = v;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(k) = Avx::detect() {
+            // SAFETY: `detect` found AVX2 and FMA
+            return unsafe { self.factor_avx(k, vals, tol) };
+        }
+        self.factor_with(Scalar, vals, tol)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn factor_avx(&mut self, k: Avx, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
+        self.factor_with(k, vals, tol)
+    }
+
+    /// The numeric factorization, the guard norms in `col_norm` (pivot
+    /// order).
+    #[inline(always)]
+    fn factor_with<K: Kern>(&mut self, k: K, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
+        let s_ = &*self.sym;
         let z = c64::new(0.0, 0.0);
-        // squared guard norms, accumulated by the scatter: a lower entry
-        // (i, k) belongs to columns k and i of the symmetric QPQᵀ, and both
-        // are complete before their pivots are reached
-        self.col_norm.fill(0.0);
         for s in 0..s_.supernodes() {
             let (s0, s1) = (s_.begin[s], s_.begin[s + 1]);
             let (nr, nc) = s_.panel_shape(s);
@@ -378,18 +442,29 @@ impl CsymLdlt {
             let (head, tail) = self.l.split_at_mut(s_.val_ptr[s]);
             let panel = &mut tail[..nr * nc];
             panel.fill(z);
-            let base = s_.val_ptr[s];
-            for e in &s_.scatter[s_.scatter_ptr[s]..s_.scatter_ptr[s + 1]] {
-                let v = vals[e.src];
-                panel[e.dst - base] += v;
-                let q = v.norm_sqr();
-                self.col_norm[e.col as usize] += q;
-                if e.row != e.col {
-                    self.col_norm[e.row as usize] += q;
+            // P's values of the next supernode lie elsewhere (the AMD order
+            // jumps through P's storage): ask for them now, so they arrive
+            // while this supernode's updates run
+            #[cfg(target_arch = "x86_64")]
+            if s + 2 < s_.scatter_ptr.len() {
+                let next = &s_.scatter[s_.scatter_ptr[s + 1]..s_.scatter_ptr[s + 2]];
+                for e in next.iter().step_by(4) {
+                    // SAFETY: a prefetch is a hint, it reads nothing and
+                    // cannot fault (the address is formed without `add`)
+                    unsafe {
+                        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                        _mm_prefetch::<_MM_HINT_T0>(
+                            vals.as_ptr().wrapping_add(e.src as usize).cast(),
+                        );
+                    }
                 }
+            }
+            for e in &s_.scatter[s_.scatter_ptr[s]..s_.scatter_ptr[s + 1]] {
+                panel[e.dst as usize] += vals[e.src as usize];
             }
             for dsc in &s_.desc[s_.desc_ptr[s]..s_.desc_ptr[s + 1]] {
                 update_from(
+                    k,
                     s_,
                     head,
                     panel,
@@ -401,7 +476,7 @@ impl CsymLdlt {
                     &mut self.scaled,
                 );
             }
-            factor_panel(panel, nr, nc, &self.col_norm[s0..s1], tol).map_err(|(j, ratio)| {
+            factor_panel(k, panel, nr, nc, &self.col_norm[s0..s1], tol).map_err(|(j, ratio)| {
                 TinyPivot {
                     dof: s_.perm[s0 + j],
                     ratio,
@@ -432,18 +507,22 @@ impl CsymLdlt {
     pub fn solve_block_in_place(&mut self, x: &mut [c64], ncols: usize) {
         let n = self.sym.n;
         assert_eq!(x.len(), n * ncols, "right-hand sides must be n x ncols");
-        if self.block.len() < n * ncols.min(4) {
-            self.block.resize(n * ncols.min(4), c64::new(0.0, 0.0));
+        if self.block.len() < n * ncols.min(BLOCK) {
+            self.block.resize(n * ncols.min(BLOCK), c64::new(0.0, 0.0));
         }
         let mut c0 = 0;
         while c0 < ncols {
-            let r = (ncols - c0).min(4);
+            let r = (ncols - c0).min(BLOCK);
             let xs = &mut x[c0 * n..(c0 + r) * n];
             match r {
                 1 => self.solve_chunk::<1>(xs),
                 2 => self.solve_chunk::<2>(xs),
                 3 => self.solve_chunk::<3>(xs),
-                _ => self.solve_chunk::<4>(xs),
+                4 => self.solve_chunk::<4>(xs),
+                5 => self.solve_chunk::<5>(xs),
+                6 => self.solve_chunk::<6>(xs),
+                7 => self.solve_chunk::<7>(xs),
+                _ => self.solve_chunk::<8>(xs),
             }
             c0 += r;
         }
@@ -452,13 +531,28 @@ impl CsymLdlt {
     /// [`Self::solve_block_in_place`] for `R` columns, the rows of the
     /// permuted right-hand sides interleaved (`w[k·R + c]`).
     fn solve_chunk<const R: usize>(&mut self, x: &mut [c64]) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(k) = Avx::detect() {
+            // SAFETY: `detect` found AVX2 and FMA
+            return unsafe { self.solve_chunk_avx::<R>(k, x) };
+        }
+        self.solve_chunk_with::<R, _>(Scalar, x)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn solve_chunk_avx<const R: usize>(&mut self, k: Avx, x: &mut [c64]) {
+        self.solve_chunk_with::<R, _>(k, x)
+    }
+
+    #[inline(always)]
+    fn solve_chunk_with<const R: usize, K: Kern>(&mut self, k: K, x: &mut [c64]) {
         let s_ = &*self.sym;
         let n = s_.n;
-        let z = c64::new(0.0, 0.0);
         let w = &mut self.block[..n * R];
-        for (k, &i) in s_.perm.iter().enumerate() {
+        for (q, &i) in s_.perm.iter().enumerate() {
             for c in 0..R {
-                w[k * R + c] = x[c * n + i];
+                w[q * R + c] = x[c * n + i];
             }
         }
         let row = |w: &[c64], i: usize| -> [c64; R] {
@@ -472,18 +566,10 @@ impl CsymLdlt {
             for j in 0..nc {
                 let col = &panel[j * nr..(j + 1) * nr];
                 let wj = row(w, s0 + j);
-                for (r, l) in col.iter().enumerate().take(nc).skip(j + 1) {
-                    let o = &mut w[(s0 + r) * R..(s0 + r + 1) * R];
-                    for c in 0..R {
-                        o[c] -= *l * wj[c];
-                    }
-                }
-                for (l, &i) in col[nc..].iter().zip(pat) {
-                    let o = &mut w[i * R..(i + 1) * R];
-                    for c in 0..R {
-                        o[c] -= *l * wj[c];
-                    }
-                }
+                k.sub_rows(&col[j + 1..nc], s0 + j + 1..s0 + nc, w, wj);
+            }
+            if nr > nc {
+                k.sub_panel::<R, _>(&panel[nc..], nr, nc, pat.iter().copied(), s0, w);
             }
         }
         for (o, dj) in w.chunks_exact_mut(R).zip(&self.d) {
@@ -498,28 +584,17 @@ impl CsymLdlt {
             let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
             for j in (0..nc).rev() {
                 let col = &panel[j * nr..(j + 1) * nr];
-                let mut acc = [z; R];
-                for (l, &i) in col[nc..].iter().zip(pat) {
-                    let v = row(w, i);
-                    for c in 0..R {
-                        acc[c] += *l * v[c];
-                    }
-                }
-                for (r, l) in col.iter().enumerate().take(nc).skip(j + 1) {
-                    let v = row(w, s0 + r);
-                    for c in 0..R {
-                        acc[c] += *l * v[c];
-                    }
-                }
+                let below = k.dot_rows::<R, _>(&col[nc..], pat.iter().copied(), w);
+                let inside = k.dot_rows::<R, _>(&col[j + 1..nc], s0 + j + 1..s0 + nc, w);
                 let o = &mut w[(s0 + j) * R..(s0 + j + 1) * R];
                 for c in 0..R {
-                    o[c] -= acc[c];
+                    o[c] -= below[c] + inside[c];
                 }
             }
         }
-        for (k, &i) in s_.perm.iter().enumerate() {
+        for (q, &i) in s_.perm.iter().enumerate() {
             for c in 0..R {
-                x[c * n + i] = w[k * R + c];
+                x[c * n + i] = w[q * R + c];
             }
         }
     }
@@ -533,7 +608,9 @@ impl CsymLdlt {
 /// Subtracts descendant `dsc`'s contribution `L_{*,d} D_d L_{[s₀,s₁),d}ᵀ`
 /// from the panel of supernode `s` (`(s0, nr)`: first pivot and rows).
 #[allow(clippy::too_many_arguments)]
-fn update_from(
+#[inline(always)]
+fn update_from<K: Kern>(
+    k: K,
     s_: &CsymSymbolic,
     head: &[c64],
     panel: &mut [c64],
@@ -553,40 +630,30 @@ fn update_from(
     for (o, (r, &i)) in rel[..m].iter_mut().zip(dpat.iter().enumerate()) {
         *o = if r < mid { i - s0 } else { local[i] };
     }
-    // scaled[c, k] = L[row0 + c, k] d_k  (mid × dnc, column major)
-    for k in 0..dnc {
-        let dk = ld[k * dnr + k];
-        let src = &ld[k * dnr + row0..k * dnr + row0 + mid];
-        for (o, v) in scaled[k * mid..(k + 1) * mid].iter_mut().zip(src) {
-            *o = *v * dk;
+    // scaled[q, c] = L[row0 + c, q] d_q  (dnc × mid, column major: the
+    // coefficients of update column c are contiguous)
+    for q in 0..dnc {
+        let dq = ld[q * dnr + q];
+        let src = &ld[q * dnr + row0..q * dnr + row0 + mid];
+        for (c, v) in src.iter().enumerate() {
+            scaled[c * dnc + q] = *v * dq;
         }
     }
     // update[r, c] = Σ_k L[row0 + r, k] scaled[c, k] for r ≥ c (m × mid)
     if m * mid * dnc < SMALL_UPDATE {
-        let z = c64::new(0.0, 0.0);
         for c in 0..mid {
-            let t = &mut update[c * m + c..(c + 1) * m];
-            t.fill(z);
-            for k in 0..dnc {
-                let coef = scaled[k * mid + c];
-                let src = &ld[k * dnr + row0 + c..k * dnr + row0 + m];
-                for (o, v) in t.iter_mut().zip(src) {
-                    *o += *v * coef;
-                }
-            }
+            k.combine(
+                &mut update[c * m + c..(c + 1) * m],
+                &ld[row0 + c..],
+                dnr,
+                &scaled[c * dnc..(c + 1) * dnc],
+            );
         }
     } else {
         let lhs = MatRef::from_column_major_slice_with_stride(&ld[row0..], m, dnc, dnr);
-        let rhs = MatRef::from_column_major_slice(&scaled[..mid * dnc], mid, dnc);
+        let rhs = MatRef::from_column_major_slice(&scaled[..mid * dnc], dnc, mid);
         let t = MatMut::from_column_major_slice_mut(&mut update[..m * mid], m, mid);
-        matmul(
-            t,
-            Accum::Replace,
-            lhs,
-            rhs.transpose(),
-            c64::new(1.0, 0.0),
-            Par::Seq,
-        );
+        matmul(t, Accum::Replace, lhs, rhs, c64::new(1.0, 0.0), Par::Seq);
     }
     for c in 0..mid {
         let col = &mut panel[rel[c] * nr..(rel[c] + 1) * nr];
@@ -603,7 +670,9 @@ fn update_from(
 /// the rows below by `L_bot = A_bot L_top⁻ᵀ D⁻¹`, one dense triangular
 /// solve (faer, no conjugation) and a column scaling. Returns the first
 /// pivot failing the guard and its ratio.
-fn factor_panel(
+#[inline(always)]
+fn factor_panel<K: Kern>(
+    kern: K,
     p: &mut [c64],
     nr: usize,
     nc: usize,
@@ -623,9 +692,7 @@ fn factor_panel(
         for k in j + 1..nc {
             let f = cj[k] * inv;
             let ck = &mut right[(k - j - 1) * nr..(k - j) * nr];
-            for r in k..nc {
-                ck[r] -= cj[r] * f;
-            }
+            kern.axpy(&mut ck[k..nc], -f, &cj[k..nc]);
         }
         for v in &mut cj[j + 1..nc] {
             *v *= inv;
