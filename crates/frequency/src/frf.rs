@@ -406,7 +406,7 @@ impl LuPath {
         }
         lu_ref.solve_in_place_with_conj(Conj::No, rhs.as_mut(), Par::Seq, MemStack::new(buf));
         let x: Vec<c64> = (0..ni).flat_map(|j| rhs.col(j).iter().copied()).collect();
-        backward_error(pattern, vals, &x, delta, ni);
+        backward_error(pattern, vals, &x, delta, ni, &mut Vec::new());
         let mut r = Mat::<c64>::from_fn(n, ni, |i, j| delta[j * n + i]);
         lu_ref.solve_in_place_with_conj(Conj::No, r.as_mut(), Par::Seq, MemStack::new(buf));
         for j in 0..ni {
@@ -421,20 +421,22 @@ impl LuPath {
 /// The largest over the columns `c` of
 /// `max_i |(P X − B)_ic| / (‖P‖∞ ‖X_c‖∞ + ‖B_c‖∞)`, for `ncols`
 /// columns stored column major (`n × ncols`) in `x`; `r` holds `B` on
-/// entry and `B − P X` on exit. One pass over `P` for all columns.
+/// entry and `B − P X` on exit. One pass over `P` for all columns; `xi`
+/// is workspace (kept by the caller, so no frequency allocates it).
 fn backward_error(
     pattern: &dashpot_core::sparse::Pattern,
     vals: &[c64],
     x: &[c64],
     r: &mut [c64],
     ncols: usize,
+    xi: &mut Vec<c64>,
 ) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if let Some(k) = Avx::detect() {
         // SAFETY: `detect` found AVX2 and FMA
-        return unsafe { backward_error_avx(k, pattern, vals, x, r, ncols) };
+        return unsafe { backward_error_avx(k, pattern, vals, x, r, ncols, xi) };
     }
-    backward_error_with(Scalar, pattern, vals, x, r, ncols)
+    backward_error_with(Scalar, pattern, vals, x, r, ncols, xi)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -446,8 +448,9 @@ unsafe fn backward_error_avx(
     x: &[c64],
     r: &mut [c64],
     ncols: usize,
+    xi: &mut Vec<c64>,
 ) -> f64 {
-    backward_error_with(k, pattern, vals, x, r, ncols)
+    backward_error_with(k, pattern, vals, x, r, ncols, xi)
 }
 
 /// [`backward_error`]: `P` is symmetric, so row `i` of `P X` is column
@@ -463,6 +466,7 @@ fn backward_error_with<K: Kern>(
     x: &[c64],
     r: &mut [c64],
     ncols: usize,
+    xi: &mut Vec<c64>,
 ) -> f64 {
     let sym = pattern.symbolic();
     let n = pattern.n();
@@ -475,19 +479,18 @@ fn backward_error_with<K: Kern>(
         .windows(2)
         .map(|w| k.abs_sum(&vals[w[0]..w[1]]))
         .fold(0.0, f64::max);
-    let mut xi = Vec::new();
     let mut c0 = 0;
     while c0 < ncols {
         let cols = (ncols - c0).min(8);
         match cols {
-            1 => residual_rows::<1, K>(k, sym, vals, x, r, c0, &mut xi),
-            2 => residual_rows::<2, K>(k, sym, vals, x, r, c0, &mut xi),
-            3 => residual_rows::<3, K>(k, sym, vals, x, r, c0, &mut xi),
-            4 => residual_rows::<4, K>(k, sym, vals, x, r, c0, &mut xi),
-            5 => residual_rows::<5, K>(k, sym, vals, x, r, c0, &mut xi),
-            6 => residual_rows::<6, K>(k, sym, vals, x, r, c0, &mut xi),
-            7 => residual_rows::<7, K>(k, sym, vals, x, r, c0, &mut xi),
-            _ => residual_rows::<8, K>(k, sym, vals, x, r, c0, &mut xi),
+            1 => residual_rows::<1, K>(k, sym, vals, x, r, c0, xi),
+            2 => residual_rows::<2, K>(k, sym, vals, x, r, c0, xi),
+            3 => residual_rows::<3, K>(k, sym, vals, x, r, c0, xi),
+            4 => residual_rows::<4, K>(k, sym, vals, x, r, c0, xi),
+            5 => residual_rows::<5, K>(k, sym, vals, x, r, c0, xi),
+            6 => residual_rows::<6, K>(k, sym, vals, x, r, c0, xi),
+            7 => residual_rows::<7, K>(k, sym, vals, x, r, c0, xi),
+            _ => residual_rows::<8, K>(k, sym, vals, x, r, c0, xi),
         }
         c0 += cols;
     }
@@ -521,7 +524,7 @@ fn residual_rows<const R: usize, K: Kern>(
     xi: &mut Vec<c64>,
 ) {
     let n = sym.nrows();
-    xi.clear();
+    // every entry is written below: a resize only on the first call
     xi.resize(n * R, c64::new(0.0, 0.0));
     for c in 0..R {
         for (i, v) in x[(c0 + c) * n..(c0 + c + 1) * n].iter().enumerate() {
@@ -591,9 +594,10 @@ pub fn direct_with(
                     vec![c64::new(0.0, 0.0); n * nb],
                     vec![c64::new(0.0, 0.0); n * ni],
                     vec![0.0f64; n],
+                    Vec::<c64>::new(),
                 )
             },
-            |(ldlt, lu, buf, vals, rhs, xb, res, norms), &w| {
+            |(ldlt, lu, buf, vals, rhs, xb, res, norms, xi), &w| {
                 let s = c64::new(0.0, w);
                 let (s2, s1) = (s * s, s);
                 let coef = |c: &[f64; 3]| s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
@@ -625,7 +629,7 @@ pub fn direct_with(
                             }
                         }
                         f.solve_block_in_place(xb, nb);
-                        let be = backward_error(pencil.pattern(), vals, &xb[..n * ni], res, ni);
+                        let be = backward_error(pencil.pattern(), vals, &xb[..n * ni], res, ni, xi);
                         if !be.is_nan() && be <= BACKWARD_TOL {
                             done = true;
                             for j in 0..ni {

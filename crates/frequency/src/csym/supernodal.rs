@@ -792,6 +792,50 @@ mod tests {
         (d / n).sqrt()
     }
 
+    /// The portable kernels and (where the CPU has them) the AVX2 ones
+    /// give the same factor and block solve, for 1 to 11 right-hand sides
+    /// (every chunk width up to [`BLOCK`], then a second pass).
+    #[test]
+    fn scalar_and_simd_paths_agree() {
+        let (p, _) = grid(6);
+        let n = p.n();
+        let sym = CsymSymbolic::new(&p).unwrap();
+        let vals = values(&p, 1.0);
+        let mut f = CsymLdlt::new(&sym);
+        f.factor(&vals, 1e-12).unwrap();
+        let mut g = CsymLdlt::new(&sym);
+        g.factor(&vals, 1e-12).unwrap();
+        // g: recomputed with the scalar kernels (the guard norms are left
+        // in place by the first factorization)
+        g.factor_with(Scalar, &vals, 1e-12).unwrap();
+        assert!(rel(&f.l, &g.l) < 1e-13, "L differs by {}", rel(&f.l, &g.l));
+        assert!(rel(f.pivots(), g.pivots()) < 1e-13);
+        let a = dense(&p, &vals);
+        for ncols in 1..=11 {
+            let b: Vec<c64> = (0..n * ncols)
+                .map(|i| c64::new(hash(i, 2, 7), hash(i, 3, 8)))
+                .collect();
+            let mut x = b.clone();
+            f.solve_block_in_place(&mut x, ncols);
+            let mut y = b.clone();
+            g.block.resize(n, c64::new(0.0, 0.0));
+            for c in 0..ncols {
+                g.solve_chunk_with::<1, _>(Scalar, &mut y[c * n..(c + 1) * n]);
+            }
+            assert!(rel(&x, &y) < 1e-12, "{ncols} columns: {}", rel(&x, &y));
+            // and each column solves P x = b
+            for c in 0..ncols {
+                let xc = DVector::from_vec(x[c * n..(c + 1) * n].to_vec());
+                let r = &a * &xc - DVector::from_vec(b[c * n..(c + 1) * n].to_vec());
+                let be = r.norm() / (a.norm() * xc.norm());
+                assert!(
+                    be < 1e-14,
+                    "{ncols} columns, column {c}: backward error {be}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn supernodal_agrees_with_dense_and_simplicial() {
         let (p, _) = grid(7);
