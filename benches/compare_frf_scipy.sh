@@ -128,7 +128,7 @@ lines = [
     "| run | total | per frequency | vs scipy (COLAMD) |",
     "|---|---:|---:|---:|",
     f"| scipy `splu` (COLAMD, its default), form P + factor + solve | {r['colamd_s']:.1f} s (factor {r['colamd_factor_s']:.1f} s) | {per(r['colamd_s'], pts)*1e3:.0f} ms | 1 |",
-    f"| scipy `splu(permc_spec=\"MMD_AT_PLUS_A\")`, first {r['mmd_subset']} frequencies | {r['mmd_s']:.2f} s (factor {r['mmd_factor_s']:.2f} s) | {per(r['mmd_s'], r['mmd_subset'])*1e3:.0f} ms | {per(r["colamd_s"], pts)/per(r["mmd_s"], r["mmd_subset"]):.2f}x |",
+    f"| scipy `splu(permc_spec=\"MMD_AT_PLUS_A\")`, first {r['mmd_subset']} frequencies | {r['mmd_s']:.2f} s (factor {r['mmd_factor_s']:.2f} s) | {per(r['mmd_s'], r['mmd_subset'])*1e3:.0f} ms | {per(r['colamd_s'], pts)/per(r['mmd_s'], r['mmd_subset']):.2f}x |",
     f"| dashpot `frf` direct, 1 thread (reported / wall) | {d1['seconds']:.2f} s / {float(wall1):.2f} s | {d1['seconds']/pts*1e3:.0f} ms | **{r['colamd_s']/d1['seconds']:.1f}x** |",
     f"| dashpot `frf` direct, 2 threads (reported / wall) | {d2['seconds']:.2f} s / {float(wall2):.2f} s | {d2['seconds']/pts*1e3:.0f} ms | **{r['colamd_s']/d2['seconds']:.1f}x** |",
     "",
