@@ -24,7 +24,8 @@
 //! factorization is exactly the symmetric (not Hermitian) one. Symbolic
 //! work (ordering, supernodes, descendant lists, the scatter map of `P`'s
 //! values into the panels) is done once by [`CsymSymbolic::new`];
-//! [`CsymLdlt::factor`] runs per frequency with no allocation. The
+//! [`CsymLdlt::factor_with_norms`] runs per frequency with no allocation
+//! ([`CsymLdlt::factor`] allocates the guard's norm vector). The
 //! simplicial up-looking kernel of the previous version is
 //! `csym/simplicial.rs`, compiled for the tests only: their independent
 //! reference.
