@@ -21,24 +21,10 @@ set -euo pipefail
 MODEL=${1:-station_medium}
 POINTS=${POINTS:-200}
 SUBSET=${SUBSET:-2}
-ROOT=$(cd "$(dirname "$0")/.." && pwd)
-TGT=${CARGO_TARGET_DIR:-$ROOT/target}
-WORK=$TGT/scipy-compare-frf/$MODEL
-VENV=$TGT/scipy-venv
-SUFFIX=$([ "$MODEL" = station_medium ] && echo "" || echo "_$MODEL")
+NAME=scipy-compare-frf
+# shellcheck source=benches/scipy_peer.sh
+source "$(dirname "$0")/scipy_peer.sh"
 OUT=$ROOT/benches/results/frf_scipy$SUFFIX.md
-mkdir -p "$WORK" "$ROOT/benches/results"
-
-if [ ! -x "$VENV/bin/python" ]; then
-  python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet numpy scipy
-fi
-if [ -z "${DASHPOT:-}" ]; then   # DASHPOT=path/to/dashpot skips the build
-  (cd "$ROOT" && cargo build --release --quiet --bin dashpot)
-  DASHPOT=$TGT/release/dashpot
-fi
-
-"$DASHPOT" -q export "$ROOT/models/$MODEL.toml" --format mtx -o "$WORK/mtx"
 # three channels by node number (the same DOFs for both tools)
 CH=(4:uz 1000:uz 9000:uy)
 ARGS=()

@@ -15,29 +15,15 @@
 set -euo pipefail
 MODEL=${1:-station_medium}
 REPS=${REPS:-3}
-ROOT=$(cd "$(dirname "$0")/.." && pwd)
-TGT=${CARGO_TARGET_DIR:-$ROOT/target}
-WORK=$TGT/scipy-compare/$MODEL
-VENV=$TGT/scipy-venv
-SUFFIX=$([ "$MODEL" = station_medium ] && echo "" || echo "_$MODEL")
+NAME=scipy-compare
+# shellcheck source=benches/scipy_peer.sh
+source "$(dirname "$0")/scipy_peer.sh"
 OUT=$ROOT/benches/results/modal_scipy$SUFFIX
-mkdir -p "$WORK" "$ROOT/benches/results"
 
 if [ ! -x /usr/bin/time ]; then
   echo "GNU time (/usr/bin/time) is needed for peak memory: apt-get install time" >&2
   exit 1
 fi
-if [ ! -x "$VENV/bin/python" ]; then
-  python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet numpy scipy
-fi
-
-if [ -z "${DASHPOT:-}" ]; then   # DASHPOT=path/to/dashpot skips the build
-  (cd "$ROOT" && cargo build --release --quiet --bin dashpot)
-  DASHPOT=$TGT/release/dashpot
-fi
-
-"$DASHPOT" -q export "$ROOT/models/$MODEL.toml" --format mtx -o "$WORK/mtx"
 
 cat >"$WORK/eigsh.py" <<'PY'
 import json, sys, time

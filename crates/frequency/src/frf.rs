@@ -406,7 +406,14 @@ impl LuPath {
         }
         lu_ref.solve_in_place_with_conj(Conj::No, rhs.as_mut(), Par::Seq, MemStack::new(buf));
         let x: Vec<c64> = (0..ni).flat_map(|j| rhs.col(j).iter().copied()).collect();
-        backward_error(pattern, vals, &x, delta, ni, &mut Vec::new());
+        backward_error(ResidualPass {
+            pattern,
+            vals,
+            x: &x,
+            r: delta,
+            ncols: ni,
+            xi: &mut Vec::new(),
+        });
         let mut r = Mat::<c64>::from_fn(n, ni, |i, j| delta[j * n + i]);
         lu_ref.solve_in_place_with_conj(Conj::No, r.as_mut(), Par::Seq, MemStack::new(buf));
         for j in 0..ni {
@@ -418,39 +425,34 @@ impl LuPath {
     }
 }
 
-/// The largest over the columns `c` of
-/// `max_i |(P X − B)_ic| / (‖P‖∞ ‖X_c‖∞ + ‖B_c‖∞)`, for `ncols`
-/// columns stored column major (`n × ncols`) in `x`; `r` holds `B` on
-/// entry and `B − P X` on exit. One pass over `P` for all columns; `xi`
+/// The operands of [`backward_error`]: `x` holds `ncols` columns (column
+/// major, `n × ncols`); `r` holds `B` on entry and `B − P X` on exit; `xi`
 /// is workspace (kept by the caller, so no frequency allocates it).
-fn backward_error(
-    pattern: &dashpot_core::sparse::Pattern,
-    vals: &[c64],
-    x: &[c64],
-    r: &mut [c64],
+struct ResidualPass<'a> {
+    pattern: &'a dashpot_core::sparse::Pattern,
+    vals: &'a [c64],
+    x: &'a [c64],
+    r: &'a mut [c64],
     ncols: usize,
-    xi: &mut Vec<c64>,
-) -> f64 {
+    xi: &'a mut Vec<c64>,
+}
+
+/// The largest over the columns `c` of
+/// `max_i |(P X − B)_ic| / (‖P‖∞ ‖X_c‖∞ + ‖B_c‖∞)`, leaving `B − P X` in
+/// `r`. One pass over `P` for all columns.
+fn backward_error(pass: ResidualPass<'_>) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if let Some(k) = Avx::detect() {
         // SAFETY: `detect` found AVX2 and FMA
-        return unsafe { backward_error_avx(k, pattern, vals, x, r, ncols, xi) };
+        return unsafe { backward_error_avx(k, pass) };
     }
-    backward_error_with(Scalar, pattern, vals, x, r, ncols, xi)
+    backward_error_with(Scalar, pass)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn backward_error_avx(
-    k: Avx,
-    pattern: &dashpot_core::sparse::Pattern,
-    vals: &[c64],
-    x: &[c64],
-    r: &mut [c64],
-    ncols: usize,
-    xi: &mut Vec<c64>,
-) -> f64 {
-    backward_error_with(k, pattern, vals, x, r, ncols, xi)
+unsafe fn backward_error_avx(k: Avx, pass: ResidualPass<'_>) -> f64 {
+    backward_error_with(k, pass)
 }
 
 /// [`backward_error`]: `P` is symmetric, so row `i` of `P X` is column
@@ -459,15 +461,15 @@ unsafe fn backward_error_avx(
 /// entry of `P` gathers one short contiguous row of `X` and each row of
 /// `r` is written once.
 #[inline(always)]
-fn backward_error_with<K: Kern>(
-    k: K,
-    pattern: &dashpot_core::sparse::Pattern,
-    vals: &[c64],
-    x: &[c64],
-    r: &mut [c64],
-    ncols: usize,
-    xi: &mut Vec<c64>,
-) -> f64 {
+fn backward_error_with<K: Kern>(k: K, pass: ResidualPass<'_>) -> f64 {
+    let ResidualPass {
+        pattern,
+        vals,
+        x,
+        r,
+        ncols,
+        xi,
+    } = pass;
     let sym = pattern.symbolic();
     let n = pattern.n();
     let abs = |z: &c64| z.norm_sqr().sqrt();
@@ -629,7 +631,14 @@ pub fn direct_with(
                             }
                         }
                         f.solve_block_in_place(xb, nb);
-                        let be = backward_error(pencil.pattern(), vals, &xb[..n * ni], res, ni, xi);
+                        let be = backward_error(ResidualPass {
+                            pattern: pencil.pattern(),
+                            vals,
+                            x: &xb[..n * ni],
+                            r: res,
+                            ncols: ni,
+                            xi,
+                        });
                         if !be.is_nan() && be <= BACKWARD_TOL {
                             done = true;
                             for j in 0..ni {

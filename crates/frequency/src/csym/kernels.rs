@@ -310,47 +310,49 @@ mod avx {
             t.fill(c64::new(0.0, 0.0));
             return;
         }
-        let (tp, ap) = (t.as_mut_ptr().cast::<f64>(), a.as_ptr().cast::<f64>());
         let mut i = 0;
-        // SAFETY: the assertion above bounds every read of `a` by
+        // SAFETY: the assertion bounds every read of `a` by
         // (last·stride + n) complex; `t` holds n complex
         unsafe {
-            // two pairs at a time: Σ Re c · a and Σ Im c · a in registers
             while i + 4 <= n {
-                let (mut r0, mut r1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-                let (mut j0, mut j1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-                for (q, c) in coef.iter().enumerate() {
-                    let p = ap.add(2 * (q * stride + i));
-                    let (x0, x1) = (_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4)));
-                    let (re, im) = (_mm256_set1_pd(c.re), _mm256_set1_pd(c.im));
-                    r0 = _mm256_fmadd_pd(re, x0, r0);
-                    r1 = _mm256_fmadd_pd(re, x1, r1);
-                    j0 = _mm256_fmadd_pd(im, x0, j0);
-                    j1 = _mm256_fmadd_pd(im, x1, j1);
-                }
-                _mm256_storeu_pd(tp.add(2 * i), _mm256_add_pd(r0, times_j256(j0)));
-                _mm256_storeu_pd(tp.add(2 * i + 4), _mm256_add_pd(r1, times_j256(j1)));
+                combine_rows::<4>(t, a, stride, coef, i);
                 i += 4;
             }
-            while i + 2 <= n {
-                let (mut r0, mut j0) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-                for (q, c) in coef.iter().enumerate() {
-                    let x0 = _mm256_loadu_pd(ap.add(2 * (q * stride + i)));
-                    r0 = _mm256_fmadd_pd(_mm256_set1_pd(c.re), x0, r0);
-                    j0 = _mm256_fmadd_pd(_mm256_set1_pd(c.im), x0, j0);
-                }
-                _mm256_storeu_pd(tp.add(2 * i), _mm256_add_pd(r0, times_j256(j0)));
+            if i + 2 <= n {
+                combine_rows::<2>(t, a, stride, coef, i);
                 i += 2;
             }
             if i < n {
-                let (mut r0, mut j0) = (_mm_setzero_pd(), _mm_setzero_pd());
-                for (q, c) in coef.iter().enumerate() {
-                    let x0 = _mm_loadu_pd(ap.add(2 * (q * stride + i)));
-                    r0 = _mm_fmadd_pd(_mm_set1_pd(c.re), x0, r0);
-                    j0 = _mm_fmadd_pd(_mm_set1_pd(c.im), x0, j0);
-                }
-                _mm_storeu_pd(tp.add(2 * i), _mm_add_pd(r0, times_j128(j0)));
+                combine_rows::<1>(t, a, stride, coef, i);
             }
+        }
+    }
+
+    /// `t[i..i + B] = Σ_q coef[q] a[q·stride + i..][..B]`, the sums
+    /// `Σ Re c · a` and `Σ Im c · a` in registers.
+    ///
+    /// # Safety
+    /// `i + B ≤ t.len()` and `a` holds `(coef.len() − 1)·stride + i + B`
+    /// complex.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn combine_rows<const B: usize>(
+        t: &mut [c64],
+        a: &[c64],
+        stride: usize,
+        coef: &[c64],
+        i: usize,
+    ) {
+        let (tp, ap) = (t.as_mut_ptr().cast::<f64>(), a.as_ptr().cast::<f64>());
+        let (mut re, mut im) = (Row::<B>::zero(), Row::<B>::zero());
+        // SAFETY: the caller's bounds
+        unsafe {
+            for (q, c) in coef.iter().enumerate() {
+                let x = Row::<B>::load(ap.add(2 * (q * stride + i)));
+                re = re.fmadd(c.re, x);
+                im = im.fmadd(c.im, x);
+            }
+            re.fmadd(1.0, im.times_j()).store(tp.add(2 * i));
         }
     }
 
@@ -378,7 +380,7 @@ mod avx {
             let ptr = o.as_mut_ptr().cast::<f64>();
             // SAFETY: `o` holds 2R doubles
             unsafe {
-                let y = Row::<R>::load(ptr).fnmadd(1.0, re.fmadd(1.0, im.times_j()));
+                let y = Row::<R>::load(ptr).fmadd(-1.0, re.fmadd(1.0, im.times_j()));
                 y.store(ptr);
             }
         }
@@ -450,19 +452,6 @@ mod avx {
             r
         }
 
-        /// `self − a x` with `a` a real broadcast.
-        #[inline]
-        #[target_feature(enable = "avx2,fma")]
-        fn fnmadd(self, a: f64, x: Row<R>) -> Row<R> {
-            let mut r = self;
-            let a4 = _mm256_set1_pd(a);
-            for k in 0..Self::PAIRS {
-                r.p[k] = _mm256_fnmadd_pd(a4, x.p[k], self.p[k]);
-            }
-            r.t = _mm_fnmadd_pd(_mm_set1_pd(a), x.t, self.t);
-            r
-        }
-
         /// `self + a x` with `a` a real broadcast.
         #[inline]
         #[target_feature(enable = "avx2,fma")]
@@ -494,7 +483,7 @@ mod avx {
             let ptr = o.as_mut_ptr().cast::<f64>();
             // SAFETY: `o` holds R complex = 2R doubles
             unsafe {
-                let y = Row::<R>::load(ptr).fnmadd(l.re, v).fnmadd(l.im, vj);
+                let y = Row::<R>::load(ptr).fmadd(-l.re, v).fmadd(-l.im, vj);
                 y.store(ptr);
             }
         }
