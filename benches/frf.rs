@@ -42,8 +42,10 @@ use dashpot_frequency::frf::{
 };
 use dashpot_frequency::krylov::KrylovParams;
 
-/// Modes of the fast method on the medium station: every mode below
-/// 2 × the grid's top frequency would be ~10³; 60 reach ~1 Hz.
+/// Modes of the fast method on the medium station: 60 reach 1.64 Hz. By
+/// Sturm counts of K − ω²M (2026-12-14) the station has 169 modes below
+/// the grid's top (10 Hz, the 6 rigid-body ones included) and 375 below
+/// twice that.
 const FAST_MODES: usize = 60;
 
 /// The fast pipeline exactly as `dashpot frf --method fast` runs it

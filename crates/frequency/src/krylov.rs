@@ -8,7 +8,10 @@
 //! (benches/results/frf.md). On the small station the residual stalls at
 //! ~1e-4, even at an expansion point, so the basis loses part of
 //! `P(jω_i)⁻¹B`. The status reports this (`PointLimit`); do not rely on it
-//! at scale.
+//! at scale. The basis is not too small for the band: the medium station
+//! has 169 modes below 10 Hz (Sturm counts) and the 100-point run keeps
+//! r = 480 vectors, yet its residual is 4·10⁶ (2026-12-14), so the loss is
+//! in how the basis is built or used, not in its size; not found yet.
 //!
 //! # The maths
 //!
