@@ -328,17 +328,15 @@ impl SymmetricFactor {
             }
         }
         let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
-        match b {
-            1 => block_ldlt_sweeps::<1>(cp, ri, lv, &mut x),
-            2 => block_ldlt_sweeps::<2>(cp, ri, lv, &mut x),
-            3 => block_ldlt_sweeps::<3>(cp, ri, lv, &mut x),
-            4 => block_ldlt_sweeps::<4>(cp, ri, lv, &mut x),
-            5 => block_ldlt_sweeps::<5>(cp, ri, lv, &mut x),
-            6 => block_ldlt_sweeps::<6>(cp, ri, lv, &mut x),
-            7 => block_ldlt_sweeps::<7>(cp, ri, lv, &mut x),
-            8 => block_ldlt_sweeps::<8>(cp, ri, lv, &mut x),
-            _ => block_ldlt_sweeps_dyn(cp, ri, lv, &mut x, b),
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features
+            unsafe { block_ldlt_sweeps_avx(cp, ri, lv, &mut x, b) };
+        } else {
+            block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
         for (i, &p) in self.perm.iter().enumerate() {
             for c in 0..b {
                 rhs[p + c * n] = x[i * b + c];
@@ -354,9 +352,36 @@ impl SymmetricFactor {
     }
 }
 
+/// [`block_ldlt_sweeps_any`] compiled for AVX2/FMA CPUs: the same loops,
+/// the compiler's vectorization of the `B`-wide row updates then uses
+/// 256-bit registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn block_ldlt_sweeps_avx(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64], b: usize) {
+    block_ldlt_sweeps_any(cp, ri, lv, x, b);
+}
+
+/// [`block_ldlt_sweeps`] for any block width (a fixed-width instance for
+/// `b ≤ 8`).
+#[inline(always)]
+fn block_ldlt_sweeps_any(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64], b: usize) {
+    match b {
+        1 => block_ldlt_sweeps::<1>(cp, ri, lv, x),
+        2 => block_ldlt_sweeps::<2>(cp, ri, lv, x),
+        3 => block_ldlt_sweeps::<3>(cp, ri, lv, x),
+        4 => block_ldlt_sweeps::<4>(cp, ri, lv, x),
+        5 => block_ldlt_sweeps::<5>(cp, ri, lv, x),
+        6 => block_ldlt_sweeps::<6>(cp, ri, lv, x),
+        7 => block_ldlt_sweeps::<7>(cp, ri, lv, x),
+        8 => block_ldlt_sweeps::<8>(cp, ri, lv, x),
+        _ => block_ldlt_sweeps_dyn(cp, ri, lv, x, b),
+    }
+}
+
 /// `x ← L⁻ᵀ D⁻¹ L⁻¹ x` for a simplicial LDLᵀ factor in compressed columns
 /// (`d_j` stored first in column `j`, then the entries of the unit lower
 /// L) and a row-major block `x` of `B` columns in pivot order.
+#[inline(always)]
 fn block_ldlt_sweeps<const B: usize>(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64]) {
     let n = cp.len() - 1;
     for j in 0..n {
@@ -387,6 +412,7 @@ fn block_ldlt_sweeps<const B: usize>(cp: &[usize], ri: &[usize], lv: &[f64], x: 
 }
 
 /// [`block_ldlt_sweeps`] for a block width known only at run time.
+#[inline(always)]
 fn block_ldlt_sweeps_dyn(cp: &[usize], ri: &[usize], lv: &[f64], x: &mut [f64], b: usize) {
     let n = cp.len() - 1;
     let mut tmp = vec![0.0f64; b];
