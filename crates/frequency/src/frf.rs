@@ -475,24 +475,22 @@ fn backward_error_with<K: Kern>(k: K, pass: ResidualPass<'_>) -> f64 {
     let abs = |z: &c64| z.norm_sqr().sqrt();
     let inf = |v: &[c64]| v.iter().map(abs).fold(0.0, f64::max);
     let norm_b: Vec<f64> = r.chunks_exact(n).map(inf).collect();
-    // P is symmetric: the column sums are the row sums
-    let norm_p = sym
-        .col_ptr()
-        .windows(2)
-        .map(|w| k.abs_sum(&vals[w[0]..w[1]]))
-        .fold(0.0, f64::max);
+    // ‖P‖∞ comes out of the first pass over P (symmetric: the column sums
+    // are the row sums); with no columns it is not needed
+    let mut norm_p = 0.0f64;
     let mut c0 = 0;
     while c0 < ncols {
         let cols = (ncols - c0).min(8);
+        let norm = if c0 == 0 { Some(&mut norm_p) } else { None };
         match cols {
-            1 => residual_rows::<1, K>(k, sym, vals, x, r, c0, xi),
-            2 => residual_rows::<2, K>(k, sym, vals, x, r, c0, xi),
-            3 => residual_rows::<3, K>(k, sym, vals, x, r, c0, xi),
-            4 => residual_rows::<4, K>(k, sym, vals, x, r, c0, xi),
-            5 => residual_rows::<5, K>(k, sym, vals, x, r, c0, xi),
-            6 => residual_rows::<6, K>(k, sym, vals, x, r, c0, xi),
-            7 => residual_rows::<7, K>(k, sym, vals, x, r, c0, xi),
-            _ => residual_rows::<8, K>(k, sym, vals, x, r, c0, xi),
+            1 => residual_rows::<1, K>(k, sym, vals, x, r, c0, xi, norm),
+            2 => residual_rows::<2, K>(k, sym, vals, x, r, c0, xi, norm),
+            3 => residual_rows::<3, K>(k, sym, vals, x, r, c0, xi, norm),
+            4 => residual_rows::<4, K>(k, sym, vals, x, r, c0, xi, norm),
+            5 => residual_rows::<5, K>(k, sym, vals, x, r, c0, xi, norm),
+            6 => residual_rows::<6, K>(k, sym, vals, x, r, c0, xi, norm),
+            7 => residual_rows::<7, K>(k, sym, vals, x, r, c0, xi, norm),
+            _ => residual_rows::<8, K>(k, sym, vals, x, r, c0, xi, norm),
         }
         c0 += cols;
     }
@@ -514,7 +512,9 @@ fn backward_error_with<K: Kern>(k: K, pass: ResidualPass<'_>) -> f64 {
 }
 
 /// `r_{:, c0..c0+R} −= P X_{:, c0..c0+R}` (column-major `x`, `r`), through
-/// the interleaved copy `xi`.
+/// the interleaved copy `xi`; with `norm`, also `‖P‖∞` (the largest column
+/// sum of moduli) in the same pass.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn residual_rows<const R: usize, K: Kern>(
     k: K,
@@ -524,6 +524,7 @@ fn residual_rows<const R: usize, K: Kern>(
     r: &mut [c64],
     c0: usize,
     xi: &mut Vec<c64>,
+    norm: Option<&mut f64>,
 ) {
     let n = sym.nrows();
     // every entry is written below: a resize only on the first call
@@ -533,12 +534,20 @@ fn residual_rows<const R: usize, K: Kern>(
             xi[i * R + c] = *v;
         }
     }
+    let mut norm_p = 0.0f64;
     for (i, w) in sym.col_ptr().windows(2).enumerate() {
+        let col = &vals[w[0]..w[1]];
+        if norm.is_some() {
+            norm_p = norm_p.max(k.abs_sum(col));
+        }
         let rows = sym.row_idx()[w[0]..w[1]].iter().copied();
-        let px = k.dot_rows::<R, _>(&vals[w[0]..w[1]], rows, xi);
+        let px = k.dot_rows::<R, _>(col, rows, xi);
         for c in 0..R {
             r[(c0 + c) * n + i] -= px[c];
         }
+    }
+    if let Some(out) = norm {
+        *out = norm_p;
     }
 }
 
