@@ -981,3 +981,94 @@ pub fn compare(approx: &Frf, reference: &Frf) -> Result<FrfComparison> {
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dashpot_core::sparse::Pattern;
+
+    /// The residual pass against its definition, computed densely: both
+    /// kernel paths, 1 to 10 columns (one and two passes of the
+    /// interleaved block).
+    #[test]
+    fn backward_error_matches_its_definition() {
+        let n = 7;
+        // both triangles of a symmetric pattern with a full first row
+        let entries: Vec<(usize, usize)> = (0..n)
+            .flat_map(|i| [(i, i), (0, i), (i, 0), (i, (i + 2) % n), ((i + 2) % n, i)])
+            .collect();
+        let p = Pattern::from_entries(n, entries.into_iter());
+        let sym = p.symbolic();
+        // symmetric values: v_ij from the unordered pair
+        let mut vals = vec![c64::new(0.0, 0.0); p.nnz()];
+        for j in 0..n {
+            for q in sym.col_ptr()[j]..sym.col_ptr()[j + 1] {
+                let i = sym.row_idx()[q];
+                let (a, b) = (i.min(j) as f64, i.max(j) as f64);
+                vals[q] = c64::new((1.0 + a * 0.7 + b * 0.3).sin(), (a - 2.0 * b).cos());
+            }
+        }
+        let dense = |i: usize, j: usize| p.position(i, j).map_or(c64::new(0.0, 0.0), |q| vals[q]);
+        let norm_p = (0..n)
+            .map(|i| (0..n).map(|j| dense(i, j).norm()).sum::<f64>())
+            .fold(0.0, f64::max);
+        for ncols in 1..=10 {
+            let x: Vec<c64> = (0..n * ncols)
+                .map(|t| c64::new((t as f64 * 0.37).cos(), (t as f64 * 0.11).sin()))
+                .collect();
+            let b: Vec<c64> = (0..n * ncols)
+                .map(|t| c64::new((t as f64 * 0.53).sin(), 0.25))
+                .collect();
+            let mut want = b.clone();
+            let mut worst = 0.0f64;
+            for c in 0..ncols {
+                for i in 0..n {
+                    for j in 0..n {
+                        want[c * n + i] -= dense(i, j) * x[c * n + j];
+                    }
+                }
+                let inf = |v: &[c64]| v.iter().map(|z| z.norm()).fold(0.0, f64::max);
+                let col = c * n..(c + 1) * n;
+                let be = inf(&want[col.clone()]) / (norm_p * inf(&x[col.clone()]) + inf(&b[col]));
+                worst = worst.max(be);
+            }
+            let mut runs = vec![];
+            #[cfg(target_arch = "x86_64")]
+            if let Some(k) = Avx::detect() {
+                let (mut r, mut xi) = (b.clone(), Vec::new());
+                let pass = ResidualPass {
+                    pattern: &p,
+                    vals: &vals,
+                    x: &x,
+                    r: &mut r,
+                    ncols,
+                    xi: &mut xi,
+                };
+                // SAFETY: `detect` found the features
+                runs.push((unsafe { backward_error_avx(k, pass) }, r));
+            }
+            let (mut r, mut xi) = (b.clone(), Vec::new());
+            let pass = ResidualPass {
+                pattern: &p,
+                vals: &vals,
+                x: &x,
+                r: &mut r,
+                ncols,
+                xi: &mut xi,
+            };
+            runs.push((backward_error_with(Scalar, pass), r));
+            for (be, r) in runs {
+                assert!(
+                    (be - worst).abs() <= 1e-13 * worst,
+                    "{ncols} columns: {be} vs {worst}"
+                );
+                let diff = r
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                assert!(diff < 1e-13, "{ncols} columns: residual off by {diff}");
+            }
+        }
+    }
+}
