@@ -1002,10 +1002,10 @@ mod tests {
         // symmetric values: v_ij from the unordered pair
         let mut vals = vec![c64::new(0.0, 0.0); p.nnz()];
         for j in 0..n {
-            for q in sym.col_ptr()[j]..sym.col_ptr()[j + 1] {
-                let i = sym.row_idx()[q];
+            let range = sym.col_ptr()[j]..sym.col_ptr()[j + 1];
+            for (v, &i) in vals[range.clone()].iter_mut().zip(&sym.row_idx()[range]) {
                 let (a, b) = (i.min(j) as f64, i.max(j) as f64);
-                vals[q] = c64::new((1.0 + a * 0.7 + b * 0.3).sin(), (a - 2.0 * b).cos());
+                *v = c64::new((1.0 + a * 0.7 + b * 0.3).sin(), (a - 2.0 * b).cos());
             }
         }
         let dense = |i: usize, j: usize| p.position(i, j).map_or(c64::new(0.0, 0.0), |q| vals[q]);
