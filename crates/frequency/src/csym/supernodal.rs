@@ -19,11 +19,11 @@
 //!    then the rows below by one triangular solve `L_bot = A_bot L_top⁻ᵀ D⁻¹`.
 //!
 //! The solve is the supernodal forward/backward substitution over the same
-//! panels, up to [`BLOCK`] right-hand sides per pass with their rows
+//! panels, up to 8 right-hand sides (`BLOCK`) per pass with their rows
 //! interleaved; each row below a supernode is updated once, from all of
 //! the supernode's columns. Everything is complex multiplication, never
 //! conjugation. The multiply-adds (small descendant updates, the panel's
-//! diagonal block, both substitutions) go through [`super::kernels`]:
+//! diagonal block, both substitutions) go through `csym/kernels.rs`:
 //! AVX2/FMA on CPUs that have it, scalar code elsewhere.
 use std::sync::Arc;
 
