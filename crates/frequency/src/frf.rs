@@ -622,24 +622,24 @@ pub fn direct_with(
                 let mut change = vec![c64::new(0.0, 0.0); no * ni];
                 let mut done = false;
                 if let Some(f) = ldlt.as_mut() {
-                    if f.factor_with_norms(vals, norms, PIVOT_TOL).is_ok() {
-                        // all inputs (and with `adjoint` the output rows) in
-                        // one block solve, all inputs in one residual pass
-                        for j in 0..ni {
-                            for i in 0..n {
-                                xb[j * n + i] = rhs[(i, j)];
+                    // all inputs (and with `adjoint` the output rows) in one
+                    // block solve fused with the factorization, all inputs
+                    // in one residual pass
+                    for j in 0..ni {
+                        for i in 0..n {
+                            xb[j * n + i] = rhs[(i, j)];
+                        }
+                    }
+                    res.copy_from_slice(&xb[..n * ni]);
+                    if adjoint {
+                        xb[n * ni..].fill(c64::new(0.0, 0.0));
+                        for (o, row) in sel.rows.iter().enumerate() {
+                            for (d, c) in row {
+                                xb[(ni + o) * n + d] += coef(c);
                             }
                         }
-                        res.copy_from_slice(&xb[..n * ni]);
-                        if adjoint {
-                            xb[n * ni..].fill(c64::new(0.0, 0.0));
-                            for (o, row) in sel.rows.iter().enumerate() {
-                                for (d, c) in row {
-                                    xb[(ni + o) * n + d] += coef(c);
-                                }
-                            }
-                        }
-                        f.solve_block_in_place(xb, nb);
+                    }
+                    if f.factor_and_solve(vals, norms, PIVOT_TOL, xb, nb).is_ok() {
                         let be = backward_error(ResidualPass {
                             pattern: pencil.pattern(),
                             vals,

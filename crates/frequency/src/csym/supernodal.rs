@@ -430,6 +430,19 @@ impl CsymLdlt {
     /// order).
     #[inline(always)]
     fn factor_with<K: Kern>(&mut self, k: K, vals: &[c64], tol: f64) -> Result<(), TinyPivot> {
+        self.factor_then(k, vals, tol, |_, _, _| {})
+    }
+
+    /// [`Self::factor_with`], calling `after(sym, s, panel)` as soon as
+    /// supernode `s` is factored (its panel still in cache).
+    #[inline(always)]
+    fn factor_then<K: Kern, F: FnMut(&CsymSymbolic, usize, &[c64])>(
+        &mut self,
+        k: K,
+        vals: &[c64],
+        tol: f64,
+        mut after: F,
+    ) -> Result<(), TinyPivot> {
         let s_ = &*self.sym;
         let z = c64::new(0.0, 0.0);
         for s in 0..s_.supernodes() {
@@ -488,8 +501,101 @@ impl CsymLdlt {
             for &i in pat {
                 self.local[i] = NONE;
             }
+            after(s_, s, panel);
         }
         Ok(())
+    }
+
+    /// Factors (as [`Self::factor_with_norms`]) and solves `P X = B` for
+    /// the `ncols` columns of `x` (column major, `n × ncols`) in one go: each
+    /// supernode's forward substitution runs right after the supernode is
+    /// factored, while its panel is in cache, so the solve reads `L` once
+    /// (the backward sweep) instead of twice. More than 8 columns: factor,
+    /// then [`Self::solve_block_in_place`]. On an error `x` is unspecified.
+    ///
+    /// # Errors
+    /// As [`Self::factor`].
+    ///
+    /// # Panics
+    /// `norms.len() != n` or `x.len() != n · ncols`.
+    pub fn factor_and_solve(
+        &mut self,
+        vals: &[c64],
+        norms: &[f64],
+        tol: f64,
+        x: &mut [c64],
+        ncols: usize,
+    ) -> Result<(), TinyPivot> {
+        let n = self.sym.n;
+        assert_eq!(x.len(), n * ncols, "right-hand sides must be n x ncols");
+        if ncols == 0 || ncols > BLOCK {
+            self.factor_with_norms(vals, norms, tol)?;
+            self.solve_block_in_place(x, ncols);
+            return Ok(());
+        }
+        assert_eq!(norms.len(), n, "one norm per column");
+        for (j, &v) in norms.iter().enumerate() {
+            self.col_norm[self.sym.inv[j]] = v;
+        }
+        match ncols {
+            1 => self.factor_solve::<1>(vals, tol, x),
+            2 => self.factor_solve::<2>(vals, tol, x),
+            3 => self.factor_solve::<3>(vals, tol, x),
+            4 => self.factor_solve::<4>(vals, tol, x),
+            5 => self.factor_solve::<5>(vals, tol, x),
+            6 => self.factor_solve::<6>(vals, tol, x),
+            7 => self.factor_solve::<7>(vals, tol, x),
+            _ => self.factor_solve::<8>(vals, tol, x),
+        }
+    }
+
+    fn factor_solve<const R: usize>(
+        &mut self,
+        vals: &[c64],
+        tol: f64,
+        x: &mut [c64],
+    ) -> Result<(), TinyPivot> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(k) = Avx::detect() {
+            // SAFETY: `detect` found AVX2 and FMA
+            return unsafe { self.factor_solve_avx::<R>(k, vals, tol, x) };
+        }
+        self.factor_solve_with::<R, _>(Scalar, vals, tol, x)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn factor_solve_avx<const R: usize>(
+        &mut self,
+        k: Avx,
+        vals: &[c64],
+        tol: f64,
+        x: &mut [c64],
+    ) -> Result<(), TinyPivot> {
+        self.factor_solve_with::<R, _>(k, vals, tol, x)
+    }
+
+    #[inline(always)]
+    fn factor_solve_with<const R: usize, K: Kern>(
+        &mut self,
+        k: K,
+        vals: &[c64],
+        tol: f64,
+        x: &mut [c64],
+    ) -> Result<(), TinyPivot> {
+        let mut w = std::mem::take(&mut self.block);
+        if w.len() < self.sym.n * R {
+            w.resize(self.sym.n * R, c64::new(0.0, 0.0));
+        }
+        gather::<R>(&self.sym, x, &mut w);
+        let done = self.factor_then(k, vals, tol, |s_, s, panel| {
+            forward_supernode::<R, K>(k, s_, s, panel, &mut w);
+        });
+        if done.is_ok() {
+            backward_scatter::<R, K>(k, &self.sym, &self.l, &self.d, &mut w, x);
+        }
+        self.block = w;
+        done
     }
 
     /// Solves `P x = b` in place (after a successful [`Self::factor`]).
@@ -548,60 +654,95 @@ impl CsymLdlt {
     #[inline(always)]
     fn solve_chunk_with<const R: usize, K: Kern>(&mut self, k: K, x: &mut [c64]) {
         let s_ = &*self.sym;
-        let n = s_.n;
-        let w = &mut self.block[..n * R];
-        for (q, &i) in s_.perm.iter().enumerate() {
-            for c in 0..R {
-                w[q * R + c] = x[c * n + i];
-            }
-        }
-        let row = |w: &[c64], i: usize| -> [c64; R] {
-            w[i * R..(i + 1) * R].try_into().expect("R entries")
-        };
+        let w = &mut self.block[..s_.n * R];
+        gather::<R>(s_, x, w);
         for s in 0..s_.supernodes() {
-            let s0 = s_.begin[s];
             let (nr, nc) = s_.panel_shape(s);
-            let pat = s_.pattern(s);
             let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
-            for j in 0..nc {
-                let col = &panel[j * nr..(j + 1) * nr];
-                let wj = row(w, s0 + j);
-                k.sub_rows(&col[j + 1..nc], s0 + j + 1..s0 + nc, w, wj);
-            }
-            if nr > nc {
-                k.sub_panel::<R, _>(&panel[nc..], nr, nc, pat.iter().copied(), s0, w);
-            }
+            forward_supernode::<R, K>(k, s_, s, panel, w);
         }
-        for (o, dj) in w.chunks_exact_mut(R).zip(&self.d) {
-            for v in o {
-                *v /= *dj;
-            }
-        }
-        for s in (0..s_.supernodes()).rev() {
-            let s0 = s_.begin[s];
-            let (nr, nc) = s_.panel_shape(s);
-            let pat = s_.pattern(s);
-            let panel = &self.l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
-            for j in (0..nc).rev() {
-                let col = &panel[j * nr..(j + 1) * nr];
-                let below = k.dot_rows::<R, _>(&col[nc..], pat.iter().copied(), w);
-                let inside = k.dot_rows::<R, _>(&col[j + 1..nc], s0 + j + 1..s0 + nc, w);
-                let o = &mut w[(s0 + j) * R..(s0 + j + 1) * R];
-                for c in 0..R {
-                    o[c] -= below[c] + inside[c];
-                }
-            }
-        }
-        for (q, &i) in s_.perm.iter().enumerate() {
-            for c in 0..R {
-                x[c * n + i] = w[q * R + c];
-            }
-        }
+        backward_scatter::<R, K>(k, s_, &self.l, &self.d, w, x);
     }
 
     /// The pivots `D` (in pivot order).
     pub fn pivots(&self) -> &[c64] {
         &self.d
+    }
+}
+
+/// `w[q·R + c] = x[c·n + perm[q]]`: the `R` right-hand sides, permuted
+/// and with their rows interleaved.
+#[inline(always)]
+fn gather<const R: usize>(s_: &CsymSymbolic, x: &[c64], w: &mut [c64]) {
+    let n = s_.n;
+    for (q, &i) in s_.perm.iter().enumerate() {
+        for c in 0..R {
+            w[q * R + c] = x[c * n + i];
+        }
+    }
+}
+
+/// The forward substitution of supernode `s` (unit `L`) on the interleaved
+/// block `w`: its diagonal block column by column, then every row below it
+/// once.
+#[inline(always)]
+fn forward_supernode<const R: usize, K: Kern>(
+    k: K,
+    s_: &CsymSymbolic,
+    s: usize,
+    panel: &[c64],
+    w: &mut [c64],
+) {
+    let s0 = s_.begin[s];
+    let (nr, nc) = s_.panel_shape(s);
+    for j in 0..nc {
+        let col = &panel[j * nr..(j + 1) * nr];
+        let wj: [c64; R] = w[(s0 + j) * R..(s0 + j + 1) * R]
+            .try_into()
+            .expect("R entries");
+        k.sub_rows(&col[j + 1..nc], s0 + j + 1..s0 + nc, w, wj);
+    }
+    if nr > nc {
+        k.sub_panel::<R, _>(&panel[nc..], nr, nc, s_.pattern(s).iter().copied(), s0, w);
+    }
+}
+
+/// After the forward substitution: `w ← D⁻¹ w`, the backward substitution
+/// (`Lᵀ`), and `x[c·n + perm[q]] = w[q·R + c]`.
+#[inline(always)]
+fn backward_scatter<const R: usize, K: Kern>(
+    k: K,
+    s_: &CsymSymbolic,
+    l: &[c64],
+    d: &[c64],
+    w: &mut [c64],
+    x: &mut [c64],
+) {
+    let n = s_.n;
+    for (o, dj) in w[..n * R].chunks_exact_mut(R).zip(d) {
+        for v in o {
+            *v /= *dj;
+        }
+    }
+    for s in (0..s_.supernodes()).rev() {
+        let s0 = s_.begin[s];
+        let (nr, nc) = s_.panel_shape(s);
+        let pat = s_.pattern(s);
+        let panel = &l[s_.val_ptr[s]..s_.val_ptr[s] + nr * nc];
+        for j in (0..nc).rev() {
+            let col = &panel[j * nr..(j + 1) * nr];
+            let below = k.dot_rows::<R, _>(&col[nc..], pat.iter().copied(), w);
+            let inside = k.dot_rows::<R, _>(&col[j + 1..nc], s0 + j + 1..s0 + nc, w);
+            let o = &mut w[(s0 + j) * R..(s0 + j + 1) * R];
+            for c in 0..R {
+                o[c] -= below[c] + inside[c];
+            }
+        }
+    }
+    for (q, &i) in s_.perm.iter().enumerate() {
+        for c in 0..R {
+            x[c * n + i] = w[q * R + c];
+        }
     }
 }
 
@@ -834,6 +975,49 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The fused factorization and solve gives the factor and solutions of
+    /// the separate calls, 1 to 11 columns (the fused path up to 8, the
+    /// separate one beyond), and reports a failing pivot the same way.
+    #[test]
+    fn factor_and_solve_matches_factor_then_solve() {
+        let (p, _) = grid(6);
+        let n = p.n();
+        let sym = CsymSymbolic::new(&p).unwrap();
+        let vals = values(&p, 1.0);
+        let norms: Vec<f64> = (0..n)
+            .map(|j| {
+                let r = p.symbolic().col_ptr()[j]..p.symbolic().col_ptr()[j + 1];
+                vals[r].iter().map(|v| v.norm_sqr()).sum()
+            })
+            .collect();
+        let mut f = CsymLdlt::new(&sym);
+        f.factor(&vals, 1e-12).unwrap();
+        for ncols in 1..=11 {
+            let b: Vec<c64> = (0..n * ncols)
+                .map(|i| c64::new(hash(i, 4, 9), hash(i, 5, 10)))
+                .collect();
+            let mut x = b.clone();
+            f.solve_block_in_place(&mut x, ncols);
+            let mut g = CsymLdlt::new(&sym);
+            let mut y = b.clone();
+            g.factor_and_solve(&vals, &norms, 1e-12, &mut y, ncols)
+                .unwrap();
+            assert!(rel(&f.l, &g.l) < 1e-15, "{ncols} columns: L differs");
+            assert!(rel(&x, &y) < 1e-13, "{ncols} columns: {}", rel(&x, &y));
+        }
+        // a zero pivot is reported as by `factor`
+        let mut bad = vals.clone();
+        let k0 = sym.perm[0];
+        bad[p.position(k0, k0).expect("a diagonal entry")] = c64::new(0.0, 0.0);
+        let mut g = CsymLdlt::new(&sym);
+        let mut y = vec![c64::new(1.0, 0.0); n];
+        let e = g
+            .factor_and_solve(&bad, &norms, 1e-12, &mut y, 1)
+            .unwrap_err();
+        assert_eq!(e.dof, k0);
+        assert_eq!(f.factor(&bad, 1e-12).unwrap_err().dof, k0);
     }
 
     #[test]
