@@ -987,6 +987,17 @@ mod tests {
     use super::*;
     use dashpot_core::sparse::Pattern;
 
+    /// The AVX2 instance of the residual pass, where the CPU has it.
+    fn simd_backward_error(pass: ResidualPass<'_>) -> Option<f64> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(k) = Avx::detect() {
+            // SAFETY: `detect` found the features
+            return Some(unsafe { backward_error_avx(k, pass) });
+        }
+        let _ = pass;
+        None
+    }
+
     /// The residual pass against its definition, computed densely: both
     /// kernel paths, 1 to 10 columns (one and two passes of the
     /// interleaved block).
@@ -1033,8 +1044,7 @@ mod tests {
                 worst = worst.max(be);
             }
             let mut runs = vec![];
-            #[cfg(target_arch = "x86_64")]
-            if let Some(k) = Avx::detect() {
+            for simd in [false, true] {
                 let (mut r, mut xi) = (b.clone(), Vec::new());
                 let pass = ResidualPass {
                     pattern: &p,
@@ -1044,19 +1054,16 @@ mod tests {
                     ncols,
                     xi: &mut xi,
                 };
-                // SAFETY: `detect` found the features
-                runs.push((unsafe { backward_error_avx(k, pass) }, r));
+                let be = if simd {
+                    simd_backward_error(pass)
+                } else {
+                    Some(backward_error_with(Scalar, pass))
+                };
+                if let Some(be) = be {
+                    runs.push((be, r));
+                }
             }
-            let (mut r, mut xi) = (b.clone(), Vec::new());
-            let pass = ResidualPass {
-                pattern: &p,
-                vals: &vals,
-                x: &x,
-                r: &mut r,
-                ncols,
-                xi: &mut xi,
-            };
-            runs.push((backward_error_with(Scalar, pass), r));
+            assert!(!runs.is_empty());
             for (be, r) in runs {
                 assert!(
                     (be - worst).abs() <= 1e-13 * worst,
