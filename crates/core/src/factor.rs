@@ -329,7 +329,7 @@ impl SymmetricFactor {
         }
         let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if crate::cpu::has_avx2_fma() {
             // SAFETY: the CPU has the features
             unsafe { block_ldlt_sweeps_avx(cp, ri, lv, &mut x, b) };
         } else {

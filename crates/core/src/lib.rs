@@ -27,6 +27,7 @@
 #![allow(non_snake_case)]
 
 pub mod atomic;
+pub mod cpu;
 pub mod dof;
 pub mod error;
 pub mod factor;

@@ -142,7 +142,7 @@ mod fast {
 
     /// Whether the AVX2/FMA kernels can run (detected once per process).
     pub(super) fn available() -> bool {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+        crate::cpu::has_avx2_fma()
     }
 
     /// The columns of a column-major view as slices (`None`: a row stride

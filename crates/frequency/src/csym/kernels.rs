@@ -171,8 +171,7 @@ mod avx {
     impl Avx {
         /// `Some` when the CPU has AVX2 and FMA.
         pub(crate) fn detect() -> Option<Avx> {
-            (std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma"))
-                .then_some(Avx(()))
+            dashpot_core::cpu::has_avx2_fma().then_some(Avx(()))
         }
     }
 
