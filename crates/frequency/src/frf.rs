@@ -613,11 +613,7 @@ pub fn direct_with(
                 let (s2, s1) = (s * s, s);
                 let coef = |c: &[f64; 3]| s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);
                 pencil.complex_values_and_norms_into(s, vals, norms);
-                for j in 0..ni {
-                    for i in 0..n {
-                        rhs[(i, j)] = c64::new(sel.bin[(i, j)], 0.0);
-                    }
-                }
+                let b = |i: usize, j: usize| c64::new(sel.bin[(i, j)], 0.0);
                 let mut out = vec![c64::new(0.0, 0.0); no * ni];
                 let mut change = vec![c64::new(0.0, 0.0); no * ni];
                 let mut done = false;
@@ -627,7 +623,7 @@ pub fn direct_with(
                     // in one residual pass
                     for j in 0..ni {
                         for i in 0..n {
-                            xb[j * n + i] = rhs[(i, j)];
+                            xb[j * n + i] = b(i, j);
                         }
                     }
                     res.copy_from_slice(&xb[..n * ni]);
@@ -650,11 +646,6 @@ pub fn direct_with(
                         });
                         if !be.is_nan() && be <= BACKWARD_TOL {
                             done = true;
-                            for j in 0..ni {
-                                for i in 0..n {
-                                    rhs[(i, j)] = xb[j * n + i];
-                                }
-                            }
                             if adjoint {
                                 // res = B − PX on exit: change = Yᵀ res
                                 for o in 0..no {
@@ -674,7 +665,6 @@ pub fn direct_with(
                         }
                     }
                     if !done {
-                        // rhs still holds B for the LU
                         fallbacks.fetch_add(1, Ordering::Relaxed);
                     }
                 }
@@ -687,13 +677,20 @@ pub fn direct_with(
                         at: "symbolic analysis".into(),
                         reason: e.to_string(),
                     })?;
+                    for j in 0..ni {
+                        for i in 0..n {
+                            rhs[(i, j)] = b(i, j);
+                        }
+                    }
                     path.solve(lu, buf, pencil.pattern(), vals, rhs, res, w)?;
                 }
+                // the solution: the LDLᵀ's in xb, the LU's in rhs
+                let x = |d: usize, i: usize| if done { xb[i * n + d] } else { rhs[(d, i)] };
                 for (o, row) in sel.rows.iter().enumerate() {
                     for (d, c) in row {
                         let k = coef(c);
                         for i in 0..ni {
-                            out[o * ni + i] += k * rhs[(*d, i)];
+                            out[o * ni + i] += k * x(*d, i);
                             if delta_in_res {
                                 change[o * ni + i] += k * res[i * n + d];
                             }

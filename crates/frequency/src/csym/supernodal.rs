@@ -408,16 +408,25 @@ impl CsymLdlt {
         norms: &[f64],
         tol: f64,
     ) -> Result<(), TinyPivot> {
-        assert_eq!(norms.len(), self.sym.n, "one norm per column");
-        for (j, &v) in norms.iter().enumerate() {
-            self.col_norm[self.sym.inv[j]] = v;
-        }
+        self.set_norms(norms);
         #[cfg(target_arch = "x86_64")]
         if let Some(k) = Avx::detect() {
             // SAFETY: `detect` found AVX2 and FMA
             return unsafe { self.factor_avx(k, vals, tol) };
         }
         self.factor_with(Scalar, vals, tol)
+    }
+
+    /// The guard's squared column norms (original numbering) into pivot
+    /// order.
+    ///
+    /// # Panics
+    /// `norms.len() != n`.
+    fn set_norms(&mut self, norms: &[f64]) {
+        assert_eq!(norms.len(), self.sym.n, "one norm per column");
+        for (j, &v) in norms.iter().enumerate() {
+            self.col_norm[self.sym.inv[j]] = v;
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -533,10 +542,7 @@ impl CsymLdlt {
             self.solve_block_in_place(x, ncols);
             return Ok(());
         }
-        assert_eq!(norms.len(), n, "one norm per column");
-        for (j, &v) in norms.iter().enumerate() {
-            self.col_norm[self.sym.inv[j]] = v;
-        }
+        self.set_norms(norms);
         match ncols {
             1 => self.factor_solve::<1>(vals, tol, x),
             2 => self.factor_solve::<2>(vals, tol, x),
