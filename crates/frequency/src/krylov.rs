@@ -615,11 +615,12 @@ fn point_vectors(
     let (n, p) = (b.nrows(), b.ncols());
     let mut f = CsymLdlt::new(sym);
     let mut vals = vec![c64::new(0.0, 0.0); pencil.pattern().nnz()];
+    let mut norms = vec![0.0f64; n];
     let mut used = None;
     for k in 0..3 {
         let w = w0 * (1.0 + 1e-4 * k as f64) + 1e-4 * k as f64 * w_scale;
-        pencil.complex_values_into(c64::new(0.0, w), &mut vals);
-        if f.factor(&vals, PIVOT_TOL).is_ok() {
+        pencil.complex_values_and_norms_into(c64::new(0.0, w), &mut vals, &mut norms);
+        if f.factor_with_norms(&vals, &norms, PIVOT_TOL).is_ok() {
             used = Some(w);
             break;
         }
