@@ -492,3 +492,43 @@ fn rayleigh_damped_free_free_rigid_poles_are_zero_and_minus_alpha_exactly() {
             .all(|m| m.omega > 1.0));
     }
 }
+
+#[test]
+fn overdamped_modes_straddle_their_undamped_circle_and_the_cross_check_allows_for_them() {
+    // D = αM with α large enough that the lowest modes are overdamped:
+    // ζ_i = α/(2ω_i) > 1 for ω_i < α/2. Each such mode gives two real
+    // eigenvalues with λ₁λ₂ = ω_i², one on either side of |λ| = ω_i, so the
+    // count inside the cut is no longer 2 per undamped frequency
+    let probe = grid(10, 8, Damping::Rayleigh(0.0, 0.0), true, 4);
+    let w = dense_undamped(&probe);
+    let alpha = 3.0 * w[2];
+    let sys = grid(10, 8, Damping::Rayleigh(alpha, 0.0), true, 4);
+    let out = damped_modes(
+        &sys,
+        &QepParams {
+            n_modes: 12,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let c = &out.info.completeness;
+    assert!(c.cut > 0.0, "{}", c.statement);
+    let dense = dense_qep_eigenvalues(&sys);
+    let inside: Vec<&c64> = dense.iter().filter(|l| l.norm() < c.cut).collect();
+    let real_inside = inside
+        .iter()
+        .filter(|l| l.im.abs() <= 1e-9 * l.norm())
+        .count();
+    assert_eq!(c.eigenvalues_below, inside.len(), "{}", c.statement);
+    assert_eq!(c.real_below, real_inside, "{}", c.statement);
+    assert!(
+        c.real_below > 0,
+        "the case must have overdamped eigenvalues inside: {}",
+        c.statement
+    );
+    let u = c.undamped_below.unwrap();
+    // a real partner outside the disk: two per undamped frequency fails
+    assert_ne!(2 * u, c.eigenvalues_below, "{}", c.statement);
+    assert_eq!(u, w.iter().filter(|&&x| x < c.cut).count());
+    assert_eq!(c.consistent, Some(true), "{}", c.statement);
+}

@@ -261,7 +261,13 @@ pub struct Completeness {
     /// pivots of `LDLᵀ(K − r²M)`); `None` when the check was not run or
     /// `K − r²M` could not be factored.
     pub undamped_below: Option<usize>,
-    /// `eigenvalues_below == 2 · undamped_below`.
+    /// The real ones among `eigenvalues_below` (overdamped modes and
+    /// rigid-body pairs).
+    pub real_below: usize,
+    /// With `C = eigenvalues_below − real_below`:
+    /// `C/2 ≤ undamped_below ≤ C/2 + real_below` (for proportional damping
+    /// each overdamped pair straddles the circle `|λ| = ω`; with no real
+    /// eigenvalue inside, `eigenvalues_below == 2 · undamped_below`).
     pub consistent: Option<bool>,
     /// What is claimed, in words.
     pub statement: String,
@@ -1115,27 +1121,37 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     modes.truncate(params.n_modes);
 
     // --- completeness
-    let mut all_converged: Vec<f64> = rz
+    // (|λ|, λ real) of every converged eigenvalue, conjugates included
+    let mut all_converged: Vec<(f64, bool)> = rz
         .order
         .iter()
         .filter(|&&i| rz.residual[i] <= params.tol || status == QepStatus::Exhausted)
-        .map(|&i| (c64::new(sigma_s, 0.0) + rz.t[(i, i)].inv()).norm() * gamma)
+        .map(|&i| {
+            let theta = rz.t[(i, i)];
+            let lambda = (c64::new(sigma_s, 0.0) + theta.inv()).norm() * gamma;
+            (lambda, theta.im.abs() <= REAL_TOL * theta.norm())
+        })
         .collect();
     // the deflated eigenvalues: λ = 0 once per motion, and when decoupled
     // its partner (−c_i, or the second λ = 0) too
     for (lambda, _) in &rigid_poles {
-        all_converged.push(lambda.abs());
+        all_converged.push((lambda.abs(), true));
     }
     if !rigid.info.coupled {
         let partners = rigid_poles.iter().filter(|(l, _)| *l != 0.0).count();
-        all_converged.extend(std::iter::repeat_n(0.0, rigid.len() - partners));
+        all_converged.extend(std::iter::repeat_n((0.0, true), rigid.len() - partners));
     }
     let search_radius = modes
         .iter()
         .map(|m| (m.lambda - sigma).norm())
         .fold(0.0, f64::max);
-    let cut = cross_check_cut(&all_converged, search_radius - sigma.abs());
-    let eigenvalues_below = all_converged.iter().filter(|&&w| w < cut).count();
+    let magnitudes: Vec<f64> = all_converged.iter().map(|&(w, _)| w).collect();
+    let cut = cross_check_cut(&magnitudes, search_radius - sigma.abs());
+    let eigenvalues_below = magnitudes.iter().filter(|&&w| w < cut).count();
+    let real_below = all_converged
+        .iter()
+        .filter(|&&(w, real)| real && w < cut)
+        .count();
     let undamped_below = if params.sturm_check && cut > 0.0 {
         match SymmetricFactor::ldlt(&sym, &pencil.combine(-cut * cut, 0.0, 1.0)) {
             Ok(f) => Some(f.inertia(0.0).negative),
@@ -1144,7 +1160,11 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     } else {
         None
     };
-    let consistent = undamped_below.map(|u| 2 * u == eigenvalues_below);
+    let counts = CrossCheck {
+        below: eigenvalues_below,
+        real: real_below,
+    };
+    let consistent = undamped_below.map(|u| counts.admits(u));
     let mut statement = completeness_statement(
         status,
         modes.len(),
@@ -1152,7 +1172,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         search_radius,
         params.tol,
         cut,
-        eigenvalues_below,
+        counts,
         undamped_below,
     );
     if rigid.len() > 0 {
@@ -1209,6 +1229,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
                 search_radius,
                 cut,
                 eigenvalues_below,
+                real_below,
                 undamped_below,
                 consistent,
                 statement,
@@ -1219,6 +1240,33 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     })
 }
 
+/// The QEP eigenvalues found inside the cross-check's disk `|λ| < r`.
+///
+/// For proportional damping every undamped mode `ω` gives one pair with
+/// `λ₁λ₂ = ω²`: a conjugate pair on the circle `|λ| = ω` (underdamped), or
+/// two real ones on either side of it, `|λ₁| ≤ ω ≤ |λ₂|` (overdamped, and
+/// a rigid motion's `0` and `−c`). With `C` complex eigenvalues (conjugates
+/// counted) and `R` real ones inside the disk, the `u` undamped frequencies
+/// below `r` therefore satisfy `C/2 ≤ u ≤ C/2 + R`: each underdamped mode
+/// below `r` puts its pair inside, an overdamped one below `r` one or two
+/// real eigenvalues, and an overdamped one above `r` at most its smaller
+/// one. With no real eigenvalue inside this is the equality `2u = C`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct CrossCheck {
+    /// Eigenvalues with `|λ| < r`, conjugates counted (`C + R`).
+    below: usize,
+    /// The real ones among them (`R`).
+    real: usize,
+}
+
+impl CrossCheck {
+    /// `C/2 ≤ u ≤ C/2 + R` (exact for proportional damping).
+    fn admits(self, undamped: usize) -> bool {
+        let complex = self.below - self.real;
+        2 * undamped >= complex && 2 * undamped <= complex + 2 * self.real
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn completeness_statement(
     status: QepStatus,
@@ -1227,7 +1275,7 @@ fn completeness_statement(
     radius: f64,
     tol: f64,
     cut: f64,
-    below: usize,
+    counts: CrossCheck,
     undamped: Option<usize>,
 ) -> String {
     let mut s = match status {
@@ -1247,12 +1295,24 @@ fn completeness_statement(
     };
     match undamped {
         Some(u) => {
-            let ok = 2 * u == below;
+            let ok = counts.admits(u);
+            let below = counts.below;
+            let expect = if counts.real == 0 {
+                format!("expect {}", 2 * u)
+            } else {
+                let complex = below - counts.real;
+                format!(
+                    "{} of them real; an overdamped or rigid-body pair puts one or two real eigenvalues inside, \
+                     so expect {} <= {u} <= {}",
+                    counts.real,
+                    complex / 2,
+                    complex / 2 + counts.real
+                )
+            };
             s.push_str(&format!(
                 " Cross-check at r = {cut:.6e} rad/s (the disk |lambda| < r lies inside the searched one): \
-                 Sturm count of K - r^2 M gives {u} undamped frequencies below r; {below} QEP eigenvalues with |lambda| < r were found (expect {}): {}. \
-                 Exact for proportional damping; approximate for non-proportional or overdamped modes.",
-                2 * u,
+                 Sturm count of K - r^2 M gives {u} undamped frequencies below r; {below} QEP eigenvalues with |lambda| < r were found ({expect}): {}. \
+                 Exact for proportional damping; approximate for non-proportional damping.",
                 if ok { "consistent" } else { "INCONSISTENT" }
             ));
         }
@@ -1705,5 +1765,32 @@ impl Rigid {
         } else {
             0.0
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CrossCheck;
+
+    #[test]
+    fn the_cross_check_is_the_exact_count_without_real_eigenvalues() {
+        let c = CrossCheck { below: 8, real: 0 };
+        assert!(c.admits(4));
+        assert!(!c.admits(3));
+        assert!(!c.admits(5));
+    }
+
+    #[test]
+    fn real_eigenvalues_widen_the_count_to_its_proportional_damping_bounds() {
+        // 2 conjugate pairs and 3 real eigenvalues inside: u from 2 to 5
+        let c = CrossCheck { below: 7, real: 3 };
+        assert!(!c.admits(1));
+        for u in 2..=5 {
+            assert!(c.admits(u), "u = {u}");
+        }
+        assert!(!c.admits(6));
+        // six rigid motions: six zeros, three partners −c inside the disk
+        // and three outside (the station with its controller, --count 10)
+        assert!(CrossCheck { below: 9, real: 9 }.admits(6));
     }
 }

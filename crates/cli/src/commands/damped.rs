@@ -187,6 +187,7 @@ fn write_json(path: &Path, r: &QepResult, controller_dof: usize) -> anyhow::Resu
             "search_radius": c.search_radius,
             "cut": c.cut,
             "eigenvalues_below": c.eigenvalues_below,
+            "real_below": c.real_below,
             "undamped_below": c.undamped_below,
             "consistent": c.consistent,
         },
