@@ -22,6 +22,7 @@ use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, simplicial, supernodal, CholeskySymbolicParams, LdltRef,
     SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
@@ -49,12 +50,28 @@ pub struct Inertia {
 
 impl SymbolicFactor {
     /// AMD-ordered symbolic Cholesky of the pattern of `a` (both triangles
-    /// stored; the lower one is read).
+    /// stored; the lower one is read). The ordering runs on the compressed
+    /// graph when the pattern has groups of indistinguishable DOFs (the
+    /// DOFs of a finite-element node, [`crate::ordering`]), else on the
+    /// pattern as it is.
     pub fn analyze(a: &SparseMat) -> Result<SymbolicFactor> {
+        let n = a.nrows();
+        let fwd = crate::ordering::compressed_amd(a.symbolic());
+        let inv = fwd.as_ref().map(|f| {
+            let mut inv = vec![0usize; n];
+            for (k, &i) in f.iter().enumerate() {
+                inv[i] = k;
+            }
+            inv
+        });
+        let ordering = match (&fwd, &inv) {
+            (Some(f), Some(i)) => SymmetricOrdering::Custom(PermRef::new_checked(f, i, n)),
+            _ => SymmetricOrdering::Amd,
+        };
         let inner = factorize_symbolic_cholesky(
             a.symbolic(),
             Side::Lower,
-            SymmetricOrdering::Amd,
+            ordering,
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| CoreError::Factorization {

@@ -31,6 +31,7 @@ pub mod cpu;
 pub mod dof;
 pub mod error;
 pub mod factor;
+pub mod ordering;
 pub mod sparse;
 pub mod system;
 pub mod tall;
