@@ -354,6 +354,9 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let mut extra = 0usize;
         let mut retries = 0usize;
         let mut check: Option<ShiftInvert> = None;
+        // a check point just past a cluster that reaches the last found
+        // eigenvalue was tried (once per slice)
+        let mut close_tried = false;
         loop {
             let above = found_above(&locked, floor_of(sigma_cur, sigma0));
             let want = need_above.saturating_sub(above.len()).max(extra);
@@ -514,6 +517,16 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                         )
                     } else if exhausted {
                         (check_point_after(&above, t, sigma_cur, lambda_floor), true)
+                    } else if !close_tried && above[t - 1].abs() > zero_level.max(lambda_floor) {
+                        // the guard is in a cluster with the last wanted
+                        // one (an exact pair of a symmetric structure) and
+                        // nothing beyond the cluster was found: count just
+                        // past it. One factorization instead of a Lanczos
+                        // run for the next eigenvalue; if an unseen one
+                        // lies below the point the count says so and the
+                        // search goes on as for any missing eigenvalue
+                        close_tried = true;
+                        (close_check_point(above[t - 1], params), last_slice)
                     } else {
                         extra = 1 + (t - tgt);
                         continue;
@@ -920,6 +933,18 @@ fn check_point_after(lam: &[f64], t: usize, from: f64, floor: f64) -> f64 {
         let last = lam[t - 1];
         last + (last - from).abs().max(floor)
     }
+}
+
+/// Relative distance, in units of the cluster tolerance, of the check point
+/// [`close_check_point`] puts past the last found eigenvalue.
+const CLOSE_GAP: f64 = 100.0;
+
+/// A Sturm check point just above `last` (the end of a cluster no found
+/// eigenvalue follows, well above the zero modes' rounding level):
+/// `CLOSE_GAP · cluster_tol` beyond it relatively, far outside the
+/// cluster and close enough that an eigenvalue below it is unlikely.
+fn close_check_point(last: f64, p: &ModalParams) -> f64 {
+    last * (1.0 + CLOSE_GAP * p.cluster_tol)
 }
 
 /// A cached check factorization stays valid while it still sits in a gap

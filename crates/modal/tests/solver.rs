@@ -107,6 +107,44 @@ fn an_exact_repeated_pair_is_found_twice() {
         let g = m_inner(&M, &r.modes[2 * p].vector, &r.modes[2 * p + 1].vector);
         assert!(g.abs() < 1e-9, "pair {p} not M-orthogonal: {g}");
     }
+    // the guard (8th) completes the pair: the count is taken just past it,
+    // with no second Lanczos run for a 9th eigenvalue
+    assert!(r.completeness.below_eigenvalue > exact[3]);
+    assert!(r.completeness.below_eigenvalue < exact[3] * (1.0 + 1e-3));
+    assert_eq!(r.info.lanczos_runs, 1, "{:?}", r.info);
+}
+
+#[test]
+fn an_eigenvalue_just_past_a_pair_is_not_missed_by_the_close_count() {
+    // two identical chains (exact pairs) and a third 5e-5 stiffer: every
+    // pair has a third member 5e-5 above it, outside the cluster tolerance
+    // (1e-6) but inside the close check point's gap (1e-4). The count just
+    // past a pair then sees it, and the search goes on until it is found
+    let (a, ma) = chain(120, 2.0, 1.0, true);
+    let (c, mc) = chain(120, 2.0 * (1.0 + 5e-5), 1.0, true);
+    let K = block_diag(&block_diag(&a, &a), &c);
+    let M = block_diag(&block_diag(&ma, &ma), &mc);
+    let dense = dense_eigenvalues(&K, &M);
+    for count in [4, 7] {
+        let r = solve(&K, &M, &ModalParams::lowest(count)).unwrap();
+        // the close count saw the third member and the search went on
+        assert!(r.info.sturm_retries >= 1, "{:?}", r.info);
+        assert_eq!(r.completeness.found, r.completeness.expected);
+        let below = dense
+            .iter()
+            .filter(|&&l| l < r.completeness.below_eigenvalue)
+            .count();
+        assert_eq!(below, r.completeness.expected, "count {count}");
+        assert_eq!(r.modes.len(), below, "count {count}");
+        assert!(r.modes.len() >= count);
+        for (mode, ex) in r.modes.iter().zip(&dense) {
+            assert!(
+                rel(mode.eigenvalue, *ex) < 1e-10,
+                "{} vs {ex}",
+                mode.eigenvalue
+            );
+        }
+    }
 }
 
 #[test]
