@@ -11,7 +11,30 @@
 //! at scale. The basis is not too small for the band: the medium station
 //! has 169 modes below 10 Hz (Sturm counts) and the 100-point run keeps
 //! r = 480 vectors, yet its residual is 4·10⁶ (2026-12-14), so the loss is
-//! in how the basis is built or used, not in its size; not found yet.
+//! in how the basis is built or used, not in its size.
+//!
+//! What was measured (2026-12-14, session 7; scipy `splu` on the exported
+//! K, M, D of the medium station, one unit load at node 4 uz or 9000 uy):
+//!
+//! - **The tolerance is below what double precision determines there.** A
+//!   backward-stable direct solve has relative residual
+//!   `‖P x − b‖/‖b‖` = 6·10⁻³ at 0.0433 Hz, 1·10⁻⁴ at 0.5 Hz and
+//!   1.4·10⁻⁶ at 4 Hz; the rounding floor `ε‖|P||x|‖/‖b‖` is 2·10⁻²,
+//!   3·10⁻⁴ and 4·10⁻⁶. The default `tol = 1e-6` is unreachable below
+//!   about 4 Hz by any method, so the greedy loop keeps adding points until
+//!   the cap. The greedy target should be `tol` plus this floor at every
+//!   frequency, not only where the Gram estimate is within `φ` of `tol`.
+//! - **The energy inner product cannot see the soft directions.** For the
+//!   same responses `xᵀEx` is 1.9·10⁻² against a rounding of
+//!   `ε |x|ᵀ|K||x|` = 2.3·10⁻⁴ at 0.0433 Hz: the `E`-inner products of the
+//!   soft part carry about 1 % error, so the Gram–Schmidt and the drop test
+//!   work on noise there. With a diagonal inner product
+//!   (`diag K + σ diag M`, an experiment, not kept) nothing cancels, but
+//!   the drop test in that norm discards the stiff parts the residual
+//!   needs: the basis stops at r = 199 after 46 points and every later
+//!   point is dropped whole, residual 2.0 at 0.0433 Hz (100× the floor).
+//!   A relative drop tolerance of 10⁻⁸ cannot work on a model where
+//!   `‖K‖‖x‖/‖b‖` reaches ~10¹⁴: a dropped 10⁻⁸ leaves a residual of ~10⁶.
 //!
 //! # The maths
 //!
