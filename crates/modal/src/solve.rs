@@ -844,6 +844,9 @@ fn sturm_upper_bound(
     let target = 1.25 * want as f64;
     // (τ, count above base) of the last count below / at or above want
     let mut lo: Option<(f64, usize)> = None;
+    // the count of a plateau seen below want (flat from one τ to a larger
+    // one): modes below every τ tried
+    let mut zero_floor: Option<usize> = None;
     let mut hi: Option<(f64, usize)> = None;
     let mut tau = est;
     for _ in 0..budget {
@@ -868,6 +871,9 @@ fn sturm_upper_bound(
                 break;
             }
         } else {
+            if lo.is_some_and(|(_, cp)| cp == c) {
+                zero_floor = Some(c);
+            }
             lo = Some((tau, c));
         }
         tau = match (lo, hi) {
@@ -888,7 +894,16 @@ fn sturm_upper_bound(
             (None, Some(_)) if thorough => tau * 1e-3,
             (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
             (Some((tl, 0)), None) if thorough => tl * 1e3,
-            (Some((tl, cl)), None) => tl * (target / cl.max(1) as f64).powi(2).max(4.0),
+            (Some((tl, cl)), None) => {
+                // counts that stayed flat from an earlier, smaller τ are
+                // modes below every τ tried (the zero modes): the λ^{1/2}
+                // law applies to the count above that floor (without it
+                // six zero modes make the steps ×19, ×14, … and the
+                // budget ends with no bound)
+                let floor = zero_floor.unwrap_or(0);
+                let above = (cl - floor.min(cl)).max(1) as f64;
+                tl * ((target - floor as f64).max(1.0) / above).powi(2).max(4.0)
+            }
             (None, None) => unreachable!("one side is set"),
         };
     }
@@ -1055,6 +1070,20 @@ mod tests {
             assert!(c >= want && c <= 2 * want, "{est}, {want}: count {c}");
             assert!(calls <= MAX_BRACKET);
         }
+        // six zero modes under every count flatten the λ^{1/2} law: from
+        // 10⁻⁵ λ_want the counts 6, 6, 7, … crept up by ×19, ×19, ×14 and
+        // ended the budget with no bound; the law on the count above the
+        // plateau reaches one
+        let rigid = |t: f64| 6 + squares_below(t);
+        let mut calls = 0;
+        let tau = sturm_upper_bound(4e-3, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| {
+            calls += 1;
+            Ok(rigid(t))
+        })
+        .unwrap()
+        .expect("a proven bound despite the zero modes");
+        assert!(rigid(tau) >= 21 && tau > 15.0 * 15.0, "τ = {tau}");
+        assert!(calls <= MAX_BRACKET);
         // counts above a base (eigenvalues below σ₀) are what count
         let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY), |t| {
             Ok(squares_below(t))
