@@ -517,16 +517,24 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                         )
                     } else if exhausted {
                         (check_point_after(&above, t, sigma_cur, lambda_floor), true)
-                    } else if !close_tried && above[t - 1].abs() > zero_level.max(lambda_floor) {
+                    } else if !close_tried
+                        && last_slice
+                        && above[t - 1].abs() > zero_level.max(lambda_floor)
+                    {
                         // the guard is in a cluster with the last wanted
                         // one (an exact pair of a symmetric structure) and
                         // nothing beyond the cluster was found: count just
                         // past it. One factorization instead of a Lanczos
                         // run for the next eigenvalue; if an unseen one
                         // lies below the point the count says so and the
-                        // search goes on as for any missing eigenvalue
+                        // search goes on as for any missing eigenvalue.
+                        // Last slice only: a check point becomes the next
+                        // slice's shift, and this one sits 10⁻⁴ from an
+                        // eigenvalue (the next run's operator would amplify
+                        // that mode by ~10⁴/λ and spoil the others'
+                        // residuals: `--count 120` on the medium station)
                         close_tried = true;
-                        (close_check_point(above[t - 1], params), last_slice)
+                        (close_check_point(above[t - 1], params), true)
                     } else {
                         extra = 1 + (t - tgt);
                         continue;

@@ -115,6 +115,44 @@ fn an_exact_repeated_pair_is_found_twice() {
 }
 
 #[test]
+fn a_slice_boundary_on_a_pair_does_not_become_a_shift_next_to_an_eigenvalue() {
+    // slices of 5: the first slice's guard (6th) completes the 3rd pair.
+    // Its check point is the next slice's shift, so it must lie in a gap
+    // found by Lanczos, not 10⁻⁴ above the pair (where the next operator
+    // would amplify that mode ~10⁴-fold: on the ill-conditioned medium
+    // station `--count 120` then failed its residual gate)
+    let (a, ma) = chain(150, 2.0, 1.0, true);
+    let K = block_diag(&a, &a);
+    let M = block_diag(&ma, &ma);
+    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
+    let params = ModalParams {
+        count: Some(10),
+        slice_modes: 5,
+        ..Default::default()
+    };
+    let r = solve(&K, &M, &params).unwrap();
+    assert_eq!((r.completeness.found, r.completeness.expected), (10, 10));
+    for (i, mode) in r.modes.iter().enumerate() {
+        assert!(rel(mode.eigenvalue, exact[i / 2]) < 1e-10);
+    }
+    let last = *r.info.shifts.last().expect("shifts");
+    for &s in &r.info.shifts {
+        if s == last {
+            continue; // the final check point may sit just past a cluster
+        }
+        let near = exact
+            .iter()
+            .map(|&l| rel(s, l))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            near > 1e-3,
+            "shift {s:e} within {near:e} of an eigenvalue: {:?}",
+            r.info.shifts
+        );
+    }
+}
+
+#[test]
 fn an_eigenvalue_just_past_a_pair_is_not_missed_by_the_close_count() {
     // two identical chains (exact pairs) and a third 5e-5 stiffer: every
     // pair has a third member 5e-5 above it, outside the cluster tolerance
