@@ -343,6 +343,15 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let first_slice = sigma_cur == sigma0;
         let found_below_cur = count_cur - base;
         let remaining = goal.saturating_sub(found_below_cur);
+        if remaining == 0 && !first_slice && lam_hi.is_none() {
+            // the last slice's check already proved the whole request
+            // below σ_cur (its cluster ran past the slice's target: e.g.
+            // 61 asked in slices of 60, and the check after the 60th,
+            // placed past a pair, counted 61). A further slice would have
+            // no target and search for a guard without end
+            final_check = Some((sigma_cur, count_cur));
+            break 'slices;
+        }
         let last_slice = remaining <= params.slice_modes;
         let target = remaining.min(params.slice_modes);
         // a guard eigenvalue beyond the target gives the gap for σ_c

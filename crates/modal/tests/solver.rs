@@ -153,6 +153,33 @@ fn a_slice_boundary_on_a_pair_does_not_become_a_shift_next_to_an_eigenvalue() {
 }
 
 #[test]
+fn a_request_completed_by_the_first_slices_cluster_ends_there() {
+    // 6 asked in slices of 5 on exact pairs: the first slice's check,
+    // placed past the 3rd pair, already counts 6. The solve must stop
+    // there (it used to open a slice with nothing to find and search for
+    // its guard until the restart budget ran out: `--count 61` on the
+    // medium station)
+    let (a, ma) = chain(150, 2.0, 1.0, true);
+    let K = block_diag(&a, &a);
+    let M = block_diag(&ma, &ma);
+    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
+    let params = ModalParams {
+        count: Some(6),
+        slice_modes: 5,
+        ..Default::default()
+    };
+    let r = solve(&K, &M, &params).unwrap();
+    assert_eq!((r.completeness.found, r.completeness.expected), (6, 6));
+    assert_eq!(r.modes.len(), 6);
+    for (i, mode) in r.modes.iter().enumerate() {
+        assert!(rel(mode.eigenvalue, exact[i / 2]) < 1e-10);
+    }
+    assert!(
+        r.completeness.below_eigenvalue > exact[2] && r.completeness.below_eigenvalue < exact[3]
+    );
+}
+
+#[test]
 fn an_eigenvalue_just_past_a_pair_is_not_missed_by_the_close_count() {
     // two identical chains (exact pairs) and a third 5e-5 stiffer: every
     // pair has a third member 5e-5 above it, outside the cluster tolerance
