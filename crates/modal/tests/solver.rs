@@ -9,6 +9,23 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
 
+/// Two identical fixed-free chains of 150 masses side by side: every
+/// eigenvalue is an exact pair (`exact[i]` is the `i`-th distinct one).
+fn twin_chains() -> (dashpot_core::SparseMat, dashpot_core::SparseMat, Vec<f64>) {
+    let (a, ma) = chain(150, 2.0, 1.0, true);
+    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
+    (block_diag(&a, &a), block_diag(&ma, &ma), exact)
+}
+
+/// The `count` lowest modes, solved in slices of 5.
+fn in_slices_of_5(count: usize) -> ModalParams {
+    ModalParams {
+        count: Some(count),
+        slice_modes: 5,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn fixed_free_chain_matches_the_analytic_spectrum() {
     let (n, k, m) = (400, 3.0e4, 2.0);
@@ -92,10 +109,7 @@ fn random_pencils_agree_with_a_dense_generalized_eigensolver() {
 #[test]
 fn an_exact_repeated_pair_is_found_twice() {
     // two identical decoupled chains: every eigenvalue is an exact pair
-    let (a, ma) = chain(150, 2.0, 1.0, true);
-    let K = block_diag(&a, &a);
-    let M = block_diag(&ma, &ma);
-    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
+    let (K, M, exact) = twin_chains();
     // 7 cuts the 4th pair: the cluster is returned whole
     let r = solve(&K, &M, &ModalParams::lowest(7)).unwrap();
     assert_eq!(r.modes.len(), 8);
@@ -121,16 +135,8 @@ fn a_slice_boundary_on_a_pair_does_not_become_a_shift_next_to_an_eigenvalue() {
     // found by Lanczos, not 10⁻⁴ above the pair (where the next operator
     // would amplify that mode ~10⁴-fold: on the ill-conditioned medium
     // station `--count 120` then failed its residual gate)
-    let (a, ma) = chain(150, 2.0, 1.0, true);
-    let K = block_diag(&a, &a);
-    let M = block_diag(&ma, &ma);
-    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
-    let params = ModalParams {
-        count: Some(10),
-        slice_modes: 5,
-        ..Default::default()
-    };
-    let r = solve(&K, &M, &params).unwrap();
+    let (K, M, exact) = twin_chains();
+    let r = solve(&K, &M, &in_slices_of_5(10)).unwrap();
     assert_eq!((r.completeness.found, r.completeness.expected), (10, 10));
     for (i, mode) in r.modes.iter().enumerate() {
         assert!(rel(mode.eigenvalue, exact[i / 2]) < 1e-10);
@@ -159,16 +165,8 @@ fn a_request_completed_by_the_first_slices_cluster_ends_there() {
     // there (it used to open a slice with nothing to find and search for
     // its guard until the restart budget ran out: `--count 61` on the
     // medium station)
-    let (a, ma) = chain(150, 2.0, 1.0, true);
-    let K = block_diag(&a, &a);
-    let M = block_diag(&ma, &ma);
-    let exact = fixed_free_eigenvalues(150, 2.0, 1.0);
-    let params = ModalParams {
-        count: Some(6),
-        slice_modes: 5,
-        ..Default::default()
-    };
-    let r = solve(&K, &M, &params).unwrap();
+    let (K, M, exact) = twin_chains();
+    let r = solve(&K, &M, &in_slices_of_5(6)).unwrap();
     assert_eq!((r.completeness.found, r.completeness.expected), (6, 6));
     assert_eq!(r.modes.len(), 6);
     for (i, mode) in r.modes.iter().enumerate() {
