@@ -36,6 +36,15 @@ const MAX_STURM_RETRIES: usize = 12;
 /// with [`ModalError::Breakdown`].
 const MAX_BREAKDOWNS: usize = 3;
 
+/// The Lanczos basis keeps `want + min(want, BASIS_EXTRA) + 2b` vectors:
+/// twice the wanted count for small requests, and no more than this many
+/// spare ones for large ones, where the orthogonalization (quadratic in
+/// the basis) outweighs the extra restarts (medium station, alternating
+/// runs: `--count 40` 2.04/1.79 → 1.70/1.48 s, 60 2.53/2.91 → 2.10/2.41 s,
+/// 80 4.49/5.03 → 4.10/4.06 s, 120 5.43/5.89 → 5.14/5.10 s; a limit of 20
+/// was slower than 30 at 60).
+const BASIS_EXTRA: usize = 30;
+
 /// Shift placements from Ritz estimates ([`ModalParams::refine_shift`])
 /// per solve.
 const MAX_RESHIFTS: usize = 8;
@@ -230,10 +239,11 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let band_full = band_total == Some(goal);
     let b = params.block.max(1);
     let basis_for = |want: usize, boost: usize| {
-        params
-            .basis
-            .unwrap_or_else(|| (2 * want + 2 * b).max(want + 4 * b).max(20))
-            * boost
+        params.basis.unwrap_or_else(|| {
+            (want + want.min(BASIS_EXTRA) + 2 * b)
+                .max(want + 4 * b)
+                .max(20)
+        }) * boost
     };
     // shift placement from the spectrum: lowest-modes requests only (a
     // band's lower edge is where the user wants the shift)
