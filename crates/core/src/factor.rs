@@ -56,17 +56,16 @@ impl SymbolicFactor {
     /// pattern as it is.
     pub fn analyze(a: &SparseMat) -> Result<SymbolicFactor> {
         let n = a.nrows();
-        let fwd = crate::ordering::compressed_amd(a.symbolic());
-        let inv = fwd.as_ref().map(|f| {
+        let node_order = crate::ordering::compressed_amd(a.symbolic()).map(|fwd| {
             let mut inv = vec![0usize; n];
-            for (k, &i) in f.iter().enumerate() {
+            for (k, &i) in fwd.iter().enumerate() {
                 inv[i] = k;
             }
-            inv
+            (fwd, inv)
         });
-        let ordering = match (&fwd, &inv) {
-            (Some(f), Some(i)) => SymmetricOrdering::Custom(PermRef::new_checked(f, i, n)),
-            _ => SymmetricOrdering::Amd,
+        let ordering = match &node_order {
+            Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
+            None => SymmetricOrdering::Amd,
         };
         let inner = factorize_symbolic_cholesky(
             a.symbolic(),
@@ -128,9 +127,19 @@ impl SymbolicFactor {
     /// The fill-reducing permutation: `perm[i]` is the original index of
     /// the `i`-th pivot.
     pub fn permutation(&self) -> Vec<usize> {
+        self.permutations().0
+    }
+
+    /// The fill-reducing permutation and its inverse: `perm[k]` is the
+    /// original index of the `k`-th pivot, `inv[i]` the pivot of original
+    /// index `i`.
+    pub fn permutations(&self) -> (Vec<usize>, Vec<usize>) {
         match self.inner.perm() {
-            Some(p) => p.arrays().0.to_vec(),
-            None => (0..self.n()).collect(),
+            Some(p) => {
+                let (fwd, inv) = p.arrays();
+                (fwd.to_vec(), inv.to_vec())
+            }
+            None => ((0..self.n()).collect(), (0..self.n()).collect()),
         }
     }
 }

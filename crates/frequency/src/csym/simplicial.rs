@@ -46,11 +46,7 @@ impl SimplicialSymbolic {
     pub fn new(pattern: &Pattern) -> Result<Arc<SimplicialSymbolic>> {
         let n = pattern.n();
         let a = pattern.with_values(vec![1.0; pattern.nnz()]);
-        let perm = SymbolicFactor::analyze(&a)?.permutation();
-        let mut inv = vec![0usize; n];
-        for (k, &i) in perm.iter().enumerate() {
-            inv[i] = k;
-        }
+        let (perm, inv) = SymbolicFactor::analyze(&a)?.permutations();
         let sym = pattern.symbolic();
         // column k of QPQᵀ is column perm[k] of P with rows renumbered
         let mut up_ptr = Vec::with_capacity(n + 1);

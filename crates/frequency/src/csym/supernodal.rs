@@ -125,12 +125,8 @@ impl CsymSymbolic {
             });
         }
         let sym = pattern.symbolic();
-        let perm =
-            SymbolicFactor::analyze(&pattern.with_values(vec![1.0; pattern.nnz()]))?.permutation();
-        let mut inv = vec![0usize; n];
-        for (k, &i) in perm.iter().enumerate() {
-            inv[i] = k;
-        }
+        let (perm, inv) =
+            SymbolicFactor::analyze(&pattern.with_values(vec![1.0; pattern.nnz()]))?.permutations();
         // upper triangle of QPQᵀ (sorted rows), then faer's elimination
         // tree, column counts and supernodal structure
         let mut up_ptr = Vec::with_capacity(n + 1);
