@@ -6,42 +6,15 @@ use std::process::ExitCode;
 /// mimalloc, not the system allocator: the solvers allocate and free
 /// `n × k` blocks of 10⁶–10⁸ bytes per shift and per Lanczos run, and
 /// glibc's malloc returns each to the kernel, which faults it in again,
-/// zeroed, on the next use.
+/// zeroed, on the next use. Medium station, 20 modes, 8 alternating runs
+/// (2026-12-14): process wall 1.49 → 1.20 s, kernel time 0.47 → 0.18 s.
+/// mimalloc's own defaults are kept: turning off its transparent huge
+/// pages (`MIMALLOC_ALLOW_THP=0`) or its purging (`MIMALLOC_PURGE_DELAY=-1`)
+/// measured no faster on the medium or the large station.
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-/// Two of mimalloc's options (`mimalloc.h`, `mi_option_e`, version 3; the
-/// sys crate exports no constants for them) with their defaults.
-const PURGE_DELAY: (libmimalloc_sys::mi_option_t, std::ffi::c_long) = (15, 10);
-const ALLOW_THP: (libmimalloc_sys::mi_option_t, std::ffi::c_long) = (43, 1);
-
-/// Tunes mimalloc for a few very large, short-lived blocks:
-///
-/// - freed memory stays committed for reuse instead of being purged after
-///   10 ms (medium station, 20 modes, 8 alternating runs: solve 1.13 →
-///   0.94 s, kernel time 0.35 → 0.11 s);
-/// - no transparent huge pages: with the kernel's usual `defrag = madvise`
-///   every huge-page fault of an madvised region may compact memory first
-///   (large station, 20 modes: 11.7 → 9.8 s solve, kernel time 6.7 →
-///   3.3 s).
-///
-/// An option is left alone when its value is not mimalloc's default (set
-/// by the user through `MIMALLOC_PURGE_DELAY` / `MIMALLOC_ALLOW_THP`, or a
-/// mimalloc whose option table differs).
-fn tune_allocator() {
-    for ((option, default), value) in [(PURGE_DELAY, -1), (ALLOW_THP, 0)] {
-        // SAFETY: called first in `main`, before any other thread exists
-        // (the option functions are not thread safe)
-        unsafe {
-            if libmimalloc_sys::mi_option_get(option) == default {
-                libmimalloc_sys::mi_option_set(option, value);
-            }
-        }
-    }
-}
-
 fn main() -> ExitCode {
-    tune_allocator();
     match dashpot_cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
