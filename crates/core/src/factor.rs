@@ -27,6 +27,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, simplicial, supernodal, CholeskySymbolicParams, LdltRef,
     SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
+use faer::sparse::SparseColMatRef;
 use faer::{Conj, MatMut, Par, Side};
 use serde::Serialize;
 
@@ -171,6 +172,16 @@ impl SymmetricFactor {
     /// Numeric LDLᵀ of `a` (symmetric, both triangles stored, same pattern
     /// as the one analysed). Parallel with all rayon threads.
     pub fn ldlt(symbolic: &SymbolicFactor, a: &SparseMat) -> Result<SymmetricFactor> {
+        Self::ldlt_ref(symbolic, a.as_ref())
+    }
+
+    /// [`ldlt`](Self::ldlt) of a borrowed matrix (e.g. values computed
+    /// into a buffer on a pattern kept elsewhere, without copying the
+    /// pattern into an owned matrix first).
+    pub fn ldlt_ref(
+        symbolic: &SymbolicFactor,
+        a: SparseColMatRef<'_, usize, f64>,
+    ) -> Result<SymmetricFactor> {
         let mut f = SymmetricFactor {
             symbolic: symbolic.clone(),
             values: vec![0.0; symbolic.nnz_l()],
@@ -181,7 +192,7 @@ impl SymmetricFactor {
             perm: Vec::new(),
             rows: Vec::new(),
         };
-        f.refactor(a)?;
+        f.refactor_ref(a)?;
         Ok(f)
     }
 
@@ -195,6 +206,11 @@ impl SymmetricFactor {
     /// Refactors with new values on the same pattern, reusing every
     /// allocation.
     pub fn refactor(&mut self, a: &SparseMat) -> Result<()> {
+        self.refactor_ref(a.as_ref())
+    }
+
+    /// [`refactor`](Self::refactor) of a borrowed matrix.
+    pub fn refactor_ref(&mut self, a: SparseColMatRef<'_, usize, f64>) -> Result<()> {
         let sym = &self.symbolic.inner;
         if a.nrows() != sym.nrows() || a.ncols() != sym.nrows() {
             return Err(CoreError::Dimension {
@@ -211,7 +227,7 @@ impl SymmetricFactor {
         let stack = MemStack::new(&mut buf);
         sym.factorize_numeric_ldlt(
             &mut self.values,
-            a.as_ref(),
+            a,
             Side::Lower,
             LdltRegularization::default(),
             self.par,

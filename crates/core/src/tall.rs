@@ -82,6 +82,43 @@ pub fn combine(v: MatRef<'_, f64>, s: MatRef<'_, f64>, x: MatMut<'_, f64>, par: 
     row_gemm(v, s, x, Accum::Replace, 1.0, par)
 }
 
+/// Rows per block of [`combine_in_place`]'s staging buffer (`p` columns
+/// of it stay in L2 between the product and the copy back).
+const IN_PLACE_ROWS: usize = 512;
+
+/// `V[:, ..p] ← V S` in place (`V: n × k`, `S: k × p`, `p ≤ k`): each block
+/// of rows is combined into a small staging buffer and copied back, so no
+/// second `n × p` array is needed (a thick restart keeps `p` of `k` basis
+/// vectors). Row blocks are independent, so the chunks run in parallel.
+pub fn combine_in_place(v: MatMut<'_, f64>, s: MatRef<'_, f64>, par: Par) {
+    let (k, p) = (s.nrows(), s.ncols());
+    assert!(
+        v.ncols() >= k && p <= k,
+        "combine_in_place: V is n × k, S is k × p ≤ k"
+    );
+    let v = v.subcols_mut(0, k);
+    let chunk = |mut vc: MatMut<'_, f64>| {
+        let rows = vc.nrows();
+        let mut stage = faer::Mat::<f64>::zeros(IN_PLACE_ROWS.min(rows), p);
+        let mut r0 = 0;
+        while r0 < rows {
+            let len = IN_PLACE_ROWS.min(rows - r0);
+            let mut st = stage.as_mut().subrows_mut(0, len);
+            combine(vc.as_ref().subrows(r0, len), s, st.as_mut(), Par::Seq);
+            vc.as_mut()
+                .subrows_mut(r0, len)
+                .subcols_mut(0, p)
+                .copy_from(st.as_ref());
+            r0 += len;
+        }
+    };
+    if matches!(par, Par::Seq) || v.nrows() < 2 * ROW_CHUNK {
+        chunk(v);
+    } else {
+        row_chunks(v).into_par_iter().for_each(chunk);
+    }
+}
+
 /// `X ← α V S` (`Replace`) or `X ← X + α V S` (`Add`) for tall-skinny
 /// `V`, `X`: independent row chunks, each running the register-blocked
 /// kernel (column-major operands, AVX2/FMA) or a sequential gemm.
@@ -492,6 +529,37 @@ mod tests {
                     a[(i, j)],
                     b[(i, j)]
                 );
+            }
+        }
+    }
+
+    /// `combine_in_place` against the definition: the first `p` columns
+    /// become `V S` (computed from the old values, although they are
+    /// overwritten block by block), the columns beyond `k` are untouched;
+    /// row counts below, at and above the staging block and the parallel
+    /// threshold, `p` from 1 to `k`.
+    #[test]
+    fn combine_in_place_equals_the_definition() {
+        for &n in &[1usize, 511, 512, 1_025, 2 * ROW_CHUNK + 777] {
+            for &(k, p) in &[(1usize, 1usize), (7, 3), (14, 14), (20, 9)] {
+                let cols = k + 2;
+                let v0 = filled(n, cols, (n * 17 + k * 3 + p) as u64);
+                let s = filled(k, p, (k * 29 + p) as u64);
+                let vs = Mat::from_fn(n, p, |r, c| {
+                    (0..k).map(|i| v0[(r, i)] * s[(i, c)]).sum::<f64>()
+                });
+                for par in [Par::Seq, Par::rayon(2)] {
+                    let what = format!("in place n {n} k {k} p {p} {par:?}");
+                    let mut v = v0.clone();
+                    combine_in_place(v.as_mut(), s.as_ref(), par);
+                    close(v.as_ref().subcols(0, p), vs.as_ref(), k as f64, &what);
+                    close(
+                        v.as_ref().subcols(p, cols - p),
+                        v0.as_ref().subcols(p, cols - p),
+                        0.0,
+                        &format!("{what}: untouched columns"),
+                    );
+                }
             }
         }
     }

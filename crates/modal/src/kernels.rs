@@ -6,7 +6,7 @@ use dashpot_core::SparseMat;
 use faer::{MatMut, MatRef, Par};
 use rayon::prelude::*;
 
-pub use dashpot_core::tall::{combine, inner, row_chunks, subtract, ROW_CHUNK};
+pub use dashpot_core::tall::{combine, combine_in_place, inner, row_chunks, subtract, ROW_CHUNK};
 
 /// Below this many rows the block product runs sequentially.
 const PAR_MIN_ROWS: usize = 4096;

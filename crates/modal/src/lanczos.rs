@@ -538,7 +538,6 @@ impl<'a> Work<'a> {
 pub(crate) struct Buffers {
     v: Vec<f64>,
     mv: Vec<f64>,
-    tmp: Vec<f64>,
 }
 
 /// Runs block thick-restart Lanczos at the shift of `op` until `want` more
@@ -560,11 +559,7 @@ pub(crate) fn run(
     let b = cfg.block.max(1);
     let m = cfg.basis.max(want + 2 * b).max(3 * b);
     let cap = m + 2 * b;
-    for (buf, len) in [
-        (&mut bufs.v, n * cap),
-        (&mut bufs.mv, n * cap),
-        (&mut bufs.tmp, n * m),
-    ] {
+    for (buf, len) in [(&mut bufs.v, n * cap), (&mut bufs.mv, n * cap)] {
         if buf.len() < len {
             // a fresh zeroed allocation (pages mapped on first touch: the
             // unused tail of the capacity costs no memory), not a resize
@@ -585,7 +580,11 @@ pub(crate) fn run(
         removed: Vec::new(),
         nu0: Vec::new(),
     };
-    let tmp = &mut bufs.tmp[..n * m];
+    // the locked vectors of this run are appended to `locked`: room for
+    // all of them now, not a reallocation (and copy of every earlier
+    // locked vector) each time some converge
+    locked.vecs.reserve(n * want);
+    locked.mvecs.reserve(n * want);
     let par = par_for(n);
     let mut converged = 0;
     let mut nt = 0;
@@ -772,9 +771,8 @@ pub(crate) fn run(
         let s = Mat::from_fn(nt, p, |k, c| u[(k, keep[c])]);
         // V ← [V S, V_last] and the same for MV (MV S = M (V S))
         for basis in [&mut work.v, &mut work.mv] {
-            kernels::combine(view(basis, n, nt), s.as_ref(), view_mut(tmp, n, p), par);
+            kernels::combine_in_place(view_mut(basis, n, nt), s.as_ref(), par);
             basis.copy_within(nt * n..cols * n, p * n);
-            basis[..p * n].copy_from_slice(&tmp[..p * n]);
         }
         // coupling of the last block to the kept vectors: C S
         let cs = Mat::from_fn(bl, p, |r, c| {

@@ -16,17 +16,20 @@ use std::time::Instant;
 
 use dashpot_core::factor::{Inertia, SymbolicFactor, SymmetricFactor};
 use dashpot_core::{CoreError, Pattern, SparseMat};
+use faer::sparse::SparseColMatRef;
 
 use crate::error::Result;
 
 /// `K`, `M`, the union pattern of `K − σM`, where each of their entries
-/// lands in it, and the reusable symbolic factorization.
+/// lands in it (nothing when the patterns are equal, the assembled case),
+/// and the reusable symbolic factorization.
 pub struct ShiftedPencil<'a> {
     pub K: &'a SparseMat,
     pub M: &'a SparseMat,
     pattern: Pattern,
-    k_pos: Vec<usize>,
-    m_pos: Vec<usize>,
+    /// Positions of K's and M's entries in `pattern`; `None`: the three
+    /// patterns are equal and position `p` is entry `p`.
+    positions: Option<(Vec<usize>, Vec<usize>)>,
     symbolic: SymbolicFactor,
     /// Seconds spent on the ordering / symbolic analysis.
     pub ordering_seconds: f64,
@@ -49,8 +52,8 @@ impl<'a> ShiftedPencil<'a> {
             }
         }
         let same = dashpot_core::sparse::same_pattern(K, M);
-        let pattern = if same {
-            Pattern::of(K)
+        let (pattern, positions) = if same {
+            (Pattern::of(K), None)
         } else {
             let cols: Vec<Vec<usize>> = (0..n)
                 .map(|j| {
@@ -60,22 +63,19 @@ impl<'a> ShiftedPencil<'a> {
                     c
                 })
                 .collect();
-            Pattern::from_columns(cols)
-        };
-        let positions = |a: &SparseMat| -> Vec<usize> {
-            if same {
-                return (0..a.val().len()).collect();
-            }
-            let mut pos = Vec::with_capacity(a.val().len());
-            for j in 0..n {
-                for &i in a.symbolic().row_idx_of_col_raw(j) {
-                    pos.push(pattern.position(i, j).expect("union pattern"));
+            let pattern = Pattern::from_columns(cols);
+            let positions = |a: &SparseMat| -> Vec<usize> {
+                let mut pos = Vec::with_capacity(a.val().len());
+                for j in 0..n {
+                    for &i in a.symbolic().row_idx_of_col_raw(j) {
+                        pos.push(pattern.position(i, j).expect("union pattern"));
+                    }
                 }
-            }
-            pos
+                pos
+            };
+            let both = (positions(K), positions(M));
+            (pattern, Some(both))
         };
-        let k_pos = positions(K);
-        let m_pos = positions(M);
         let t = Instant::now();
         let symbolic = SymbolicFactor::analyze(&pattern.zeros())?;
         let ordering_seconds = t.elapsed().as_secs_f64();
@@ -83,8 +83,7 @@ impl<'a> ShiftedPencil<'a> {
             K,
             M,
             pattern,
-            k_pos,
-            m_pos,
+            positions,
             symbolic,
             ordering_seconds,
         })
@@ -100,16 +99,27 @@ impl<'a> ShiftedPencil<'a> {
         &self.symbolic
     }
 
-    /// `K − σM` on the union pattern.
-    pub fn shifted(&self, sigma: f64) -> SparseMat {
-        let mut values = vec![0.0; self.pattern.nnz()];
-        for (p, v) in self.k_pos.iter().zip(self.K.val()) {
-            values[*p] += v;
+    /// The values of `K − σM` on the union pattern.
+    pub fn shifted_values(&self, sigma: f64) -> Vec<f64> {
+        match &self.positions {
+            None => self
+                .K
+                .val()
+                .iter()
+                .zip(self.M.val())
+                .map(|(k, m)| k - sigma * m)
+                .collect(),
+            Some((k_pos, m_pos)) => {
+                let mut values = vec![0.0; self.pattern.nnz()];
+                for (p, v) in k_pos.iter().zip(self.K.val()) {
+                    values[*p] += v;
+                }
+                for (p, v) in m_pos.iter().zip(self.M.val()) {
+                    values[*p] -= sigma * v;
+                }
+                values
+            }
         }
-        for (p, v) in self.m_pos.iter().zip(self.M.val()) {
-            values[*p] -= sigma * v;
-        }
-        self.pattern.with_values(values)
     }
 
     /// Factors `K − σM`. An exact zero pivot (σ on an eigenvalue, or a
@@ -121,7 +131,9 @@ impl<'a> ShiftedPencil<'a> {
         let mut last = None;
         for attempt in 0..4 {
             let t = Instant::now();
-            match SymmetricFactor::ldlt(&self.symbolic, &self.shifted(s)) {
+            let values = self.shifted_values(s);
+            let a = SparseColMatRef::new(self.pattern.symbolic().as_ref(), &values);
+            match SymmetricFactor::ldlt_ref(&self.symbolic, a) {
                 Ok(factor) => {
                     let inertia = factor.inertia(0.0);
                     return Ok(ShiftInvert {

@@ -651,9 +651,10 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     const CHUNK: usize = 8;
     let mut scratch = Vec::new();
     let mut prods = vec![vec![0.0; n * CHUNK.min(idx.len())]; 4];
+    let mut phis = Vec::with_capacity(n * CHUNK.min(idx.len()));
     for (chunk_no, chunk) in idx.chunks(CHUNK).enumerate() {
         let k = chunk.len();
-        let mut phis = Vec::with_capacity(n * k);
+        phis.clear();
         for &i in chunk {
             phis.extend_from_slice(&locked.vecs[i * n..(i + 1) * n]);
         }
@@ -670,7 +671,13 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
             let (abs_k, abs_m) = (&ak[col.clone()], &am[col]);
             let lambda = locked.lambda[i];
             let gm = kernels::dot(phi, mphi);
-            let res: Vec<f64> = kphi.iter().zip(mphi).map(|(k, m)| k - lambda * m).collect();
+            // ‖Kφ − λMφ‖ and ‖|K||φ| + |λ||M||φ|‖ without forming either
+            let res_norm = kphi
+                .iter()
+                .zip(mphi)
+                .map(|(k, m)| (k - lambda * m).powi(2))
+                .sum::<f64>()
+                .sqrt();
             let rigid = lambda.abs() * kernels::norm2(mphi)
                 <= params.rigid_tol * f64::EPSILON * kernels::norm2(abs_k);
             if rigid {
@@ -678,21 +685,22 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
                 zero_floor = Some((f.max(level), l.max(lambda.abs())));
             }
-            let sum: Vec<f64> = abs_k
-                .iter()
-                .zip(abs_m)
-                .map(|(k, m)| k + lambda.abs() * m)
-                .collect();
             let rounding_floor = if rigid {
                 f64::EPSILON
             } else {
-                f64::EPSILON * kernels::norm2(&sum)
+                let sum_norm = abs_k
+                    .iter()
+                    .zip(abs_m)
+                    .map(|(k, m)| (k + lambda.abs() * m).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                f64::EPSILON * sum_norm
                     / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
             };
             let residual = if rigid {
-                kernels::norm2(&res) / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
+                res_norm / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
             } else {
-                kernels::norm2(&res) / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
+                res_norm / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
             };
             let omega = lambda.max(0.0).sqrt();
             modes.push(Mode {
