@@ -27,6 +27,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, simplicial, supernodal, CholeskySymbolicParams, LdltRef,
     SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
+use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
 use faer::sparse::SparseColMatRef;
 use faer::{Conj, MatMut, Par, Side};
 use serde::Serialize;
@@ -56,6 +57,29 @@ impl SymbolicFactor {
     /// DOFs of a finite-element node, [`crate::ordering`]), else on the
     /// pattern as it is.
     pub fn analyze(a: &SparseMat) -> Result<SymbolicFactor> {
+        let relax = SymbolicSupernodalParams::default().relax;
+        Self::analyze_with(a, SupernodalThreshold::AUTO, relax)
+    }
+
+    /// [`analyze`](Self::analyze) with faer's supernodal structure whatever
+    /// its flop heuristic says, on fundamental supernodes (no relaxation,
+    /// so no explicit zeros below the diagonal blocks): a dense panel per
+    /// supernode (the DOFs of a finite-element node share one), which the
+    /// block solve sweeps with one update of each row below a supernode
+    /// instead of one per column ([`SymmetricFactor::solve_block_in_place`]).
+    /// Medium station (99,534 DOF): nnz(L) 1.53·10⁶ → 1.78·10⁶ (the
+    /// diagonal blocks are stored square), three factorizations 0.18–0.20
+    /// → 0.13 s, the Lanczos solves 0.19 → 0.16 s. faer's default
+    /// relaxation stored 2.38·10⁶ entries and solved slower (0.24 s).
+    pub fn analyze_supernodal(a: &SparseMat) -> Result<SymbolicFactor> {
+        Self::analyze_with(a, SupernodalThreshold::FORCE_SUPERNODAL, None)
+    }
+
+    fn analyze_with(
+        a: &SparseMat,
+        threshold: SupernodalThreshold,
+        relax: Option<&[(usize, f64)]>,
+    ) -> Result<SymbolicFactor> {
         let n = a.nrows();
         let node_order = crate::ordering::compressed_amd(a.symbolic()).map(|fwd| {
             let mut inv = vec![0usize; n];
@@ -72,7 +96,11 @@ impl SymbolicFactor {
             a.symbolic(),
             Side::Lower,
             ordering,
-            CholeskySymbolicParams::default(),
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: threshold,
+                supernodal_params: SymbolicSupernodalParams { relax },
+                ..Default::default()
+            },
         )
         .map_err(|e| CoreError::Factorization {
             what: "symbolic analysis".into(),
@@ -348,15 +376,26 @@ impl SymmetricFactor {
     /// `x̂_j −= Σ_i l_{ij} x̂_i` each stream L once, instead of once per
     /// column (or per four columns) as the column-major solve does. The
     /// arithmetic per entry is the same substitution. A supernodal factor
-    /// uses [`solve_in_place`](Self::solve_in_place).
+    /// is staged the same way and swept panel by panel
+    /// (`supernodal_sweeps`: each row below a supernode is updated, or
+    /// read, once per supernode rather than once per column), in groups of
+    /// at most 8 columns.
     pub fn solve_block_in_place(&mut self, rhs: &mut [f64], b: usize) {
         let n = self.symbolic.n();
         assert_eq!(rhs.len(), n * b, "rhs must be n × b");
-        let SymbolicCholeskyRaw::Simplicial(s) = self.symbolic.inner.raw() else {
-            self.solve_in_place(MatMut::from_column_major_slice_mut(rhs, n, b));
-            return;
-        };
         if b == 0 {
+            return;
+        }
+        if b > SUPERNODAL_MAX_WIDTH && self.symbolic.is_supernodal() {
+            // wider blocks in groups (the supernodal sweeps hold B
+            // values per row in registers)
+            let groups = b.div_ceil(SUPERNODAL_MAX_WIDTH);
+            let mut c0 = 0;
+            for g in 0..groups {
+                let w = (b - c0).div_ceil(groups - g);
+                self.solve_block_in_place(&mut rhs[c0 * n..(c0 + w) * n], w);
+                c0 += w;
+            }
             return;
         }
         if self.perm.len() != n {
@@ -369,16 +408,32 @@ impl SymmetricFactor {
                 x[i * b + c] = rhs[p + c * n];
             }
         }
-        let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
-        #[cfg(target_arch = "x86_64")]
-        if crate::cpu::has_avx2_fma() {
-            // SAFETY: the CPU has the features
-            unsafe { block_ldlt_sweeps_avx(cp, ri, lv, &mut x, b) };
-        } else {
-            block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
+        match self.symbolic.inner.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
+                #[cfg(target_arch = "x86_64")]
+                if crate::cpu::has_avx2_fma() {
+                    // SAFETY: the CPU has the features
+                    unsafe { block_ldlt_sweeps_avx(cp, ri, lv, &mut x, b) };
+                } else {
+                    block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
+            }
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                let l = supernodal::SupernodalLdltRef::new(s, &self.values);
+                #[cfg(target_arch = "x86_64")]
+                if crate::cpu::has_avx2_fma() {
+                    // SAFETY: the CPU has the features
+                    unsafe { supernodal_sweeps_avx(l, &self.pivots, &mut x, b) };
+                } else {
+                    supernodal_sweeps_any(l, &self.pivots, &mut x, b);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                supernodal_sweeps_any(l, &self.pivots, &mut x, b);
+            }
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        block_ldlt_sweeps_any(cp, ri, lv, &mut x, b);
         for (i, &p) in self.perm.iter().enumerate() {
             for c in 0..b {
                 rhs[p + c * n] = x[i * b + c];
@@ -391,6 +446,139 @@ impl SymmetricFactor {
     pub fn solve_vec(&mut self, x: &mut [f64]) {
         let n = x.len();
         self.solve_in_place(MatMut::from_column_major_slice_mut(x, n, 1));
+    }
+}
+
+/// The widest block the supernodal sweeps take in one pass.
+const SUPERNODAL_MAX_WIDTH: usize = 8;
+
+/// [`supernodal_sweeps_any`] compiled for AVX2/FMA CPUs.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn supernodal_sweeps_avx(
+    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
+    d: &[f64],
+    x: &mut [f64],
+    b: usize,
+) {
+    supernodal_sweeps_any(l, d, x, b);
+}
+
+/// [`supernodal_sweeps`] for any block width up to
+/// [`SUPERNODAL_MAX_WIDTH`].
+#[inline(always)]
+fn supernodal_sweeps_any(
+    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
+    d: &[f64],
+    x: &mut [f64],
+    b: usize,
+) {
+    match b {
+        1 => supernodal_sweeps::<1>(l, d, x),
+        2 => supernodal_sweeps::<2>(l, d, x),
+        3 => supernodal_sweeps::<3>(l, d, x),
+        4 => supernodal_sweeps::<4>(l, d, x),
+        5 => supernodal_sweeps::<5>(l, d, x),
+        6 => supernodal_sweeps::<6>(l, d, x),
+        7 => supernodal_sweeps::<7>(l, d, x),
+        8 => supernodal_sweeps::<8>(l, d, x),
+        _ => unreachable!("the caller splits wider blocks"),
+    }
+}
+
+/// `x ← L⁻ᵀ D⁻¹ L⁻¹ x` for a supernodal LDLᵀ factor and a row-major
+/// block `x` of `B` columns in pivot order. Supernode `s` owns the pivots
+/// `[s₀, s₀ + w)` and a dense column-major panel of `(w + r) × w` values:
+/// the diagonal block (`D` on its diagonal, the unit lower `L` below it)
+/// over the `r` rows `R_s` below. Forward: the triangle, then each row
+/// `i ∈ R_s` is updated once, `x_i −= Σ_c l_{ic} x_{s₀+c}`; backward: each
+/// row of `R_s` is read once into `w` accumulators, then the triangle.
+#[inline(always)]
+fn supernodal_sweeps<const B: usize>(
+    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
+    d: &[f64],
+    x: &mut [f64],
+) {
+    let ns = l.symbolic().n_supernodes();
+    // the panels, column-major and contiguous, one after another
+    let (vals, cpv) = (l.values(), l.symbolic().col_ptr_for_val());
+    // the supernode's own rows of x (forward) or its accumulators
+    // (backward), reused across supernodes
+    let mut local: Vec<[f64; B]> = Vec::new();
+    for s in 0..ns {
+        let node = l.supernode(s);
+        let (s0, rows, p) = (node.start(), node.pattern(), node.val());
+        let (w, ld) = (p.ncols(), p.nrows());
+        let v = &vals[cpv[s]..cpv[s + 1]];
+        local.clear();
+        local.extend(
+            (0..w)
+                .map(|c| -> [f64; B] { x[(s0 + c) * B..(s0 + c + 1) * B].try_into().expect("B") }),
+        );
+        for c in 0..w {
+            let xc = local[c];
+            let col = &v[c * ld..c * ld + w];
+            for (rr, xr) in local.iter_mut().enumerate().skip(c + 1) {
+                let lv = col[rr];
+                for q in 0..B {
+                    xr[q] -= lv * xc[q];
+                }
+            }
+        }
+        for (c, xc) in local.iter().enumerate() {
+            x[(s0 + c) * B..(s0 + c + 1) * B].copy_from_slice(xc);
+        }
+        for (k, &i) in rows.iter().enumerate() {
+            let mut a = [0.0f64; B];
+            for (c, xc) in local.iter().enumerate() {
+                let lv = v[c * ld + w + k];
+                for q in 0..B {
+                    a[q] += lv * xc[q];
+                }
+            }
+            let xi = &mut x[i * B..(i + 1) * B];
+            for q in 0..B {
+                xi[q] -= a[q];
+            }
+        }
+    }
+    for (j, &dj) in d.iter().enumerate() {
+        let inv = 1.0 / dj;
+        for v in &mut x[j * B..(j + 1) * B] {
+            *v *= inv;
+        }
+    }
+    for s in (0..ns).rev() {
+        let node = l.supernode(s);
+        let (s0, rows, p) = (node.start(), node.pattern(), node.val());
+        let (w, ld) = (p.ncols(), p.nrows());
+        let v = &vals[cpv[s]..cpv[s + 1]];
+        local.clear();
+        local.resize(w, [0.0; B]);
+        for (k, &i) in rows.iter().enumerate() {
+            let xi: [f64; B] = x[i * B..(i + 1) * B].try_into().expect("B");
+            for (c, a) in local.iter_mut().enumerate() {
+                let lv = v[c * ld + w + k];
+                for q in 0..B {
+                    a[q] += lv * xi[q];
+                }
+            }
+        }
+        for c in (0..w).rev() {
+            let col = &v[c * ld..c * ld + w];
+            let mut a = local[c];
+            for rr in c + 1..w {
+                let lv = col[rr];
+                let xr = &x[(s0 + rr) * B..(s0 + rr + 1) * B];
+                for q in 0..B {
+                    a[q] += lv * xr[q];
+                }
+            }
+            let xc = &mut x[(s0 + c) * B..(s0 + c + 1) * B];
+            for q in 0..B {
+                xc[q] -= a[q];
+            }
+        }
     }
 }
 

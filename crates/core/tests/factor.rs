@@ -120,45 +120,80 @@ fn grid(nx: usize, ny: usize, sigma: f64) -> sparse::SparseMat {
     Pattern::from_blocks(n, blocks.iter().map(|b| &b[..])).assemble(t)
 }
 
+/// Solves `A X = B` for a deterministic `B` of `cols` columns by the block
+/// solve and by faer's column solve; asserts they agree to `tol` of the
+/// largest entry and that `X` solves the system (residual).
+fn check_block_solve(
+    f: &mut SymmetricFactor,
+    a: &sparse::SparseMat,
+    cols: usize,
+    tol: f64,
+    what: &str,
+) {
+    let n = a.nrows();
+    let b: Vec<f64> = (0..n * cols)
+        .map(|i| ((i * 7919 + 13) % 101) as f64 / 50.0 - 1.0)
+        .collect();
+    let mut x = b.clone();
+    f.solve_block_in_place(&mut x, cols);
+    let mut y = b.clone();
+    f.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut y, n, cols));
+    let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (k, (p, q)) in x.iter().zip(&y).enumerate() {
+        assert!(
+            (p - q).abs() <= tol * scale,
+            "{what} b={cols} entry {k}: {p} vs {q}"
+        );
+    }
+    // and the residual of A X = B itself
+    for c in 0..cols {
+        let mut r = vec![0.0; n];
+        sparse::sym_matvec(a.as_ref(), &x[c * n..(c + 1) * n], &mut r);
+        let err = r
+            .iter()
+            .zip(&b[c * n..(c + 1) * n])
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0f64, f64::max);
+        assert!(
+            err < 1e-10 * scale.max(1.0),
+            "{what} b={cols}: residual {err}"
+        );
+    }
+}
+
 #[test]
 fn row_major_block_solve_matches_the_column_solve_on_indefinite_matrices() {
     // σ = 1.3 lies inside the spectrum (0, 8): LDLᵀ with negative pivots
     let mut simplicial = 0;
     for (nx, ny, sigma) in [(23, 17, 1.3), (40, 40, -0.5), (7, 3, 2.2)] {
         let a = grid(nx, ny, sigma);
-        let n = nx * ny;
         let sym = SymbolicFactor::analyze(&a).unwrap();
         let mut f = SymmetricFactor::ldlt(&sym, &a).unwrap();
         assert!(sym.permutation().iter().enumerate().any(|(i, &p)| i != p));
         simplicial += usize::from(!sym.is_supernodal());
         for cols in [1usize, 2, 3, 5, 6, 8, 11] {
-            let b: Vec<f64> = (0..n * cols)
-                .map(|i| ((i * 7919 + 13) % 101) as f64 / 50.0 - 1.0)
-                .collect();
-            let mut x = b.clone();
-            f.solve_block_in_place(&mut x, cols);
-            let mut y = b.clone();
-            f.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut y, n, cols));
-            let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for (p, q) in x.iter().zip(&y) {
-                assert!(
-                    (p - q).abs() <= 1e-12 * scale,
-                    "{nx}x{ny} b={cols}: {p} vs {q}"
-                );
-            }
-            // and the residual of A X = B itself
-            for c in 0..cols {
-                let mut r = vec![0.0; n];
-                sparse::sym_matvec(a.as_ref(), &x[c * n..(c + 1) * n], &mut r);
-                let err = r
-                    .iter()
-                    .zip(&b[c * n..(c + 1) * n])
-                    .map(|(p, q)| (p - q).abs())
-                    .fold(0.0f64, f64::max);
-                assert!(err < 1e-10 * scale.max(1.0), "residual {err}");
-            }
+            check_block_solve(&mut f, &a, cols, 1e-12, &format!("{nx}x{ny}"));
         }
     }
     // the row-major sweeps (not the supernodal fallback) were exercised
     assert!(simplicial > 0);
+}
+
+/// The supernodal sweeps of the block solve against faer's own supernodal
+/// solve and against the residual, on indefinite and definite grids, block
+/// widths 1..=8 and wider ones (split into groups).
+#[test]
+fn supernodal_block_solve_matches_faer_and_solves_the_system() {
+    for (nx, ny, sigma) in [(23, 17, 1.3), (40, 40, -0.5), (7, 3, 2.2), (60, 45, 3.9)] {
+        let a = grid(nx, ny, sigma);
+        let sym = SymbolicFactor::analyze_supernodal(&a).unwrap();
+        assert!(sym.is_supernodal());
+        let mut f = SymmetricFactor::ldlt(&sym, &a).unwrap();
+        for cols in [1usize, 2, 3, 6, 8, 9, 17] {
+            check_block_solve(&mut f, &a, cols, 1e-11, &format!("{nx}x{ny} σ {sigma}"));
+        }
+        // the inertia of the supernodal factor is the simplicial one's
+        let simp = SymmetricFactor::ldlt(&SymbolicFactor::analyze(&a).unwrap(), &a).unwrap();
+        assert_eq!(f.inertia(0.0), simp.inertia(0.0), "{nx}x{ny} σ {sigma}");
+    }
 }

@@ -77,7 +77,7 @@ impl<'a> ShiftedPencil<'a> {
             (pattern, Some(both))
         };
         let t = Instant::now();
-        let symbolic = SymbolicFactor::analyze(&pattern.zeros())?;
+        let symbolic = SymbolicFactor::analyze_supernodal(&pattern.zeros())?;
         let ordering_seconds = t.elapsed().as_secs_f64();
         Ok(ShiftedPencil {
             K,
