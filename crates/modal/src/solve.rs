@@ -59,6 +59,11 @@ const RESHIFT_FRACTION: f64 = 0.1;
 /// −0.06 all gave 16 block steps and one restart, −0.72 gave 21 and two).
 const PROVEN_FRACTION: f64 = 0.03;
 
+/// From this many DOFs on, the first Sturm count of the shift placement
+/// and the factorization at the shift it would place run concurrently
+/// (below, a factorization takes milliseconds).
+const SPECULATE_MIN_N: usize = 20_000;
+
 /// A model is flagged ill-conditioned when its first flexible eigenvalue
 /// is less than this many times the zero modes' rounding floor.
 const ILL_CONDITIONED_RATIO: f64 = 10.0;
@@ -107,16 +112,20 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         flops: info.flops,
         seconds: info.time.ordering,
     });
-    let factor = |sigma: f64, info: &mut ModalInfo| -> Result<ShiftInvert> {
-        let op = pencil.factor(sigma)?;
+    // a factorization done: counted, its σ listed, its time added
+    let record = |op: &ShiftInvert, seconds: f64, info: &mut ModalInfo| {
         info.factorizations += 1;
         info.shifts.push(op.sigma());
-        info.time.factorization += op.factor_seconds;
+        info.time.factorization += seconds;
         sink.emit(&ModalEvent::Factored {
             sigma: op.sigma(),
             below: op.count_below(),
             seconds: op.factor_seconds,
         });
+    };
+    let factor = |sigma: f64, info: &mut ModalInfo| -> Result<ShiftInvert> {
+        let op = pencil.factor(sigma)?;
+        record(&op, op.factor_seconds, info);
         Ok(op)
     };
 
@@ -139,11 +148,37 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let mut placed_early = None;
     if let Some(want) = early_want {
         let guess = params.auto_shift * scale;
+        // The first count (at the guess) and the factorization the
+        // placement makes when that count already proves a bound (at
+        // σ = −PROVEN_FRACTION·guess) run side by side. A guess the count
+        // does not confirm costs the second core's work, not time.
+        let spec_sigma = -PROVEN_FRACTION * guess;
+        let mut first: Option<Result<ShiftInvert>> = None;
+        let mut spec: Option<ShiftInvert> = None;
+        if n >= SPECULATE_MIN_N && rayon::current_num_threads() >= 2 {
+            let t = Instant::now();
+            let (at_guess, at_spec) =
+                rayon::join(|| pencil.factor(guess), || pencil.factor(spec_sigma));
+            // the wall time of the pair, split between the two
+            let half = 0.5 * t.elapsed().as_secs_f64();
+            for op in [&at_guess, &at_spec].into_iter().flatten() {
+                record(op, half, &mut info);
+            }
+            first = Some(at_guess);
+            spec = at_spec.ok();
+        }
         let bound = sturm_upper_bound(guess, want.min(rank_bound), 0, bracket, |t| {
-            factor(t, &mut info).map(|o| o.count_below())
+            match first.take() {
+                Some(r) if t == guess => r.map(|o| o.count_below()),
+                _ => factor(t, &mut info).map(|o| o.count_below()),
+            }
         })?;
         if let Some(bound) = bound {
-            match factor(-PROVEN_FRACTION * bound, &mut info) {
+            let placed = match spec.take() {
+                Some(o) if bound == guess => Ok(o),
+                _ => factor(-PROVEN_FRACTION * bound, &mut info),
+            };
+            match placed {
                 Ok(o) if o.count_below() == 0 => {
                     sink.emit(&ModalEvent::Reshift {
                         from: -guess,

@@ -324,3 +324,55 @@ fn negative_stiffness_is_reported_not_returned() {
         other => panic!("expected NegativeEigenvalues, got {other:?}"),
     }
 }
+
+/// Above 20,000 DOF the first Sturm count of the shift placement and the
+/// factorization at the shift it would place run side by side on two
+/// threads. That must not change the answer: the same free-free chain on
+/// one thread and on two gives the analytic spectrum and the same shift,
+/// and the two-thread run lists the concurrent shift among its
+/// factorizations.
+#[test]
+fn the_concurrent_first_count_changes_nothing_but_the_wall_time() {
+    let (n, k, m) = (25_000, 1.0e3, 0.5);
+    let (K, M) = chain(n, k, m, false);
+    let exact = free_free_eigenvalues(n, k, m);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| solve(&K, &M, &ModalParams::lowest(8)).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    for r in [&one, &two] {
+        assert_eq!((r.completeness.found, r.completeness.expected), (8, 8));
+        assert_eq!(r.rigid_body_modes, 1);
+        for (mode, ex) in r.modes.iter().zip(&exact).skip(1) {
+            assert!(
+                rel(mode.eigenvalue, *ex) < 1e-8,
+                "{} vs {ex}",
+                mode.eigenvalue
+            );
+        }
+    }
+    assert_eq!(
+        one.completeness.above_eigenvalue,
+        two.completeness.above_eigenvalue
+    );
+    // the guess and the shift it would place, factored as a pair first
+    // (on one thread the guess alone comes first)
+    let guess = ModalParams::default().auto_shift * (2.0 * k * (n - 1) as f64) / (m * n as f64);
+    let close = |s: f64, t: f64| (s - t).abs() <= 1e-12 * t.abs();
+    assert!(close(two.info.shifts[0], guess), "{:?}", two.info.shifts);
+    assert!(
+        close(two.info.shifts[1], -0.03 * guess),
+        "{:?}",
+        two.info.shifts
+    );
+    assert!(close(one.info.shifts[0], guess), "{:?}", one.info.shifts);
+    assert!(
+        !close(one.info.shifts[1], -0.03 * guess),
+        "{:?}",
+        one.info.shifts
+    );
+}
