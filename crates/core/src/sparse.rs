@@ -287,8 +287,59 @@ pub fn diagonal(a: &SparseMat) -> Vec<f64> {
 }
 
 /// Largest `|A_ij - A_ji|` with its position, or `None` when exactly
-/// symmetric.
+/// symmetric. The position is the lower-triangle one (`i > j`), the first
+/// in column-major order among equal largest differences. Each stored
+/// entry's mirror is found by binary search in its column (sorted rows,
+/// as assembled), in parallel over columns, with no copy of `A`; a matrix
+/// with unsorted columns takes the transpose-and-subtract route.
 pub fn max_asymmetry(a: &SparseMat) -> Option<(usize, usize, f64, f64)> {
+    let sym = a.symbolic();
+    let n = a.ncols();
+    let rows_of = |j: usize| sym.row_idx_of_col_raw(j);
+    let sorted = a.nrows() == n && (0..n).all(|j| rows_of(j).windows(2).all(|w| w[0] < w[1]));
+    let get = |r: usize, c: usize| a.as_ref().get(r, c).copied().unwrap_or(0.0);
+    if !sorted {
+        return max_asymmetry_by_transpose(a);
+    }
+    // (|difference|, column, row) of the lower position, larger first
+    // then the earlier position
+    type Worst = Option<(f64, usize, usize)>;
+    let better = |x: Worst, y: Worst| match (x, y) {
+        (None, o) | (o, None) => o,
+        (Some(p), Some(q)) => {
+            if q.0 > p.0 || (q.0 == p.0 && (q.1, q.2) < (p.1, p.2)) {
+                Some(q)
+            } else {
+                Some(p)
+            }
+        }
+    };
+    let column = |j: usize| -> Worst {
+        let mut worst: Worst = None;
+        for (&i, &v) in rows_of(j).iter().zip(a.val_of_col(j)) {
+            if i == j {
+                continue;
+            }
+            let found = rows_of(i).binary_search(&j);
+            if i < j && found.is_ok() {
+                continue; // the pair is counted from column i (row j > i)
+            }
+            // a mirror-less entry is seen from its own column only, so
+            // every pair counts once
+            let mirror = found.map_or(0.0, |p| a.val_of_col(i)[p]);
+            let d = (v - mirror).abs();
+            if d != 0.0 {
+                worst = better(worst, Some((d, i.min(j), i.max(j))));
+            }
+        }
+        worst
+    };
+    let worst = (0..n).into_par_iter().map(column).reduce(|| None, better);
+    worst.map(|(_, j, i)| (i, j, get(i, j), get(j, i)))
+}
+
+/// [`max_asymmetry`] through `A − Aᵀ` (any column order).
+fn max_asymmetry_by_transpose(a: &SparseMat) -> Option<(usize, usize, f64, f64)> {
     let t = a.as_ref().transpose().to_col_major().expect("transpose");
     let diff = linear_combination(&[(1.0, a), (-1.0, &t)]);
     let mut worst: Option<(usize, usize, f64)> = None;
@@ -346,4 +397,47 @@ pub fn matmul(a: &SparseMat, b: &SparseMat) -> SparseMat {
         t.extend(acc.into_iter().map(|(i, v)| (i, j, v)));
     }
     from_triplets(a.nrows(), b.ncols(), &t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The mirror-search asymmetry check against `A − Aᵀ`, on random
+    /// patterns with mirror-less entries on both sides of the diagonal,
+    /// exact ties between pairs, and exactly symmetric matrices.
+    #[test]
+    fn max_asymmetry_equals_the_transpose_route() {
+        let mut z: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = |m: u64| {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            z % m
+        };
+        for case in 0..60 {
+            let n = 1 + next(40) as usize;
+            let mut t = Vec::new();
+            for _ in 0..next(4 * n as u64) {
+                let (i, j) = (next(n as u64) as usize, next(n as u64) as usize);
+                // a few distinct magnitudes, so ties occur
+                let v = (1 + next(3)) as f64;
+                t.push((i, j, v));
+                match case % 3 {
+                    0 => t.push((j, i, v)),                 // symmetric
+                    1 if next(2) == 0 => t.push((j, i, v)), // some mirrors
+                    _ => {}                                 // none
+                }
+            }
+            let a = from_triplets(n, n, &t);
+            assert_eq!(
+                max_asymmetry(&a),
+                max_asymmetry_by_transpose(&a),
+                "case {case}, n {n}"
+            );
+            if case % 3 == 0 {
+                assert_eq!(max_asymmetry(&a), None, "case {case} is symmetric");
+            }
+        }
+    }
 }
