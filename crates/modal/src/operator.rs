@@ -5,8 +5,9 @@
 //!
 //! The pattern of `K − σM` is the union of the patterns of `K` and `M`
 //! (equal for assembled consistent mass; a lumped `M` is diagonal); it and
-//! its symbolic analysis (AMD ordering) are built once by [`ShiftedPencil`]
-//! and reused for every shift.
+//! its symbolic analysis (AMD ordering on the node graph, supernodal
+//! structure: `SymbolicFactor::analyze_supernodal`) are built once by
+//! [`ShiftedPencil`] and reused for every shift.
 //!
 //! Eigenvalues: `OP φ = θ φ` with `θ = 1/(λ − σ)`, and `OP` is symmetric in
 //! the `M` inner product. Infinite eigenvalues of a singular `M` map to
