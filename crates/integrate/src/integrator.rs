@@ -292,7 +292,7 @@ impl Integrator {
                 (1.0 - alpha_f) * gamma * h,
                 (1.0 - alpha_f) * beta * h * h,
             );
-            let sym = SymbolicFactor::analyze(&s)?;
+            let sym = SymbolicFactor::analyze_supernodal(&s)?;
             let mut f = SymmetricFactor::ldlt(&sym, &s)?;
             // small systems: rayon's fork-join costs more than the solve
             if !params.parallel || n < SEQUENTIAL_BELOW {
@@ -491,9 +491,7 @@ impl Integrator {
             self.a_old.copy_from_slice(&self.a);
         }
         match &mut self.solver {
-            Solver::Factor(f) => {
-                f.solve_in_place(MatMut::from_column_major_slice_mut(&mut self.rhs, n, k))
-            }
+            Solver::Factor(f) => f.solve_block_in_place(&mut self.rhs[..n * k], k),
             Solver::Lumped(inv) => {
                 for c in 0..k {
                     for (r, m) in self.rhs[c * n..(c + 1) * n].iter_mut().zip(inv.iter()) {
