@@ -50,7 +50,6 @@ use std::time::Instant;
 
 use dashpot_core::factor::{SymbolicFactor, SymmetricFactor};
 use dashpot_core::{sparse, SecondOrderSystem, SparseMat};
-use faer::MatMut;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -412,7 +411,7 @@ impl Integrator {
                 if !self.parallel || n < SEQUENTIAL_BELOW {
                     mf = mf.sequential();
                 }
-                mf.solve_in_place(MatMut::from_column_major_slice_mut(&mut self.rhs, n, k));
+                mf.solve_block_in_place(&mut self.rhs, k);
             }
             (Solver::Factor(f), None) => {
                 // singular M (massless DOFs): the regularised start S a0 = r
@@ -420,7 +419,7 @@ impl Integrator {
                 tracing::warn!(
                     "mass matrix is singular: initial acceleration from the effective matrix"
                 );
-                f.solve_in_place(MatMut::from_column_major_slice_mut(&mut self.rhs, n, k));
+                f.solve_block_in_place(&mut self.rhs, k);
             }
         }
         self.a.copy_from_slice(&self.rhs);
@@ -491,7 +490,7 @@ impl Integrator {
             self.a_old.copy_from_slice(&self.a);
         }
         match &mut self.solver {
-            Solver::Factor(f) => f.solve_block_in_place(&mut self.rhs[..n * k], k),
+            Solver::Factor(f) => f.solve_block_in_place(&mut self.rhs, k),
             Solver::Lumped(inv) => {
                 for c in 0..k {
                     for (r, m) in self.rhs[c * n..(c + 1) * n].iter_mut().zip(inv.iter()) {
