@@ -5,6 +5,12 @@
 //! nnz(L), the factorization's flop count and the achieved rate are printed
 //! to stderr beside criterion's times.
 //!
+//! Also the block solve of the supernodal factor the modal solver and the
+//! integrators use, for 6 right-hand sides (the Lanczos block): on the
+//! subtrees of the elimination tree in parallel (`solve6/split`, what
+//! `solve_block_in_place` does) and on one thread (`solve6/one-thread`,
+//! a factor made `sequential()`), side by side in one run.
+//!
 //! `cargo bench --bench factor -- --sample-size 10`
 mod common;
 
@@ -51,6 +57,27 @@ fn bench_factor(c: &mut Criterion) {
                 std::hint::black_box(f.pivots()[0])
             })
         });
+        drop(f);
+        let supernodal = SymbolicFactor::analyze_supernodal(&a).unwrap();
+        let rhs: Vec<f64> = (0..6 * n)
+            .map(|i| ((i * 7919) % 1013) as f64 - 506.0)
+            .collect();
+        for (label, mut f) in [
+            ("split", SymmetricFactor::ldlt(&supernodal, &a).unwrap()),
+            (
+                "one-thread",
+                SymmetricFactor::ldlt(&supernodal, &a).unwrap().sequential(),
+            ),
+        ] {
+            let mut x = rhs.clone();
+            group.bench_function(BenchmarkId::new(format!("solve6/{label}/{name}"), n), |b| {
+                b.iter(|| {
+                    x.copy_from_slice(&rhs);
+                    f.solve_block_in_place(&mut x, 6);
+                    std::hint::black_box(x[0])
+                })
+            });
+        }
     }
     group.finish();
 }

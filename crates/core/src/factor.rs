@@ -18,7 +18,10 @@
 //! let inertia = f.inertia(0.0);
 //! assert_eq!((inertia.positive, inertia.negative, inertia.zero), (1, 1, 0));
 //! ```
-use std::sync::Arc;
+mod split;
+mod sweeps;
+
+use std::sync::{Arc, OnceLock};
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
@@ -30,6 +33,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
 use faer::sparse::SparseColMatRef;
 use faer::{Conj, MatMut, Par, Side};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{CoreError, Result};
@@ -40,6 +44,9 @@ use crate::sparse::SparseMat;
 #[derive(Clone, Debug)]
 pub struct SymbolicFactor {
     inner: Arc<SymbolicCholesky<usize>>,
+    /// The split of the supernodal tree for the parallel block solve,
+    /// computed at the first solve that uses it.
+    split: Arc<OnceLock<Option<split::TreeSplit>>>,
 }
 
 /// Counts of positive, negative and zero pivots (the Sylvester inertia).
@@ -108,6 +115,7 @@ impl SymbolicFactor {
         })?;
         Ok(SymbolicFactor {
             inner: Arc::new(inner),
+            split: Arc::default(),
         })
     }
 
@@ -122,6 +130,18 @@ impl SymbolicFactor {
     }
 
     /// True if faer chose the supernodal (BLAS-3) path.
+    /// The split of the supernodal elimination tree for `threads`
+    /// parallel groups (`None` for a simplicial factor or a tree that does
+    /// not split well).
+    pub(crate) fn tree_split(&self, threads: usize) -> Option<split::TreeSplit> {
+        let SymbolicCholeskyRaw::Supernodal(s) = self.inner.raw() else {
+            return None;
+        };
+        let mut begin = s.supernode_begin().to_vec();
+        begin.push(s.nrows());
+        split::TreeSplit::new(&begin, |k| s.supernode(k).pattern(), threads)
+    }
+
     pub fn is_supernodal(&self) -> bool {
         matches!(self.inner.raw(), SymbolicCholeskyRaw::Supernodal(_))
     }
@@ -173,6 +193,20 @@ impl SymbolicFactor {
     }
 }
 
+/// The parallel layout of a supernodal block solve
+/// ([`SymmetricFactor::solve_split`]).
+#[derive(Copy, Clone, Debug, PartialEq, Serialize)]
+pub struct SolveSplit {
+    /// Groups of subtrees of the elimination tree, one per thread.
+    pub groups: usize,
+    /// Pivots of the top of the tree (the ancestors of the subtrees),
+    /// solved on one thread.
+    pub top_pivots: usize,
+    /// The modelled time (panel entries of the largest group plus the
+    /// top) over that of one thread.
+    pub modelled_ratio: f64,
+}
+
 /// A numeric LDLᵀ factorization, owning its values and solve workspace.
 pub struct SymmetricFactor {
     symbolic: SymbolicFactor,
@@ -181,8 +215,10 @@ pub struct SymmetricFactor {
     par: Par,
     scratch: MemBuffer,
     scratch_cols: usize,
-    /// The fill-reducing permutation (cached by the block solve).
+    /// The fill-reducing permutation and its inverse (cached by the
+    /// block solve).
     perm: Vec<usize>,
+    inv: Vec<usize>,
     /// Row-major staging of the block solve.
     rows: Vec<f64>,
 }
@@ -218,6 +254,7 @@ impl SymmetricFactor {
             scratch: MemBuffer::new(faer::dyn_stack::StackReq::empty()),
             scratch_cols: 0,
             perm: Vec::new(),
+            inv: Vec::new(),
             rows: Vec::new(),
         };
         f.refactor_ref(a)?;
@@ -301,6 +338,32 @@ impl SymmetricFactor {
         }
     }
 
+    /// How the block solve runs in parallel: `None` on one thread (a
+    /// simplicial or small factor, a `sequential()` one, one rayon thread,
+    /// or an elimination tree that does not split).
+    pub fn solve_split(&self) -> Option<SolveSplit> {
+        self.split().map(|t| SolveSplit {
+            groups: t.groups.len(),
+            top_pivots: t.top_pivots.len(),
+            modelled_ratio: t.makespan_ratio,
+        })
+    }
+
+    /// The tree split the block solve uses, if any (computed, for the
+    /// rayon thread count of the caller, on first use).
+    fn split(&self) -> Option<&split::TreeSplit> {
+        if matches!(self.par, Par::Seq)
+            || self.symbolic.nnz_l() < SPLIT_MIN_NNZ
+            || !self.symbolic.is_supernodal()
+        {
+            return None;
+        }
+        self.symbolic
+            .split
+            .get_or_init(|| self.symbolic.tree_split(rayon::current_num_threads()))
+            .as_ref()
+    }
+
     /// The pivots `D` in elimination order.
     pub fn pivots(&self) -> &[f64] {
         &self.pivots
@@ -376,20 +439,25 @@ impl SymmetricFactor {
     /// `x̂_j −= Σ_i l_{ij} x̂_i` each stream L once, instead of once per
     /// column (or per four columns) as the column-major solve does. The
     /// arithmetic per entry is the same substitution. A supernodal factor
-    /// is staged the same way and swept panel by panel
-    /// (`supernodal_sweeps`: each row below a supernode is updated, or
-    /// read, once per supernode rather than once per column), in groups of
-    /// at most 8 columns.
+    /// is staged the same way and swept panel by panel (`factor::sweeps`:
+    /// each row below a supernode is updated, or read, once per supernode
+    /// rather than once per column), in groups of at most 8 columns. From
+    /// 2·10⁵ entries of L the sweeps run on the subtrees of a split of the
+    /// elimination tree, one group per rayon thread ([`Self::solve_split`];
+    /// not for a `sequential()` factor), and from 20,000 rows the
+    /// permutations in and out run on all threads. The split solve sums
+    /// the updates of the tree's top in another order than one thread, so
+    /// the two agree to rounding, not bit for bit.
     pub fn solve_block_in_place(&mut self, rhs: &mut [f64], b: usize) {
         let n = self.symbolic.n();
         assert_eq!(rhs.len(), n * b, "rhs must be n × b");
         if b == 0 {
             return;
         }
-        if b > SUPERNODAL_MAX_WIDTH && self.symbolic.is_supernodal() {
+        if b > sweeps::MAX_WIDTH && self.symbolic.is_supernodal() {
             // wider blocks in groups (the supernodal sweeps hold B
             // values per row in registers)
-            let groups = b.div_ceil(SUPERNODAL_MAX_WIDTH);
+            let groups = b.div_ceil(sweeps::MAX_WIDTH);
             let mut c0 = 0;
             for g in 0..groups {
                 let w = (b - c0).div_ceil(groups - g);
@@ -399,15 +467,12 @@ impl SymmetricFactor {
             return;
         }
         if self.perm.len() != n {
-            self.perm = self.symbolic.permutation();
+            (self.perm, self.inv) = self.symbolic.permutations();
         }
+        let par = !matches!(self.par, Par::Seq) && n >= PAR_PERMUTE_MIN;
         let mut x = std::mem::take(&mut self.rows);
         x.resize(n * b, 0.0);
-        for (i, &p) in self.perm.iter().enumerate() {
-            for c in 0..b {
-                x[i * b + c] = rhs[p + c * n];
-            }
-        }
+        gather(&self.perm, rhs, &mut x, b, par);
         match self.symbolic.inner.raw() {
             SymbolicCholeskyRaw::Simplicial(s) => {
                 let (cp, ri, lv) = (s.col_ptr(), s.row_idx(), &self.values[..]);
@@ -423,22 +488,10 @@ impl SymmetricFactor {
             }
             SymbolicCholeskyRaw::Supernodal(s) => {
                 let l = supernodal::SupernodalLdltRef::new(s, &self.values);
-                #[cfg(target_arch = "x86_64")]
-                if crate::cpu::has_avx2_fma() {
-                    // SAFETY: the CPU has the features
-                    unsafe { supernodal_sweeps_avx(l, &self.pivots, &mut x, b) };
-                } else {
-                    supernodal_sweeps_any(l, &self.pivots, &mut x, b);
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                supernodal_sweeps_any(l, &self.pivots, &mut x, b);
+                sweeps::solve(l, &self.pivots, &mut x, b, self.split());
             }
         }
-        for (i, &p) in self.perm.iter().enumerate() {
-            for c in 0..b {
-                rhs[p + c * n] = x[i * b + c];
-            }
-        }
+        scatter(&self.perm, &self.inv, &x, rhs, b, par);
         self.rows = x;
     }
 
@@ -449,138 +502,70 @@ impl SymmetricFactor {
     }
 }
 
-/// The widest block the supernodal sweeps take in one pass.
-const SUPERNODAL_MAX_WIDTH: usize = 8;
+/// From this many rows the block solve permutes its right-hand sides in
+/// and out on all threads (random reads of the columns, latency-bound).
+const PAR_PERMUTE_MIN: usize = 20_000;
 
-/// [`supernodal_sweeps_any`] compiled for AVX2/FMA CPUs.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn supernodal_sweeps_avx(
-    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
-    d: &[f64],
-    x: &mut [f64],
-    b: usize,
-) {
-    supernodal_sweeps_any(l, d, x, b);
-}
+/// Rows per task of the parallel permutations.
+const PERMUTE_ROWS: usize = 8192;
 
-/// [`supernodal_sweeps`] for any block width up to
-/// [`SUPERNODAL_MAX_WIDTH`].
-#[inline(always)]
-fn supernodal_sweeps_any(
-    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
-    d: &[f64],
-    x: &mut [f64],
-    b: usize,
-) {
-    match b {
-        1 => supernodal_sweeps::<1>(l, d, x),
-        2 => supernodal_sweeps::<2>(l, d, x),
-        3 => supernodal_sweeps::<3>(l, d, x),
-        4 => supernodal_sweeps::<4>(l, d, x),
-        5 => supernodal_sweeps::<5>(l, d, x),
-        6 => supernodal_sweeps::<6>(l, d, x),
-        7 => supernodal_sweeps::<7>(l, d, x),
-        8 => supernodal_sweeps::<8>(l, d, x),
-        _ => unreachable!("the caller splits wider blocks"),
+/// `x` (row-major, `b` values per row, pivot order) ← `rhs` (column-major
+/// `n × b`, original order): `x[i] = rhs[perm[i]]`.
+fn gather(perm: &[usize], rhs: &[f64], x: &mut [f64], b: usize, par: bool) {
+    let n = perm.len();
+    let rows = |(k, xc): (usize, &mut [f64])| {
+        for (ii, row) in xc.chunks_exact_mut(b).enumerate() {
+            let p = perm[k * PERMUTE_ROWS + ii];
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = rhs[p + c * n];
+            }
+        }
+    };
+    if par {
+        x.par_chunks_mut(PERMUTE_ROWS * b)
+            .enumerate()
+            .for_each(rows);
+    } else {
+        x.chunks_mut(PERMUTE_ROWS * b).enumerate().for_each(rows);
     }
 }
 
-/// `x ← L⁻ᵀ D⁻¹ L⁻¹ x` for a supernodal LDLᵀ factor and a row-major
-/// block `x` of `B` columns in pivot order. Supernode `s` owns the pivots
-/// `[s₀, s₀ + w)` and a dense column-major panel of `(w + r) × w` values:
-/// the diagonal block (`D` on its diagonal, the unit lower `L` below it)
-/// over the `r` rows `R_s` below. Forward: the triangle, then each row
-/// `i ∈ R_s` is updated once, `x_i −= Σ_c l_{ic} x_{s₀+c}`; backward: each
-/// row of `R_s` is read once into `w` accumulators, then the triangle.
-#[inline(always)]
-fn supernodal_sweeps<const B: usize>(
-    l: supernodal::SupernodalLdltRef<'_, usize, f64>,
-    d: &[f64],
-    x: &mut [f64],
-) {
-    let ns = l.symbolic().n_supernodes();
-    // the panels, column-major and contiguous, one after another
-    let (vals, cpv) = (l.values(), l.symbolic().col_ptr_for_val());
-    // the supernode's own rows of x (forward) or its accumulators
-    // (backward), reused across supernodes
-    let mut local: Vec<[f64; B]> = Vec::new();
-    for s in 0..ns {
-        let node = l.supernode(s);
-        let (s0, rows, p) = (node.start(), node.pattern(), node.val());
-        let (w, ld) = (p.ncols(), p.nrows());
-        let v = &vals[cpv[s]..cpv[s + 1]];
-        local.clear();
-        local.extend(
-            (0..w)
-                .map(|c| -> [f64; B] { x[(s0 + c) * B..(s0 + c + 1) * B].try_into().expect("B") }),
-        );
-        for c in 0..w {
-            let xc = local[c];
-            let col = &v[c * ld..c * ld + w];
-            for (rr, xr) in local.iter_mut().enumerate().skip(c + 1) {
-                let lv = col[rr];
-                for q in 0..B {
-                    xr[q] -= lv * xc[q];
-                }
+/// `rhs` ← `x`, the inverse of [`gather`]: `rhs[j] = x[inv[j]]`, each
+/// task writing a range of rows of every column (in parallel), or
+/// `rhs[perm[i]] = x[i]` (on one thread, reading `x` in order).
+fn scatter(perm: &[usize], inv: &[usize], x: &[f64], rhs: &mut [f64], b: usize, par: bool) {
+    let n = perm.len();
+    if !par {
+        for (i, &p) in perm.iter().enumerate() {
+            for c in 0..b {
+                rhs[p + c * n] = x[i * b + c];
             }
         }
-        for (c, xc) in local.iter().enumerate() {
-            x[(s0 + c) * B..(s0 + c + 1) * B].copy_from_slice(xc);
-        }
-        for (k, &i) in rows.iter().enumerate() {
-            let mut a = [0.0f64; B];
-            for (c, xc) in local.iter().enumerate() {
-                let lv = v[c * ld + w + k];
-                for q in 0..B {
-                    a[q] += lv * xc[q];
-                }
-            }
-            let xi = &mut x[i * B..(i + 1) * B];
-            for q in 0..B {
-                xi[q] -= a[q];
-            }
+        return;
+    }
+    // per task, its row range of each of the b columns
+    let mut tasks: Vec<Vec<&mut [f64]>> =
+        (0..n.div_ceil(PERMUTE_ROWS)).map(|_| Vec::new()).collect();
+    for col in rhs.chunks_mut(n) {
+        for (t, part) in tasks.iter_mut().zip(col.chunks_mut(PERMUTE_ROWS)) {
+            t.push(part);
         }
     }
-    for (j, &dj) in d.iter().enumerate() {
-        let inv = 1.0 / dj;
-        for v in &mut x[j * B..(j + 1) * B] {
-            *v *= inv;
-        }
-    }
-    for s in (0..ns).rev() {
-        let node = l.supernode(s);
-        let (s0, rows, p) = (node.start(), node.pattern(), node.val());
-        let (w, ld) = (p.ncols(), p.nrows());
-        let v = &vals[cpv[s]..cpv[s + 1]];
-        local.clear();
-        local.resize(w, [0.0; B]);
-        for (k, &i) in rows.iter().enumerate() {
-            let xi: [f64; B] = x[i * B..(i + 1) * B].try_into().expect("B");
-            for (c, a) in local.iter_mut().enumerate() {
-                let lv = v[c * ld + w + k];
-                for q in 0..B {
-                    a[q] += lv * xi[q];
-                }
+    tasks.into_par_iter().enumerate().for_each(|(k, mut cols)| {
+        let j0 = k * PERMUTE_ROWS;
+        for jj in 0..cols[0].len() {
+            let row = &x[inv[j0 + jj] * b..][..b];
+            for (col, &v) in cols.iter_mut().zip(row) {
+                col[jj] = v;
             }
         }
-        for c in (0..w).rev() {
-            let col = &v[c * ld..c * ld + w];
-            let mut a = local[c];
-            for rr in c + 1..w {
-                let lv = col[rr];
-                let xr = &x[(s0 + rr) * B..(s0 + rr + 1) * B];
-                for q in 0..B {
-                    a[q] += lv * xr[q];
-                }
-            }
-            let xc = &mut x[(s0 + c) * B..(s0 + c + 1) * B];
-            for q in 0..B {
-                xc[q] -= a[q];
-            }
-        }
-    }
+    });
 }
+
+/// A supernodal block solve runs on the subtrees of a [`split::TreeSplit`]
+/// in parallel from this many stored entries of `L` (below, one thread:
+/// the fork and join would cost more than the sweeps).
+const SPLIT_MIN_NNZ: usize = 200_000;
 
 /// [`block_ldlt_sweeps_any`] compiled for AVX2/FMA CPUs: the same loops,
 /// the compiler's vectorization of the `B`-wide row updates then uses

@@ -197,3 +197,51 @@ fn supernodal_block_solve_matches_faer_and_solves_the_system() {
         assert_eq!(f.inertia(0.0), simp.inertia(0.0), "{nx}x{ny} σ {sigma}");
     }
 }
+
+#[test]
+fn split_block_solve_matches_the_one_thread_solve_and_solves_the_system() {
+    // big enough for the parallel solve (nnz(L) ≥ 2·10⁵). σ = −0.5: definite,
+    // κ ≈ 17; σ = 0.7 lies inside the dense spectrum (0, 8): negative pivots
+    // on both sides of the split and κ ~ 10⁴, whose rounding the
+    // tolerances allow (a missed or doubled update is an O(1) error)
+    for (sigma, tol) in [(-0.5, 1e-12), (0.7, 1e-9)] {
+        let a = grid(200, 150, sigma);
+        let n = a.nrows();
+        for threads in [2usize, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                // a fresh analysis: the split is made for the calling pool
+                let sym = SymbolicFactor::analyze_supernodal(&a).unwrap();
+                let mut f = SymmetricFactor::ldlt(&sym, &a).unwrap();
+                let split = f.solve_split().expect("a grid's tree splits");
+                assert_eq!(split.groups, threads);
+                assert!(
+                    split.top_pivots > 0 && split.top_pivots < n / 10,
+                    "{split:?}"
+                );
+                assert!(split.modelled_ratio < 0.8, "{split:?}");
+                let mut one = SymmetricFactor::ldlt(&sym, &a).unwrap().sequential();
+                assert!(one.solve_split().is_none());
+                for cols in [1usize, 3, 6, 8, 11] {
+                    let what = format!("σ {sigma}, {threads} threads");
+                    check_block_solve(&mut f, &a, cols, tol, &what);
+                    let b: Vec<f64> = (0..n * cols)
+                        .map(|i| ((i * 31) % 17) as f64 - 8.0)
+                        .collect();
+                    let (mut x, mut y) = (b.clone(), b.clone());
+                    f.solve_block_in_place(&mut x, cols);
+                    one.solve_block_in_place(&mut y, cols);
+                    let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let diff = x
+                        .iter()
+                        .zip(&y)
+                        .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+                    assert!(diff <= tol * scale, "{what} b={cols}: {diff} of {scale}");
+                }
+            });
+        }
+    }
+}
