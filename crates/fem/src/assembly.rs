@@ -503,10 +503,20 @@ pub fn assemble(mesh: &Mesh) -> Result<SecondOrderSystem> {
             });
         }
     }
-    let data: Vec<ElemData> = (0..mesh.elements.len())
+    let data: Vec<ElemData> = match (0..mesh.elements.len())
         .into_par_iter()
         .map(|k| element_data(mesh, k))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_>>()
+    {
+        Ok(data) => data,
+        // the parallel collect stops at whichever error a thread met
+        // first; report the first bad element in input order instead, the
+        // same one on every run
+        Err(_) => {
+            let first = (0..mesh.elements.len()).find_map(|k| element_data(mesh, k).err());
+            return Err(first.expect("a failing element fails again"));
+        }
+    };
     let t_check = t0.elapsed();
 
     let st = build_structure(mesh, &num);
