@@ -23,29 +23,53 @@ pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &m
         dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
         return;
     }
-    block_product::<false>(a, x, y, b, scratch)
+    block_product::<false, false>(a, x, y, b, scratch);
 }
+
+/// [`sym_matmat`] that also returns the Gram matrix `G = Xᵀ Y = Xᵀ A X`
+/// (`b × b`), summed row by row while each row of `Y` is in registers
+/// (no second pass over `X` and `Y`). Blocks wider than the widest
+/// kernel, and `b = 1`, form `G` with one more pass. `b` is
+/// `x.len() / n`.
+pub fn sym_matmat_gram(a: &SparseMat, x: &[f64], y: &mut [f64], scratch: &mut Vec<f64>) -> Gram {
+    let n = a.ncols();
+    let b = x.len() / n.max(1);
+    if b == 1 || b > MAX_WIDTH {
+        sym_matmat(a, x, y, b, scratch);
+        let mut g = faer::Mat::zeros(b, b);
+        inner(view(x, n, b), view(y, n, b), g.as_mut(), par_for(n));
+        return g;
+    }
+    block_product::<false, true>(a, x, y, b, scratch)
+}
+
+/// A small dense Gram matrix.
+pub type Gram = faer::Mat<f64>;
 
 /// `Y = |A| |X|` (entrywise absolute values), the block form of the
 /// rounding-level estimate `ε ‖|A||x|‖`; layout as [`sym_matmat`].
 pub fn abs_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
-    block_product::<true>(a, x, y, b, scratch)
+    block_product::<true, false>(a, x, y, b, scratch);
 }
 
-fn block_product<const ABS: bool>(
+/// `Y = A X` (`|A| |X|` with `ABS`), and with `GRAM` (and
+/// `b ≤ MAX_WIDTH`) the Gram matrix `Xᵀ Y` of the staged rows (else an
+/// empty matrix).
+fn block_product<const ABS: bool, const GRAM: bool>(
     a: &SparseMat,
     x: &[f64],
     y: &mut [f64],
     b: usize,
     scratch: &mut Vec<f64>,
-) {
+) -> faer::Mat<f64> {
     let n = a.ncols();
     assert_eq!(x.len(), n * b);
     assert_eq!(y.len(), n * b);
     if b == 0 {
-        return;
+        return faer::Mat::zeros(0, 0);
     }
     if b > MAX_WIDTH {
+        assert!(!GRAM, "the Gram product needs b ≤ MAX_WIDTH");
         // wider blocks go in balanced column groups of at most MAX_WIDTH
         // (one more pass over A per group, but each with its row of
         // accumulators in registers: the run-time-width loop keeps them in
@@ -55,10 +79,10 @@ fn block_product<const ABS: bool>(
         for gi in 0..groups {
             let g = (b - c0).div_ceil(groups - gi);
             let cols = c0 * n..(c0 + g) * n;
-            block_product::<ABS>(a, &x[cols.clone()], &mut y[cols], g, scratch);
+            block_product::<ABS, false>(a, &x[cols.clone()], &mut y[cols], g, scratch);
             c0 += g;
         }
-        return;
+        return faer::Mat::zeros(0, 0);
     }
     scratch.resize(2 * n * b, 0.0);
     let (xr, out_r) = scratch.split_at_mut(n * b);
@@ -83,25 +107,41 @@ fn block_product<const ABS: bool>(
         xr.par_chunks_mut(chunk).enumerate().for_each(rows);
     }
     let xr = &*xr;
-    let prod = |(r0, out): (usize, &mut [f64])| {
+    // per task: its rows of A X, and with GRAM their part of Xᵀ A X
+    let prod = |(r0, out): (usize, &mut [f64])| -> [f64; MAX_WIDTH * MAX_WIDTH] {
         let j0 = r0 * STAGE_ROWS;
         match b {
-            1 => product_rows::<1, ABS>(csc, xr, out, j0),
-            2 => product_rows::<2, ABS>(csc, xr, out, j0),
-            3 => product_rows::<3, ABS>(csc, xr, out, j0),
-            4 => product_rows::<4, ABS>(csc, xr, out, j0),
-            5 => product_rows::<5, ABS>(csc, xr, out, j0),
-            6 => product_rows::<6, ABS>(csc, xr, out, j0),
-            7 => product_rows::<7, ABS>(csc, xr, out, j0),
-            8 => product_rows::<8, ABS>(csc, xr, out, j0),
+            1 => product_rows::<1, ABS, GRAM>(csc, xr, out, j0),
+            2 => product_rows::<2, ABS, GRAM>(csc, xr, out, j0),
+            3 => product_rows::<3, ABS, GRAM>(csc, xr, out, j0),
+            4 => product_rows::<4, ABS, GRAM>(csc, xr, out, j0),
+            5 => product_rows::<5, ABS, GRAM>(csc, xr, out, j0),
+            6 => product_rows::<6, ABS, GRAM>(csc, xr, out, j0),
+            7 => product_rows::<7, ABS, GRAM>(csc, xr, out, j0),
+            8 => product_rows::<8, ABS, GRAM>(csc, xr, out, j0),
             _ => unreachable!("b ≤ MAX_WIDTH"),
         }
     };
-    if n < PAR_MIN_ROWS {
-        out_r.chunks_mut(chunk).enumerate().for_each(prod);
+    let add = |mut p: [f64; MAX_WIDTH * MAX_WIDTH], q: [f64; MAX_WIDTH * MAX_WIDTH]| {
+        for (u, v) in p.iter_mut().zip(q) {
+            *u += v;
+        }
+        p
+    };
+    let zero = [0.0; MAX_WIDTH * MAX_WIDTH];
+    let gram = if n < PAR_MIN_ROWS {
+        out_r
+            .chunks_mut(chunk)
+            .enumerate()
+            .map(prod)
+            .fold(zero, add)
     } else {
-        out_r.par_chunks_mut(chunk).enumerate().for_each(prod);
-    }
+        out_r
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .map(prod)
+            .reduce(|| zero, add)
+    };
     // transpose the row-major result into the column-major `y`
     let out_r = &*out_r;
     let back = |(c, yc): (usize, &mut [f64])| {
@@ -113,6 +153,11 @@ fn block_product<const ABS: bool>(
         y.chunks_mut(n).enumerate().for_each(back);
     } else {
         y.par_chunks_mut(n).enumerate().for_each(back);
+    }
+    if GRAM {
+        faer::Mat::from_fn(b, b, |i, j| gram[i * b + j])
+    } else {
+        faer::Mat::zeros(0, 0)
     }
 }
 
@@ -142,14 +187,17 @@ impl Csc<'_> {
     }
 }
 
-/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out`.
+/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out`; with
+/// `GRAM`, returns `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major
+/// in the first `B²` values), else zeros.
 #[inline]
-fn product_rows<const B: usize, const ABS: bool>(
+fn product_rows<const B: usize, const ABS: bool, const GRAM: bool>(
     a: Csc<'_>,
     xr: &[f64],
     out: &mut [f64],
     j0: usize,
-) {
+) -> [f64; MAX_WIDTH * MAX_WIDTH] {
+    let mut g = [[0.0f64; B]; B];
     for (jj, o) in out.chunks_exact_mut(B).enumerate() {
         let j = j0 + jj;
         let mut acc = [0.0f64; B];
@@ -161,7 +209,20 @@ fn product_rows<const B: usize, const ABS: bool>(
             }
         }
         o.copy_from_slice(&acc);
+        if GRAM {
+            let xj: &[f64; B] = xr[j * B..(j + 1) * B].try_into().expect("B values");
+            for (gr, &xv) in g.iter_mut().zip(xj) {
+                for c in 0..B {
+                    gr[c] += xv * acc[c];
+                }
+            }
+        }
     }
+    let mut flat = [0.0; MAX_WIDTH * MAX_WIDTH];
+    for (r, gr) in g.iter().enumerate() {
+        flat[r * B..(r + 1) * B].copy_from_slice(gr);
+    }
+    flat
 }
 
 /// Column-major view of the first `cols` columns of an `n`-row buffer.
@@ -377,6 +438,41 @@ mod tests {
                     {
                         assert!((p - q).abs() <= 1e-13 * (1.0 + q.abs()), "n={n} b={b}");
                         assert!((pa - qa).abs() <= 1e-13 * (1.0 + qa.abs()), "n={n} b={b}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_fused_gram_matrix_is_x_transpose_a_x() {
+        // below and above the parallel threshold; widths with a fused
+        // kernel and the two that form G with a second pass
+        for n in [300usize, 3 * STAGE_ROWS + 17] {
+            let a = banded(n);
+            let mut rng = SplitMix64::new(3 + n as u64);
+            let mut scratch = Vec::new();
+            for b in [1usize, 2, 5, 6, 8, 11] {
+                let mut x = vec![0.0; n * b];
+                rng.fill(&mut x);
+                let (mut y, mut y2) = (vec![0.0; n * b], vec![0.0; n * b]);
+                let g = sym_matmat_gram(&a, &x, &mut y, &mut scratch);
+                sym_matmat(&a, &x, &mut y2, b, &mut scratch);
+                assert_eq!(y, y2, "the product itself is unchanged, n={n} b={b}");
+                for i in 0..b {
+                    for j in 0..b {
+                        let col = |c: usize| c * n..(c + 1) * n;
+                        let want: f64 = x[col(i)].iter().zip(&y2[col(j)]).map(|(p, q)| p * q).sum();
+                        let scale: f64 = x[col(i)]
+                            .iter()
+                            .zip(&y2[col(j)])
+                            .map(|(p, q)| (p * q).abs())
+                            .sum();
+                        assert!(
+                            (g[(i, j)] - want).abs() <= 1e-13 * scale,
+                            "n={n} b={b} G[{i},{j}] = {} vs {want}",
+                            g[(i, j)]
+                        );
                     }
                 }
             }

@@ -26,10 +26,12 @@
 //! beside `V` and `Y`, so the `M` inner products with the basis are one
 //! gemm `(MV)ᵀ W`, the update `W ← W − V H` another, and a step needs a
 //! single sparse `M` product (of the orthogonalized block; its
-//! normalized columns are the next step's operator input `M v`). The
-//! block is normalized by Cholesky–QR twice (two `b × b` Gram matrices,
-//! four passes over the block), falling back to modified Gram–Schmidt
-//! with the deflation test when a column is (nearly) dependent.
+//! normalized columns are the next step's operator input `M v`). That
+//! product also sums the block's Gram matrix `Wᵀ M W` (the column norms of
+//! the DGKS test and the first Gram matrix of the normalization, with no
+//! pass of their own). The block is normalized by Cholesky–QR twice,
+//! falling back to modified Gram–Schmidt with the deflation test when a
+//! column is (nearly) dependent.
 //!
 //! Every vector entering the basis is an `OP` image, so for a singular `M`
 //! the basis stays in `range(OP)`, where the `M` semi-inner product is an
@@ -190,19 +192,22 @@ struct Work<'a> {
     /// `ν0² = ‖w_final‖²_M + removed`: `w` without its locked part).
     removed: Vec<f64>,
     nu0: Vec<f64>,
+    /// `Wᵀ M W` of the first columns of `w`, from the `M` product that
+    /// made `mw` (`None` once `w` has changed since).
+    gram: Option<Mat<f64>>,
 }
 
 impl<'a> Work<'a> {
-    /// `mw ← M w` for the first `bb` columns.
+    /// `mw ← M w` for the first `bb` columns, and their Gram matrix
+    /// `wᵀ M w` (in the same pass).
     fn m_times_w(&mut self, bb: usize, stats: &mut Stats) {
         let n = self.n;
-        kernels::sym_matmat(
+        self.gram = Some(kernels::sym_matmat_gram(
             self.M,
             &self.w[..n * bb],
             &mut self.mw[..n * bb],
-            bb,
             &mut self.scratch,
-        );
+        ));
         stats.matvec_columns += bb;
     }
 
@@ -238,6 +243,7 @@ impl<'a> Work<'a> {
         with_locked: bool,
     ) -> Vec<f64> {
         let n = self.n;
+        self.gram = None;
         let par = par_for(n);
         let ny = if with_locked { locked.len() } else { 0 };
         let mut sq = vec![0.0; bb];
@@ -376,8 +382,9 @@ impl<'a> Work<'a> {
     /// no (near-)dependent column: Cholesky–QR twice in the `M` inner
     /// product, `G = Wᵀ M W = R₁ᵀ R₁`, `Q₁ = W R₁⁻¹`, then the same for
     /// `Q₁` (`R₂`), so `W = Q R` with `R = R₂ R₁` upper triangular (the
-    /// factor MGS would give) and `M Q = (M W) R⁻¹`. Four passes over the
-    /// `n × bb` block instead of the `O(bb²)` level-1 passes of MGS.
+    /// factor MGS would give) and `M Q = (M W) R⁻¹`. `G` comes with the
+    /// `M` product when current (else one pass), then three passes over
+    /// the `n × bb` block instead of the `O(bb²)` level-1 passes of MGS.
     ///
     /// Taken only when every column keeps at least `CHOLQR_MIN` of its
     /// norm against the preceding ones (`R₁[c,c] ≥ CHOLQR_MIN ‖w_c‖_M`:
@@ -400,7 +407,10 @@ impl<'a> Work<'a> {
             kernels::inner(view(x, n, bb), view(mx, n, bb), g.as_mut(), par);
             g
         };
-        let g = gram(&self.w, &self.mw);
+        let g = match self.gram.take() {
+            Some(g) => g,
+            None => gram(&self.w, &self.mw),
+        };
         let r1 = chol_upper(&g)?;
         for c in 0..bb {
             if !(r1[(c, c)] >= CHOLQR_MIN * g[(c, c)].max(0.0).sqrt()
@@ -446,9 +456,13 @@ impl<'a> Work<'a> {
         Some(acc0 + bb)
     }
 
-    /// `‖w_c‖_M` of the first `bb` columns (needs `mw = M w`).
+    /// `‖w_c‖_M` of the first `bb` columns (needs `mw = M w`): from the
+    /// Gram matrix of the `M` product when it is current.
     fn col_norms(&self, bb: usize) -> Vec<f64> {
         let n = self.n;
+        if let Some(g) = &self.gram {
+            return (0..bb).map(|c| g[(c, c)].max(0.0).sqrt()).collect();
+        }
         (0..bb)
             .map(|c| {
                 let r = c * n..(c + 1) * n;
@@ -579,6 +593,7 @@ pub(crate) fn run(
         scratch: Vec::new(),
         removed: Vec::new(),
         nu0: Vec::new(),
+        gram: None,
     };
     // the locked vectors of this run are appended to `locked`: room for
     // all of them now, not a reallocation (and copy of every earlier
