@@ -23,7 +23,7 @@ pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &m
         dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
         return;
     }
-    block_product::<false, false>(a, x, y, b, scratch);
+    block_product::<false, false, false>(a, x, (y, &mut []), b, scratch);
 }
 
 /// [`sym_matmat`] that also returns the Gram matrix `G = Xᵀ Y = Xᵀ A X`
@@ -40,7 +40,19 @@ pub fn sym_matmat_gram(a: &SparseMat, x: &[f64], y: &mut [f64], scratch: &mut Ve
         inner(view(x, n, b), view(y, n, b), g.as_mut(), par_for(n));
         return g;
     }
-    block_product::<false, true>(a, x, y, b, scratch)
+    block_product::<false, true, false>(a, x, (y, &mut []), b, scratch)
+}
+
+/// `Y = A X` and `Y_abs = |A| |X|` in one pass over `A` (the residual and
+/// its rounding level); layout as [`sym_matmat`].
+pub fn sym_and_abs_matmat(
+    a: &SparseMat,
+    x: &[f64],
+    (y, y_abs): (&mut [f64], &mut [f64]),
+    b: usize,
+    scratch: &mut Vec<f64>,
+) {
+    block_product::<false, false, true>(a, x, (y, y_abs), b, scratch);
 }
 
 /// A small dense Gram matrix.
@@ -49,22 +61,24 @@ pub type Gram = faer::Mat<f64>;
 /// `Y = |A| |X|` (entrywise absolute values), the block form of the
 /// rounding-level estimate `ε ‖|A||x|‖`; layout as [`sym_matmat`].
 pub fn abs_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
-    block_product::<true, false>(a, x, y, b, scratch);
+    block_product::<true, false, false>(a, x, (y, &mut []), b, scratch);
 }
 
 /// `Y = A X` (`|A| |X|` with `ABS`), and with `GRAM` (and
 /// `b ≤ MAX_WIDTH`) the Gram matrix `Xᵀ Y` of the staged rows (else an
-/// empty matrix).
-fn block_product<const ABS: bool, const GRAM: bool>(
+/// empty matrix). With `PAIR`, also `Y_abs = |A| |X|` in the same pass
+/// over `A` (`y_abs`: `n × b`; empty otherwise).
+fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
     a: &SparseMat,
     x: &[f64],
-    y: &mut [f64],
+    (y, y_abs): (&mut [f64], &mut [f64]),
     b: usize,
     scratch: &mut Vec<f64>,
 ) -> faer::Mat<f64> {
     let n = a.ncols();
     assert_eq!(x.len(), n * b);
     assert_eq!(y.len(), n * b);
+    assert_eq!(y_abs.len(), if PAIR { n * b } else { 0 });
     if b == 0 {
         return faer::Mat::zeros(0, 0);
     }
@@ -79,13 +93,20 @@ fn block_product<const ABS: bool, const GRAM: bool>(
         for gi in 0..groups {
             let g = (b - c0).div_ceil(groups - gi);
             let cols = c0 * n..(c0 + g) * n;
-            block_product::<ABS, false>(a, &x[cols.clone()], &mut y[cols], g, scratch);
+            let ya = if PAIR {
+                &mut y_abs[cols.clone()]
+            } else {
+                &mut [][..]
+            };
+            block_product::<ABS, false, PAIR>(a, &x[cols.clone()], (&mut y[cols], ya), g, scratch);
             c0 += g;
         }
         return faer::Mat::zeros(0, 0);
     }
-    scratch.resize(2 * n * b, 0.0);
-    let (xr, out_r) = scratch.split_at_mut(n * b);
+    let outs = if PAIR { 2 } else { 1 };
+    scratch.resize((1 + outs) * n * b, 0.0);
+    let (xr, out) = scratch.split_at_mut(n * b);
+    let (out_r, out_a) = out.split_at_mut(n * b);
     let csc = Csc {
         cp: a.symbolic().col_ptr(),
         ri: a.symbolic().row_idx(),
@@ -107,20 +128,25 @@ fn block_product<const ABS: bool, const GRAM: bool>(
         xr.par_chunks_mut(chunk).enumerate().for_each(rows);
     }
     let xr = &*xr;
-    // per task: its rows of A X, and with GRAM their part of Xᵀ A X
-    let prod = |(r0, out): (usize, &mut [f64])| -> [f64; MAX_WIDTH * MAX_WIDTH] {
+    // per task: its rows of A X (and of |A||X|), and with GRAM their part
+    // of Xᵀ A X
+    let tasks = n.div_ceil(STAGE_ROWS);
+    let abs_parts: Vec<&mut [f64]> = if PAIR {
+        out_a.chunks_mut(chunk).collect()
+    } else {
+        (0..tasks).map(|_| &mut [][..]).collect()
+    };
+    let prod = |(r0, (out, out_abs)): (usize, (&mut [f64], &mut [f64]))| {
         let j0 = r0 * STAGE_ROWS;
-        match b {
-            1 => product_rows::<1, ABS, GRAM>(csc, xr, out, j0),
-            2 => product_rows::<2, ABS, GRAM>(csc, xr, out, j0),
-            3 => product_rows::<3, ABS, GRAM>(csc, xr, out, j0),
-            4 => product_rows::<4, ABS, GRAM>(csc, xr, out, j0),
-            5 => product_rows::<5, ABS, GRAM>(csc, xr, out, j0),
-            6 => product_rows::<6, ABS, GRAM>(csc, xr, out, j0),
-            7 => product_rows::<7, ABS, GRAM>(csc, xr, out, j0),
-            8 => product_rows::<8, ABS, GRAM>(csc, xr, out, j0),
-            _ => unreachable!("b ≤ MAX_WIDTH"),
+        macro_rules! widths {
+            ($($w:literal)*) => {
+                match b {
+                    $($w => product_rows::<$w, ABS, GRAM, PAIR>(csc, xr, out, out_abs, j0),)*
+                    _ => unreachable!("b ≤ MAX_WIDTH"),
+                }
+            };
         }
+        widths!(1 2 3 4 5 6 7 8)
     };
     let add = |mut p: [f64; MAX_WIDTH * MAX_WIDTH], q: [f64; MAX_WIDTH * MAX_WIDTH]| {
         for (u, v) in p.iter_mut().zip(q) {
@@ -132,27 +158,34 @@ fn block_product<const ABS: bool, const GRAM: bool>(
     let gram = if n < PAR_MIN_ROWS {
         out_r
             .chunks_mut(chunk)
+            .zip(abs_parts)
             .enumerate()
             .map(prod)
             .fold(zero, add)
     } else {
         out_r
             .par_chunks_mut(chunk)
+            .zip(abs_parts)
             .enumerate()
             .map(prod)
             .reduce(|| zero, add)
     };
-    // transpose the row-major result into the column-major `y`
-    let out_r = &*out_r;
-    let back = |(c, yc): (usize, &mut [f64])| {
-        for (j, v) in yc.iter_mut().enumerate() {
-            *v = out_r[j * b + c];
+    // transpose the row-major results into the column-major outputs
+    let back = |res: &[f64], y: &mut [f64]| {
+        let col = |(c, yc): (usize, &mut [f64])| {
+            for (j, v) in yc.iter_mut().enumerate() {
+                *v = res[j * b + c];
+            }
+        };
+        if n < PAR_MIN_ROWS {
+            y.chunks_mut(n).enumerate().for_each(col);
+        } else {
+            y.par_chunks_mut(n).enumerate().for_each(col);
         }
     };
-    if n < PAR_MIN_ROWS {
-        y.chunks_mut(n).enumerate().for_each(back);
-    } else {
-        y.par_chunks_mut(n).enumerate().for_each(back);
+    back(out_r, y);
+    if PAIR {
+        back(out_a, y_abs);
     }
     if GRAM {
         faer::Mat::from_fn(b, b, |i, j| gram[i * b + j])
@@ -187,28 +220,39 @@ impl Csc<'_> {
     }
 }
 
-/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out`; with
-/// `GRAM`, returns `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major
-/// in the first `B²` values), else zeros.
+/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out` (and,
+/// with `PAIR`, of `|A||X|` into `out_abs`); with `GRAM`, returns
+/// `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major in the first `B²`
+/// values), else zeros.
 #[inline]
-fn product_rows<const B: usize, const ABS: bool, const GRAM: bool>(
+fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: bool>(
     a: Csc<'_>,
     xr: &[f64],
     out: &mut [f64],
+    out_abs: &mut [f64],
     j0: usize,
 ) -> [f64; MAX_WIDTH * MAX_WIDTH] {
     let mut g = [[0.0f64; B]; B];
     for (jj, o) in out.chunks_exact_mut(B).enumerate() {
         let j = j0 + jj;
         let mut acc = [0.0f64; B];
+        let mut acc_abs = [0.0f64; B];
         for k in a.cp[j]..a.cp[j + 1] {
             let (i, v) = a.entry::<ABS>(k);
             let xi: &[f64; B] = xr[i * B..(i + 1) * B].try_into().expect("B values");
             for c in 0..B {
                 acc[c] += v * xi[c];
             }
+            if PAIR {
+                for c in 0..B {
+                    acc_abs[c] += v.abs() * xi[c].abs();
+                }
+            }
         }
         o.copy_from_slice(&acc);
+        if PAIR {
+            out_abs[jj * B..(jj + 1) * B].copy_from_slice(&acc_abs);
+        }
         if GRAM {
             let xj: &[f64; B] = xr[j * B..(j + 1) * B].try_into().expect("B values");
             for (gr, &xv) in g.iter_mut().zip(xj) {
@@ -475,6 +519,27 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_paired_product_is_the_product_and_the_absolute_product() {
+        for n in [300usize, 3 * STAGE_ROWS + 17] {
+            let a = banded(n);
+            let mut rng = SplitMix64::new(11 + n as u64);
+            let mut scratch = Vec::new();
+            for b in [1usize, 3, 8, 11] {
+                let mut x = vec![0.0; n * b];
+                rng.fill(&mut x);
+                let (mut y, mut ya) = (vec![0.0; n * b], vec![0.0; n * b]);
+                sym_and_abs_matmat(&a, &x, (&mut y, &mut ya), b, &mut scratch);
+                let (mut y1, mut ya1) = (vec![0.0; n * b], vec![0.0; n * b]);
+                block_product::<false, false, false>(&a, &x, (&mut y1, &mut []), b, &mut scratch);
+                abs_matmat(&a, &x, &mut ya1, b, &mut scratch);
+                // the same products summed in the same order
+                assert_eq!(y, y1, "n={n} b={b}");
+                assert_eq!(ya, ya1, "n={n} b={b}");
             }
         }
     }

@@ -681,8 +681,9 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     let mut modes = Vec::with_capacity(idx.len());
     // zero modes: max ε‖|K||φ|‖/‖Mφ‖ and max |λ|
     let mut zero_floor: Option<(f64, f64)> = None;
-    // K Φ, M Φ, |K||Φ|, |M||Φ| for blocks of modes: one pass over K or M
-    // per block instead of one per mode
+    // K Φ, M Φ, |K||Φ|, |M||Φ| for blocks of modes: one pass over K and
+    // one over M per block (each with its absolute values), instead of
+    // one per mode and product
     const CHUNK: usize = 8;
     let mut scratch = Vec::new();
     let mut prods = vec![vec![0.0; n * CHUNK.min(idx.len())]; 4];
@@ -696,10 +697,17 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let [kp, mp, ak, am] = &mut prods[..] else {
             unreachable!("four products")
         };
-        kernels::sym_matmat(K, &phis, &mut kp[..n * k], k, &mut scratch);
-        kernels::sym_matmat(M, &phis, &mut mp[..n * k], k, &mut scratch);
-        kernels::abs_matmat(K, &phis, &mut ak[..n * k], k, &mut scratch);
-        kernels::abs_matmat(M, &phis, &mut am[..n * k], k, &mut scratch);
+        let pair = |a, y: &mut [f64], y_abs: &mut [f64], scratch: &mut Vec<f64>| {
+            kernels::sym_and_abs_matmat(
+                a,
+                &phis,
+                (&mut y[..n * k], &mut y_abs[..n * k]),
+                k,
+                scratch,
+            )
+        };
+        pair(K, kp, ak, &mut scratch);
+        pair(M, mp, am, &mut scratch);
         for (c, &i) in chunk.iter().enumerate() {
             let col = c * n..(c + 1) * n;
             let (phi, kphi, mphi) = (&phis[col.clone()], &kp[col.clone()], &mp[col.clone()]);
