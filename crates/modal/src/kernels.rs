@@ -55,6 +55,39 @@ pub fn sym_and_abs_matmat(
     block_product::<false, false, true>(a, x, (y, y_abs), b, scratch);
 }
 
+/// Values per task of [`par_to_vec`] and [`par_grow`]: whole 2 MiB pages
+/// (transparent huge pages), so two threads do not fault the same one.
+const FAULT_CHUNK: usize = 1 << 18;
+
+/// `v` extended by a copy of `src` written on all threads: a first touch
+/// of fresh memory (page faults, zeroing by the kernel) costs as much as
+/// the copy on a VM, and the threads share it. Sequential when short.
+pub fn par_extend_from(v: &mut Vec<f64>, src: &[f64]) {
+    if src.len() < 2 * FAULT_CHUNK {
+        v.extend_from_slice(src);
+    } else {
+        v.par_extend(src.par_iter().with_min_len(FAULT_CHUNK).copied());
+    }
+}
+
+/// `src.to_vec()` with [`par_extend_from`].
+pub fn par_to_vec(src: &[f64]) -> Vec<f64> {
+    let mut v = Vec::with_capacity(src.len());
+    par_extend_from(&mut v, src);
+    v
+}
+
+/// `v.resize(len, 0.0)` for a growing `v`, the zeros written on all
+/// threads (see [`par_extend_from`]).
+pub fn par_grow(v: &mut Vec<f64>, len: usize) {
+    let add = len.saturating_sub(v.len());
+    if add < 2 * FAULT_CHUNK {
+        v.resize(len, 0.0);
+    } else {
+        v.par_extend(rayon::iter::repeat_n(0.0, add).with_min_len(FAULT_CHUNK));
+    }
+}
+
 /// A small dense Gram matrix.
 pub type Gram = faer::Mat<f64>;
 
@@ -541,6 +574,30 @@ mod tests {
                 assert_eq!(y, y1, "n={n} b={b}");
                 assert_eq!(ya, ya1, "n={n} b={b}");
             }
+        }
+    }
+
+    #[test]
+    fn parallel_copies_and_growth_equal_the_sequential_ones() {
+        let mut rng = SplitMix64::new(5);
+        for len in [
+            0usize,
+            17,
+            2 * FAULT_CHUNK - 1,
+            2 * FAULT_CHUNK + 3,
+            5 * FAULT_CHUNK + 1,
+        ] {
+            let mut src = vec![0.0; len];
+            rng.fill(&mut src);
+            assert_eq!(par_to_vec(&src), src.to_vec(), "len {len}");
+            let mut v = vec![1.5; 3];
+            par_extend_from(&mut v, &src);
+            assert_eq!(&v[..3], &[1.5; 3]);
+            assert_eq!(&v[3..], &src[..]);
+            let mut g = src.clone();
+            par_grow(&mut g, len + len / 2 + 1);
+            assert_eq!(&g[..len], &src[..]);
+            assert!(g[len..].iter().all(|&x| x == 0.0) && g.len() == len + len / 2 + 1);
         }
     }
 }

@@ -733,8 +733,9 @@ pub(crate) fn run(
             let t = Instant::now();
             let s = Mat::from_fn(nt, lock.len(), |k, c| u[(k, lock[c])]);
             let old = locked.len();
-            locked.vecs.resize(n * (old + lock.len()), 0.0);
-            locked.mvecs.resize(n * (old + lock.len()), 0.0);
+            // fresh memory: its first touch on all threads
+            kernels::par_grow(&mut locked.vecs, n * (old + lock.len()));
+            kernels::par_grow(&mut locked.mvecs, n * (old + lock.len()));
             kernels::combine(
                 view(work.v, n, nt),
                 s.as_ref(),

@@ -692,7 +692,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let k = chunk.len();
         phis.clear();
         for &i in chunk {
-            phis.extend_from_slice(&locked.vecs[i * n..(i + 1) * n]);
+            kernels::par_extend_from(&mut phis, &locked.vecs[i * n..(i + 1) * n]);
         }
         let [kp, mp, ak, am] = &mut prods[..] else {
             unreachable!("four products")
@@ -755,7 +755,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 generalized_mass: gm,
                 residual,
                 rounding_floor,
-                vector: phi.to_vec(),
+                vector: kernels::par_to_vec(phi),
             });
         }
     }
@@ -1068,7 +1068,7 @@ fn purify(
     let par = par_for(n);
     let t = Instant::now();
     // OP Y = (K − σM)⁻¹ (M Y), with M Y kept beside Y
-    let mut phi = locked.mvecs[from * n..].to_vec();
+    let mut phi = kernels::par_to_vec(&locked.mvecs[from * n..]);
     let mut scratch = Vec::new();
     let ts = Instant::now();
     op.solve_block(&mut phi, n, k);
