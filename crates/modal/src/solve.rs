@@ -536,15 +536,48 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 // free it, so purification and the residuals do not add
                 // to the Lanczos peak (3·n·basis values)
                 bufs = lanczos::Buffers::default();
-                purify(
-                    &mut op,
-                    K,
-                    M,
-                    &mut locked,
-                    old,
-                    params.rigid_tol,
-                    &mut stats,
+                // the check point below is placed from the purified λ; on
+                // the last slice of a large model a tentative one, from the
+                // Lanczos λ and three quarters into the same gap, is
+                // factored while purification runs, and serves as the
+                // check if it still lies in the gap at or above the final
+                // point (`sigma_matches`, the test any cached check passes)
+                let tentative = (last_slice
+                    && !band_full
+                    && check.is_none()
+                    && n >= SPECULATE_MIN_N
+                    && rayon::current_num_threads() >= 2)
+                    .then(|| {
+                        let above = found_above(&locked, floor_of(sigma_cur, sigma0));
+                        let zero_level = locked.zero_level.iter().copied().fold(0.0, f64::max);
+                        let t = cluster_end(&above, target.min(above.len()), params, zero_level);
+                        (t > 0 && t < above.len())
+                            .then(|| above[t - 1] + 0.75 * (above[t] - above[t - 1]))
+                    })
+                    .flatten();
+                let t0 = Instant::now();
+                let (purified, c) = rayon::join(
+                    || {
+                        let t = Instant::now();
+                        let (op, locked) = (&mut op, &mut locked);
+                        purify(op, K, M, locked, old, params.rigid_tol, &mut stats);
+                        t.elapsed().as_secs_f64()
+                    },
+                    || tentative.map(|s| pencil.factor(s)),
                 );
+                // a tentative factorization that failed (a zero pivot) is
+                // dropped: the check proper is factored below
+                if let Some(Ok(c)) = c {
+                    // the factorization is charged the wall time it added
+                    // to purification's, so the parts still sum to the
+                    // solve time
+                    record(
+                        &c,
+                        (t0.elapsed().as_secs_f64() - purified).max(0.0),
+                        &mut info,
+                    );
+                    check = Some(c);
+                }
             }
             let above = found_above(&locked, floor_of(sigma_cur, sigma0));
             let zero_level = locked.zero_level.iter().copied().fold(0.0, f64::max);

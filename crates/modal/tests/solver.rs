@@ -332,7 +332,7 @@ fn negative_stiffness_is_reported_not_returned() {
 /// and the two-thread run lists the concurrent shift among its
 /// factorizations.
 #[test]
-fn the_concurrent_first_count_changes_nothing_but_the_wall_time() {
+fn the_concurrent_factorizations_change_nothing_but_the_wall_time() {
     let (n, k, m) = (25_000, 1.0e3, 0.5);
     let (K, M) = chain(n, k, m, false);
     let exact = free_free_eigenvalues(n, k, m);
@@ -375,4 +375,23 @@ fn the_concurrent_first_count_changes_nothing_but_the_wall_time() {
         "{:?}",
         one.info.shifts
     );
+    // the final count: on two threads factored beside purification at a
+    // tentative point, which the check accepted (no extra factorization);
+    // on both, the proof's point lies between the 8th and 9th eigenvalue
+    // (here the guess does not prove a bound, so the pair's second
+    // factorization is spent; the counts that follow are the same shifts)
+    let (s1, s2) = (&one.info.shifts, &two.info.shifts);
+    assert_eq!(s2.len(), s1.len() + 1, "{s1:?} {s2:?}");
+    assert_eq!(s2[0], s1[0]);
+    assert_eq!(s2[2..s2.len() - 1], s1[1..s1.len() - 1], "{s1:?} {s2:?}");
+    for r in [&one, &two] {
+        let upper = r.completeness.below_eigenvalue;
+        assert_eq!(*r.info.shifts.last().unwrap(), upper);
+        assert!(
+            exact[7] < upper && upper < exact[8],
+            "{upper} vs {:?}",
+            &exact[7..9]
+        );
+    }
+    assert!(two.completeness.below_eigenvalue > one.completeness.below_eigenvalue);
 }
