@@ -20,10 +20,15 @@ pub fn write_atomic<T>(
         Ok(out)
     })();
     match result {
-        Ok(out) => {
-            std::fs::rename(&tmp, path)?;
-            Ok(out)
-        }
+        Ok(out) => match std::fs::rename(&tmp, path) {
+            Ok(()) => Ok(out),
+            Err(e) => {
+                // e.g. the target is a directory: the finished temporary
+                // file must not stay behind either
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
+            }
+        },
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
@@ -41,5 +46,52 @@ pub fn temp_path(path: &Path) -> PathBuf {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.join(tmp),
         _ => PathBuf::from(tmp),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn leftovers(dir: &Path) -> Vec<String> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect()
+    }
+
+    #[test]
+    fn a_write_that_fails_leaves_nothing() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("out.json");
+        let r = write_atomic(&path, |w| {
+            w.write_all(b"half")?;
+            Err::<(), _>(io::Error::other("disk full"))
+        });
+        assert!(r.is_err());
+        assert!(!path.exists());
+        assert!(leftovers(tmp.path()).is_empty());
+    }
+
+    #[test]
+    fn a_rename_onto_a_directory_fails_and_leaves_no_temporary_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("out.json");
+        std::fs::create_dir(&path).unwrap();
+        let r = write_atomic(&path, |w| w.write_all(b"complete"));
+        assert!(r.is_err(), "a file cannot replace a directory");
+        assert!(path.is_dir(), "the directory is untouched");
+        assert!(leftovers(tmp.path()).is_empty(), "{:?}", leftovers(tmp.path()));
+    }
+
+    #[test]
+    fn a_successful_write_replaces_the_target() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("out.json");
+        std::fs::write(&path, "old").unwrap();
+        write_atomic(&path, |w| w.write_all(b"new")).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+        assert!(leftovers(tmp.path()).is_empty());
     }
 }
