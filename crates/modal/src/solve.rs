@@ -64,6 +64,14 @@ const PROVEN_FRACTION: f64 = 0.03;
 /// (below, a factorization takes milliseconds).
 const SPECULATE_MIN_N: usize = 20_000;
 
+/// Band edges closer to zero than this many times the a-priori rounding
+/// level of zero eigenvalues ([`zero_level_estimate`]) are moved out of
+/// the noise ([`band_edges`]). On the small and medium stations the
+/// estimate is 0.4 and 0.13 of the zero modes' measured rounding floor,
+/// their largest zero eigenvalue 0.06 and 0.74 of it, and the first
+/// flexible eigenvalue 3·10⁷ and 160 times it.
+const ZERO_EDGE: f64 = 30.0;
+
 /// A model is flagged ill-conditioned when its first flexible eigenvalue
 /// is less than this many times the zero modes' rounding floor.
 const ILL_CONDITIONED_RATIO: f64 = 10.0;
@@ -81,6 +89,19 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     check_params(params)?;
     let sink = Sink::new(params.progress.clone());
     let n = K.nrows();
+    // a Lanczos block holds at most one vector per DOF (the default of 6
+    // on a 2-DOF model, or `--block 100000`, which would otherwise
+    // allocate n × block buffers)
+    let clamped;
+    let params = if params.block > n {
+        clamped = ModalParams {
+            block: n.max(1),
+            ..params.clone()
+        };
+        &clamped
+    } else {
+        params
+    };
     let dk = dashpot_core::sparse::diagonal(K);
     let dm = dashpot_core::sparse::diagonal(M);
     let tr_m: f64 = dm.iter().sum();
@@ -130,8 +151,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     };
 
     let two_pi = 2.0 * std::f64::consts::PI;
-    let lam_lo = params.min_freq.map(|f| (two_pi * f).powi(2));
-    let lam_hi = params.max_freq.map(|f| (two_pi * f).powi(2));
+    let (lam_lo, lam_hi) = band_edges(params, zero_level_estimate(K, M));
 
     // lowest modes with the automatic shift: place σ from a Sturm bound
     // of λ_want (guard included) straight away, with the automatic
@@ -270,6 +290,17 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         (Some(c), None) => c,
         (None, Some(t)) => t,
         (None, None) => 10,
+    };
+    // a Sturm count at σ₀ that reaches the bound on the number of finite
+    // eigenvalues proves that none lies above σ₀
+    let goal = if base >= rank_bound {
+        tracing::info!(
+            "modal: all {base} finite eigenvalue(s) lie below σ = {:.4e}: no mode above the band's lower edge",
+            sigma0
+        );
+        0
+    } else {
+        goal
     };
     let band_full = band_total == Some(goal);
     let b = params.block.max(1);
@@ -870,6 +901,64 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         completeness,
         info,
     })
+}
+
+/// An a-priori estimate of the rounding level of zero eigenvalues,
+/// `ε ‖|K| 𝟙‖₂ / ‖|M| 𝟙‖₂`: the size of `ε |K||φ| / |Mφ|` that the
+/// computed zero modes show, for a vector `𝟙` of the same smoothness as a
+/// rigid-body motion. Below about this level a Sturm count cannot tell a
+/// zero eigenvalue from a small one of either sign.
+fn zero_level_estimate(K: &SparseMat, M: &SparseMat) -> f64 {
+    let abs_row_sums = |a: &SparseMat| -> f64 {
+        (0..a.ncols())
+            .map(|j| a.val_of_col(j).iter().map(|v| v.abs()).sum::<f64>().powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let (k1, m1) = (abs_row_sums(K), abs_row_sums(M));
+    if m1 > 0.0 {
+        f64::EPSILON * k1 / m1
+    } else {
+        0.0
+    }
+}
+
+/// The band edges in eigenvalue units, moved out of the rounding noise of
+/// the zero eigenvalues (`|λ| ≲ zero_level`): there a Sturm count splits
+/// the rigid-body modes at random, and the slices placed inside the noise
+/// find some of them more than once. An upper edge inside the noise is
+/// raised above it (`--max-freq 0` asks for the rigid-body modes: all of
+/// them are returned), a lower edge inside it is dropped (the band starts
+/// at the bottom of the spectrum, zero modes included).
+fn band_edges(params: &ModalParams, zero_level: f64) -> (Option<f64>, Option<f64>) {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let hz = |l: f64| l.max(0.0).sqrt() / two_pi;
+    let noise = ZERO_EDGE * zero_level;
+    let lam_lo = params.min_freq.map(|f| (two_pi * f).powi(2)).filter(|&lo| {
+        let inside = lo < noise;
+        if inside {
+            tracing::info!(
+                "modal: min-freq {:.3e} Hz is inside the rounding noise of zero eigenvalues (|λ| ≲ {noise:.3e}, {:.3e} Hz): the band starts at the bottom of the spectrum",
+                hz(lo),
+                hz(noise)
+            );
+        }
+        !inside
+    });
+    let lam_hi = params.max_freq.map(|f| {
+        let hi = (two_pi * f).powi(2);
+        if hi < noise {
+            tracing::info!(
+                "modal: max-freq {:.3e} Hz is inside the rounding noise of zero eigenvalues (|λ| ≲ {noise:.3e}): the band edge is raised to {:.3e} Hz, so no rigid-body mode is cut off",
+                hz(hi),
+                hz(noise)
+            );
+            noise
+        } else {
+            hi
+        }
+    });
+    (lam_lo, lam_hi)
 }
 
 fn check_params(p: &ModalParams) -> Result<()> {

@@ -395,3 +395,83 @@ fn the_concurrent_factorizations_change_nothing_but_the_wall_time() {
     }
     assert!(two.completeness.below_eigenvalue > one.completeness.below_eigenvalue);
 }
+
+/// Band edges inside the rounding noise of the zero eigenvalues: the
+/// six rigid-body modes of six disconnected stiff free-free chains are
+/// all returned, each once (`M`-orthonormal), for an upper edge at 0 Hz
+/// and for a band [0, 10⁻⁹ Hz]; an edge above the noise but below the
+/// first flexible mode gives the same six.
+#[test]
+fn band_edges_inside_the_zero_noise_return_every_rigid_body_mode_once() {
+    let (a, ma) = chain(40, 1.0e9, 1.0e-3, false);
+    let (mut K, mut M) = (a.clone(), ma.clone());
+    for _ in 1..6 {
+        K = block_diag(&K, &a);
+        M = block_diag(&M, &ma);
+    }
+    let first_flexible = free_free_eigenvalues(40, 1.0e9, 1.0e-3)[1];
+    let to_hz = |l: f64| l.sqrt() / (2.0 * std::f64::consts::PI);
+    for (lo, hi) in [
+        (None, 0.0),
+        (Some(0.0), 1e-9),
+        (None, to_hz(first_flexible) * 0.5),
+    ] {
+        let params = ModalParams {
+            min_freq: lo,
+            max_freq: Some(hi),
+            ..Default::default()
+        };
+        let r = solve(&K, &M, &params).unwrap();
+        assert_eq!(r.modes.len(), 6, "band ({lo:?}, {hi}) Hz");
+        assert_eq!(r.rigid_body_modes, 6, "band ({lo:?}, {hi}) Hz");
+        assert_eq!(r.completeness.found, r.completeness.expected);
+        assert!(r.completeness.below_eigenvalue < first_flexible);
+        for i in 0..6 {
+            for j in 0..=i {
+                let g = m_inner(&M, &r.modes[i].vector, &r.modes[j].vector);
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((g - want).abs() < 1e-8, "φ{i}ᵀMφ{j} = {g}");
+            }
+        }
+    }
+}
+
+/// A lower band edge above the whole spectrum: the Sturm count there
+/// reaches the number of finite eigenvalues, which proves the band empty
+/// (with or without a count), instead of Lanczos searching for modes
+/// that do not exist.
+#[test]
+fn a_band_above_the_spectrum_is_proven_empty() {
+    let (n, k, m) = (50, 4.0, 1.0);
+    let (K, M) = chain(n, k, m, true);
+    let top = *fixed_free_eigenvalues(n, k, m).last().unwrap();
+    let above = 2.0 * top.sqrt() / (2.0 * std::f64::consts::PI);
+    for count in [None, Some(3)] {
+        let params = ModalParams {
+            min_freq: Some(above),
+            count,
+            ..Default::default()
+        };
+        let r = solve(&K, &M, &params).unwrap();
+        assert!(r.modes.is_empty(), "count {count:?}");
+        assert_eq!((r.completeness.found, r.completeness.expected), (0, 0));
+    }
+}
+
+/// A block wider than the model is cut to one vector per DOF (it used to
+/// allocate `n × block` buffers: `--block 100000` ran out of memory).
+#[test]
+fn a_block_wider_than_the_model_is_cut_to_the_model() {
+    let (n, k, m) = (10, 1.0, 1.0);
+    let (K, M) = chain(n, k, m, true);
+    let exact = fixed_free_eigenvalues(n, k, m);
+    let params = ModalParams {
+        block: 1_000_000_000,
+        ..ModalParams::lowest(3)
+    };
+    let r = solve(&K, &M, &params).unwrap();
+    assert_eq!(r.info.block, n);
+    for (mode, ex) in r.modes.iter().zip(&exact) {
+        assert!(rel(mode.eigenvalue, *ex) < 1e-10);
+    }
+}
