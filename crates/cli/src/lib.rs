@@ -11,7 +11,7 @@ pub fn run() -> anyhow::Result<()> {
     init_logging(cli.global.verbose, cli.global.quiet);
     if let Some(threads) = cli.global.threads {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads(usize::from(threads))
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot set up {threads} threads: {e}"))?;
     }

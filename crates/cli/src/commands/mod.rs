@@ -37,9 +37,11 @@ pub struct GlobalArgs {
     /// Only errors on stderr (no progress bars).
     #[arg(short, long, global = true)]
     pub quiet: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long, global = true, value_name = "N")]
-    pub threads: Option<usize>,
+    /// Worker threads, 1 to 256 (default: all cores). More threads than
+    /// cores only slows these compute-bound runs down.
+    #[arg(long, global = true, value_name = "N",
+          value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub threads: Option<u16>,
 }
 
 #[derive(Debug, Subcommand)]
