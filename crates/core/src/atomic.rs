@@ -82,7 +82,11 @@ mod tests {
         let r = write_atomic(&path, |w| w.write_all(b"complete"));
         assert!(r.is_err(), "a file cannot replace a directory");
         assert!(path.is_dir(), "the directory is untouched");
-        assert!(leftovers(tmp.path()).is_empty(), "{:?}", leftovers(tmp.path()));
+        assert!(
+            leftovers(tmp.path()).is_empty(),
+            "{:?}",
+            leftovers(tmp.path())
+        );
     }
 
     #[test]
