@@ -17,8 +17,8 @@ use dashpot_fem::Mesh;
 use dashpot_integrate::output::{CsvRecorder, McapRecorder};
 use dashpot_integrate::run::Stepper;
 use dashpot_integrate::{
-    modes, ActuatorLoad, DampingPart, DigitalLoop, Integrator, LoadCase, NodalLoad, OutputGroup,
-    Params, Recorder, SceneGeometry, Scheme, TimeFunction,
+    modes, ActuatorLoad, DampingPart, DigitalLoop, IntegrateError, Integrator, LoadCase, NodalLoad,
+    OutputGroup, Params, Recorder, SceneGeometry, Scheme, TimeFunction,
 };
 use serde::Deserialize;
 use toml::Spanned;
@@ -73,10 +73,10 @@ struct TimeSpec {
     scheme: Spanned<String>,
     dt: Spanned<f64>,
     duration: Spanned<f64>,
-    alpha: Option<f64>,
-    rho_inf: Option<f64>,
-    beta: Option<f64>,
-    gamma: Option<f64>,
+    alpha: Option<Spanned<f64>>,
+    rho_inf: Option<Spanned<f64>>,
+    beta: Option<Spanned<f64>>,
+    gamma: Option<Spanned<f64>>,
     /// "assembled" (default) or "digital"
     #[serde(default)]
     controller: Option<Spanned<String>>,
@@ -95,11 +95,11 @@ fn yes() -> bool {
 #[serde(deny_unknown_fields)]
 struct OutputSpec {
     /// Record every N steps.
-    every: Option<usize>,
+    every: Option<Spanned<usize>>,
     /// A scene message every N records (0 = no scene).
     scene_every: Option<usize>,
     /// Displacement magnification in the scene.
-    scene_scale: Option<f64>,
+    scene_scale: Option<Spanned<f64>>,
     /// At most this many line segments per scene message (default 20000):
     /// elements are grouped into members and decimated beyond it.
     scene_max_segments: Option<Spanned<usize>>,
@@ -114,7 +114,7 @@ struct OutputSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CaseSpec {
-    name: String,
+    name: Spanned<String>,
     #[serde(default, rename = "force")]
     forces: Vec<ForceSpec>,
     #[serde(default, rename = "actuator")]
@@ -132,22 +132,15 @@ struct ForceSpec {
     dir: Option<Spanned<String>>,
     /// actuator label (for [[case.actuator]])
     name: Option<Spanned<String>>,
-    #[serde(default = "one")]
-    scale: f64,
+    scale: Option<Spanned<f64>>,
     function: Spanned<String>,
-    #[serde(default)]
-    start: f64,
-    duration: Option<f64>,
-    frequency: Option<f64>,
-    #[serde(default)]
-    phase: f64,
-    f0: Option<f64>,
-    f1: Option<f64>,
-    file: Option<String>,
-}
-
-fn one() -> f64 {
-    1.0
+    start: Option<Spanned<f64>>,
+    duration: Option<Spanned<f64>>,
+    frequency: Option<Spanned<f64>>,
+    phase: Option<Spanned<f64>>,
+    f0: Option<Spanned<f64>>,
+    f1: Option<Spanned<f64>>,
+    file: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -155,8 +148,7 @@ fn one() -> f64 {
 struct InitialSpec {
     /// Start in mode k (1-based) of the simulated system.
     mode: Option<Spanned<usize>>,
-    #[serde(default = "one")]
-    amplitude: f64,
+    amplitude: Option<Spanned<f64>>,
     #[serde(default)]
     displacement: Vec<ValueSpec>,
     #[serde(default)]
@@ -170,7 +162,7 @@ struct ValueSpec {
     node_set: Option<Spanned<String>>,
     dof: Option<Spanned<String>>,
     dir: Option<Spanned<String>>,
-    value: f64,
+    value: Spanned<f64>,
 }
 
 struct Ctx<'a> {
@@ -179,35 +171,88 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn at(&self, span: Range<usize>, msg: impl std::fmt::Display) -> anyhow::Error {
-        let line = self.text[..span.start.min(self.text.len())]
+    /// The 1-based line of a span's start.
+    fn line(&self, span: &Range<usize>) -> usize {
+        self.text[..span.start.min(self.text.len())]
             .matches('\n')
             .count()
-            + 1;
-        anyhow!("{}:{line}: {msg}", self.file)
+            + 1
+    }
+
+    fn at(&self, span: Range<usize>, msg: impl std::fmt::Display) -> anyhow::Error {
+        anyhow!("{}:{}: {msg}", self.file, self.line(&span))
     }
 }
 
-/// Resolves `node`/`node_set`/`dof` + `dir` to global DOF indices.
+/// The largest magnitude accepted for a number of the scenario: beyond it
+/// products with the system's entries overflow.
+const MAX_ABS: f64 = 1e300;
+
+/// The most time steps a scenario may ask for (duration / dt).
+const MAX_STEPS: f64 = 1e9;
+
+/// `v`, checked finite and at most [`MAX_ABS`] in magnitude.
+fn number(ctx: &Ctx, key: &str, v: &Spanned<f64>) -> anyhow::Result<f64> {
+    let x = *v.get_ref();
+    if !x.is_finite() || x.abs() > MAX_ABS {
+        // 1e305, not its 306 digits
+        let shown = if x.is_finite() {
+            format!("{x:e}")
+        } else {
+            format!("{x}")
+        };
+        return Err(ctx.at(
+            v.span(),
+            format!("{key} = {shown}: must be a finite number with |{key}| <= 1e300"),
+        ));
+    }
+    Ok(x)
+}
+
+/// [`number`] of an optional key.
+fn opt_number(ctx: &Ctx, key: &str, v: &Option<Spanned<f64>>) -> anyhow::Result<Option<f64>> {
+    v.as_ref().map(|v| number(ctx, key, v)).transpose()
+}
+
+/// Resolves `node`/`node_set`/`dof` + `dir` to global DOF indices; `at`
+/// is the line blamed when no locator is given.
+#[allow(clippy::too_many_arguments)]
 fn resolve(
     ctx: &Ctx,
     sys: &SecondOrderSystem,
     mesh: &Mesh,
+    at: Range<usize>,
     node: &Option<Spanned<u64>>,
     node_set: &Option<Spanned<String>>,
     dof: &Option<Spanned<String>>,
     dir: &Option<Spanned<String>>,
 ) -> anyhow::Result<Vec<usize>> {
+    let given: Vec<Range<usize>> = [
+        node.as_ref().map(|s| s.span()),
+        node_set.as_ref().map(|s| s.span()),
+        dof.as_ref().map(|s| s.span()),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if given.len() != 1 {
+        // blame the second locator, or the entry when there is none
+        let span = given.get(1).cloned().unwrap_or(at);
+        return Err(ctx.at(span, "give exactly one of `node`, `node_set`, `dof`"));
+    }
     if let Some(d) = dof {
+        if let Some(dir) = dir {
+            return Err(ctx.at(dir.span(), "`dof` takes no `dir`"));
+        }
         let i = (0..sys.n()).find(|&i| sys.dofs.label(i) == *d.get_ref());
         return i
             .map(|i| vec![i])
             .ok_or_else(|| ctx.at(d.span(), format!("unknown DOF `{}`", d.get_ref())));
     }
     let dir = dir.as_ref().ok_or_else(|| {
-        anyhow!(
-            "{}: a load or initial value needs `dir` with `node`/`node_set`",
-            ctx.file
+        ctx.at(
+            given[0].clone(),
+            "a load or initial value needs `dir` with `node`/`node_set`",
         )
     })?;
     let direction = Direction::parse(dir.get_ref()).ok_or_else(|| {
@@ -230,9 +275,6 @@ fn resolve(
             .ok_or_else(|| ctx.at(s.span(), format!("unknown node set `{}`", s.get_ref())))?;
         ids.extend(set.iter().map(|&i| (mesh.nodes[i].id, s.span())));
     }
-    if ids.is_empty() {
-        bail!("{}: give `node`, `node_set` or `dof`", ctx.file);
-    }
     ids.into_iter()
         .map(|(id, span)| {
             sys.dofs.index_of(id, direction).ok_or_else(|| {
@@ -245,45 +287,17 @@ fn resolve(
         .collect()
 }
 
+/// The time function of a force or actuator command; every number is
+/// checked here, with the line of its key.
 fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Result<TimeFunction> {
-    let need = |v: Option<f64>, key: &str| {
-        v.ok_or_else(|| {
-            ctx.at(
-                f.function.span(),
-                format!("function `{}` needs `{key}`", f.function.get_ref()),
-            )
-        })
-    };
-    Ok(match f.function.get_ref().as_str() {
-        "constant" => TimeFunction::Constant,
-        "step" => TimeFunction::Step { start: f.start },
-        "impulse" => TimeFunction::Impulse {
-            start: f.start,
-            duration: f.duration.unwrap_or(10.0 * dt),
-        },
-        "harmonic" => TimeFunction::Harmonic {
-            frequency: need(f.frequency, "frequency")?,
-            phase: f.phase,
-            start: f.start,
-        },
-        "sine_sweep" => TimeFunction::SineSweep {
-            f0: need(f.f0, "f0")?,
-            f1: need(f.f1, "f1")?,
-            start: f.start,
-            duration: need(f.duration, "duration")?,
-        },
-        "table" => {
-            let file = f.file.as_ref().ok_or_else(|| {
-                ctx.at(
-                    f.function.span(),
-                    "function `table` needs `file` (a CSV of t, value)",
-                )
-            })?;
-            let path = base.join(file);
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("{}: cannot read", path.display()))?;
-            TimeFunction::table_from_csv(&text, &path.display().to_string())?
-        }
+    let name = f.function.get_ref().as_str();
+    let takes: &[&str] = match name {
+        "constant" => &[],
+        "step" => &["start"],
+        "impulse" => &["start", "duration"],
+        "harmonic" => &["frequency", "phase", "start"],
+        "sine_sweep" => &["f0", "f1", "start", "duration"],
+        "table" => &["file"],
         other => {
             return Err(ctx.at(
                 f.function.span(),
@@ -292,24 +306,306 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
             ),
             ))
         }
+    };
+    let keys = [
+        ("start", f.start.as_ref().map(|v| v.span())),
+        ("duration", f.duration.as_ref().map(|v| v.span())),
+        ("frequency", f.frequency.as_ref().map(|v| v.span())),
+        ("phase", f.phase.as_ref().map(|v| v.span())),
+        ("f0", f.f0.as_ref().map(|v| v.span())),
+        ("f1", f.f1.as_ref().map(|v| v.span())),
+        ("file", f.file.as_ref().map(|v| v.span())),
+    ];
+    for (key, span) in keys {
+        if let Some(span) = span {
+            if !takes.contains(&key) {
+                return Err(ctx.at(
+                    span,
+                    format!(
+                        "function `{name}` takes no `{key}` ({})",
+                        if takes.is_empty() {
+                            "it has no parameters".to_string()
+                        } else {
+                            format!("its keys: {}", takes.join(", "))
+                        }
+                    ),
+                ));
+            }
+        }
+    }
+    let need = |v: &Option<Spanned<f64>>, key: &str| -> anyhow::Result<f64> {
+        let s = v.as_ref().ok_or_else(|| {
+            ctx.at(
+                f.function.span(),
+                format!("function `{name}` needs `{key}`"),
+            )
+        })?;
+        number(ctx, key, s)
+    };
+    // a positive key: a frequency or a duration
+    let positive = |v: &Option<Spanned<f64>>, key: &str| -> anyhow::Result<f64> {
+        let x = need(v, key)?;
+        if !(x > 0.0) {
+            let span = v.as_ref().map_or(f.function.span(), |s| s.span());
+            return Err(ctx.at(
+                span,
+                format!("{key} = {x}: function `{name}` needs {key} > 0"),
+            ));
+        }
+        Ok(x)
+    };
+    // a pulse or sweep starts at t >= 0 (before it would be cut off)
+    let start = |cut: bool| -> anyhow::Result<f64> {
+        let x = opt_number(ctx, "start", &f.start)?.unwrap_or(0.0);
+        if cut && x < 0.0 {
+            let span = f.start.as_ref().map_or(f.function.span(), |s| s.span());
+            return Err(ctx.at(
+                span,
+                format!(
+                    "start = {x}: function `{name}` needs start >= 0 (the run starts at t = 0)"
+                ),
+            ));
+        }
+        Ok(x)
+    };
+    Ok(match name {
+        "constant" => TimeFunction::Constant,
+        "step" => TimeFunction::Step {
+            start: start(false)?,
+        },
+        "impulse" => TimeFunction::Impulse {
+            start: start(true)?,
+            duration: if f.duration.is_some() {
+                positive(&f.duration, "duration")?
+            } else {
+                10.0 * dt
+            },
+        },
+        "harmonic" => TimeFunction::Harmonic {
+            frequency: positive(&f.frequency, "frequency")?,
+            phase: opt_number(ctx, "phase", &f.phase)?.unwrap_or(0.0),
+            start: start(false)?,
+        },
+        "sine_sweep" => TimeFunction::SineSweep {
+            f0: positive(&f.f0, "f0")?,
+            f1: positive(&f.f1, "f1")?,
+            start: start(true)?,
+            duration: positive(&f.duration, "duration")?,
+        },
+        _ => {
+            let file = f.file.as_ref().ok_or_else(|| {
+                ctx.at(
+                    f.function.span(),
+                    "function `table` needs `file` (a CSV of t, value)",
+                )
+            })?;
+            let path = base.join(file.get_ref());
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("{}: cannot read", path.display()))?;
+            TimeFunction::table_from_csv(&text, &path.display().to_string())?
+        }
     })
 }
 
+/// The scheme with its parameters; a parameter the scheme does not take,
+/// or one out of its range, is an error at the parameter's line.
 fn scheme(ctx: &Ctx, t: &TimeSpec) -> anyhow::Result<Scheme> {
-    Ok(match t.scheme.get_ref().as_str() {
-        "average_acceleration" => Scheme::AverageAcceleration,
-        "linear_acceleration" => Scheme::LinearAcceleration,
-        "newmark" => Scheme::Newmark { beta: t.beta.unwrap_or(0.25), gamma: t.gamma.unwrap_or(0.5) },
-        "hht" => Scheme::Hht { alpha: t.alpha.unwrap_or(-0.05) },
-        "generalized_alpha" => Scheme::GeneralizedAlpha { rho_inf: t.rho_inf.unwrap_or(0.8) },
-        "central_difference" => Scheme::CentralDifference,
+    let name = t.scheme.get_ref().as_str();
+    let takes: &[&str] = match name {
+        "average_acceleration" | "linear_acceleration" | "central_difference" => &[],
+        "newmark" => &["beta", "gamma"],
+        "hht" => &["alpha"],
+        "generalized_alpha" => &["rho_inf"],
         other => {
             return Err(ctx.at(
                 t.scheme.span(),
                 format!("unknown scheme `{other}` (average_acceleration, linear_acceleration, newmark, hht, generalized_alpha, central_difference)"),
             ))
         }
+    };
+    let params = [
+        ("alpha", &t.alpha),
+        ("rho_inf", &t.rho_inf),
+        ("beta", &t.beta),
+        ("gamma", &t.gamma),
+    ];
+    for (key, v) in params {
+        if let Some(v) = v {
+            if !takes.contains(&key) {
+                return Err(ctx.at(
+                    v.span(),
+                    format!(
+                        "scheme `{name}` takes no `{key}` ({})",
+                        if takes.is_empty() {
+                            "it has no parameters".to_string()
+                        } else {
+                            format!("its parameters: {}", takes.join(", "))
+                        }
+                    ),
+                ));
+            }
+            number(ctx, key, v)?;
+        }
+    }
+    let val = |v: &Option<Spanned<f64>>, default: f64| v.as_ref().map_or(default, |s| *s.get_ref());
+    let s = match name {
+        "average_acceleration" => Scheme::AverageAcceleration,
+        "linear_acceleration" => Scheme::LinearAcceleration,
+        "newmark" => Scheme::Newmark {
+            beta: val(&t.beta, 0.25),
+            gamma: val(&t.gamma, 0.5),
+        },
+        "hht" => Scheme::Hht {
+            alpha: val(&t.alpha, -0.05),
+        },
+        "generalized_alpha" => Scheme::GeneralizedAlpha {
+            rho_inf: val(&t.rho_inf, 0.8),
+        },
+        _ => Scheme::CentralDifference,
+    };
+    if let Err(e) = s.coefficients() {
+        let span = match &e {
+            IntegrateError::Parameter { name, .. } => params
+                .iter()
+                .find(|(k, _)| k == name)
+                .and_then(|(_, v)| v.as_ref())
+                .map(|v| v.span()),
+            _ => None,
+        };
+        return Err(ctx.at(span.unwrap_or(t.scheme.span()), e));
+    }
+    Ok(s)
+}
+
+/// What the scenario file says before a model is loaded: the file-wide
+/// checks (at least one case, unique case names, the output keys, the
+/// scheme and the step count).
+struct Parsed {
+    scen: ScenarioFile,
+    scheme: Scheme,
+    dt: f64,
+    steps: usize,
+}
+
+fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
+    let scen: ScenarioFile = toml::from_str(ctx.text).map_err(|e| anyhow!("{}: {e}", ctx.file))?;
+    let t = &scen.time;
+    let dt = *t.dt.get_ref();
+    let duration = *t.duration.get_ref();
+    if !(dt > 0.0) || !dt.is_finite() {
+        return Err(ctx.at(t.dt.span(), "dt must be positive"));
+    }
+    if !duration.is_finite() {
+        return Err(ctx.at(t.duration.span(), "duration must be finite"));
+    }
+    if !(duration >= dt) {
+        return Err(ctx.at(t.duration.span(), "duration must be at least dt"));
+    }
+    let steps = (duration / dt).round();
+    if steps > MAX_STEPS {
+        return Err(ctx.at(
+            t.dt.span(),
+            format!(
+                "dt = {dt:e} over duration = {duration} s is {steps:.3e} steps, more than the limit of 1e9 steps"
+            ),
+        ));
+    }
+    let scheme = scheme(ctx, t)?;
+    if scen.cases.is_empty() {
+        bail!(
+            "{}: no load case: give at least one [[case]] (with a `name`)",
+            ctx.file
+        );
+    }
+    let mut names: BTreeMap<&str, &Range<usize>> = BTreeMap::new();
+    let mut files: BTreeMap<String, &Spanned<String>> = BTreeMap::new();
+    let spans: Vec<Range<usize>> = scen.cases.iter().map(|c| c.name.span()).collect();
+    for (c, span) in scen.cases.iter().zip(&spans) {
+        let name = c.name.get_ref();
+        if let Some(first) = names.get(name.as_str()) {
+            return Err(ctx.at(
+                span.clone(),
+                format!(
+                    "case name \"{name}\" used twice (first at line {})",
+                    ctx.line(first)
+                ),
+            ));
+        }
+        names.insert(name, span);
+        // output topics and CSV files are named after the sanitised name
+        let key = dashpot_integrate::output::sanitize(name);
+        if let Some(first) = files.get(&key) {
+            return Err(ctx.at(
+                span.clone(),
+                format!(
+                    "case names \"{name}\" and \"{}\" (line {}) both become `{key}` in the output topics and CSV file names",
+                    first.get_ref(),
+                    ctx.line(&first.span())
+                ),
+            ));
+        }
+        files.insert(key, &c.name);
+    }
+    if let Some(e) = &scen.output.every {
+        if *e.get_ref() == 0 {
+            return Err(ctx.at(e.span(), "every must be at least 1 (record every N steps)"));
+        }
+    }
+    if let Some(s) = &scen.output.scene_scale {
+        let x = number(ctx, "scene_scale", s)?;
+        if x < 0.0 {
+            return Err(ctx.at(
+                s.span(),
+                format!("scene_scale = {x}: the displacement magnification must be >= 0"),
+            ));
+        }
+    }
+    Ok(Parsed {
+        scen,
+        scheme,
+        dt,
+        steps: steps as usize,
     })
+}
+
+/// Refuses, before anything is computed or created, output paths that can
+/// only fail at the end of the run: `-o` naming a directory, `--csv`
+/// naming a file, the two naming the same path, a missing parent folder.
+fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
+    let out = &args.output;
+    if out.is_dir() {
+        bail!(
+            "-o {}: is a directory; give the MCAP file to write",
+            out.display()
+        );
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !parent.is_dir() {
+            bail!(
+                "-o {}: the folder {} does not exist",
+                out.display(),
+                parent.display()
+            );
+        }
+    }
+    if let Some(dir) = &args.csv {
+        let norm = |p: &Path| std::fs::canonicalize(p).or_else(|_| std::path::absolute(p));
+        let same = match (norm(out), norm(dir)) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => out == dir,
+        };
+        if same {
+            bail!(
+                "-o {} and --csv {}: the MCAP file and the CSV folder must be different paths",
+                out.display(),
+                dir.display()
+            );
+        }
+        if dir.exists() && !dir.is_dir() {
+            bail!("--csv {}: is a file, not a folder", dir.display());
+        }
+    }
+    Ok(())
 }
 
 /// The entries of `a` scaled by `scale`, columns shifted by `offset`.
@@ -321,25 +617,22 @@ fn place(a: &SparseMat, offset: usize, scale: f64) -> Vec<(usize, usize, f64)> {
 
 /// Runs `dashpot simulate`.
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    check_outputs(args)?;
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("{}: cannot read", args.scenario.display()))?;
     let ctx = Ctx {
         file: args.scenario.display().to_string(),
         text: &text,
     };
-    let scen: ScenarioFile = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", ctx.file))?;
+    let Parsed {
+        scen,
+        scheme,
+        dt,
+        steps,
+    } = parse(&ctx)?;
     let base = args.scenario.parent().unwrap_or(Path::new("."));
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let t = &scen.time;
-    let dt = *t.dt.get_ref();
-    let duration = *t.duration.get_ref();
-    if dt.is_nan() || dt <= 0.0 {
-        return Err(ctx.at(t.dt.span(), "dt must be positive"));
-    }
-    if duration.is_nan() || duration < dt {
-        return Err(ctx.at(t.duration.span(), "duration must be at least dt"));
-    }
-    let steps = (duration / dt).round() as usize;
     let digital = match &t.controller {
         None => false,
         Some(s) if s.get_ref() == "assembled" => false,
@@ -431,19 +724,49 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     // load cases
     let mut cases = Vec::new();
     for cs in &scen.cases {
-        let mut case = LoadCase::named(cs.name.clone());
+        let mut case = LoadCase::named(cs.name.get_ref().clone());
         for f in &cs.forces {
             let g = time_function(&ctx, f, dt, base)?;
-            for dof in resolve(&ctx, &sys, &mesh, &f.node, &f.node_set, &f.dof, &f.dir)? {
+            let scale = opt_number(&ctx, "scale", &f.scale)?.unwrap_or(1.0);
+            if let Some(name) = &f.name {
+                return Err(ctx.at(
+                    name.span(),
+                    "[[case.force]] takes no `name` (that is [[case.actuator]])",
+                ));
+            }
+            for dof in resolve(
+                &ctx,
+                &sys,
+                &mesh,
+                f.function.span(),
+                &f.node,
+                &f.node_set,
+                &f.dof,
+                &f.dir,
+            )? {
                 case.forces.push(NodalLoad {
                     dof,
-                    scale: f.scale,
+                    scale,
                     function: g.clone(),
                 });
             }
         }
         for a in &cs.actuators {
             let g = time_function(&ctx, a, dt, base)?;
+            let scale = opt_number(&ctx, "scale", &a.scale)?.unwrap_or(1.0);
+            for (key, span) in [
+                ("node", a.node.as_ref().map(|v| v.span())),
+                ("node_set", a.node_set.as_ref().map(|v| v.span())),
+                ("dof", a.dof.as_ref().map(|v| v.span())),
+                ("dir", a.dir.as_ref().map(|v| v.span())),
+            ] {
+                if let Some(span) = span {
+                    return Err(ctx.at(
+                        span,
+                        format!("[[case.actuator]] takes no `{key}` (it acts through the actuator `name`)"),
+                    ));
+                }
+            }
             let name = a.name.as_ref().ok_or_else(|| {
                 ctx.at(
                     a.function.span(),
@@ -462,19 +785,26 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 })?;
             case.actuators.push(ActuatorLoad {
                 actuator: j,
-                scale: a.scale,
+                scale,
                 function: g,
             });
         }
         if let Some(init) = &cs.initial {
             let mut x0 = vec![0.0; n];
             let mut v0 = vec![0.0; n];
+            let amplitude = opt_number(&ctx, "amplitude", &init.amplitude)?;
+            if let (None, Some(a)) = (&init.mode, &init.amplitude) {
+                return Err(ctx.at(
+                    a.span(),
+                    "`amplitude` needs `mode` (it scales the mode shape)",
+                ));
+            }
             if let Some(k) = &init.mode {
-                let (lambda, phi) = modes::mode_shape(&sys, *k.get_ref(), init.amplitude)
+                let (lambda, phi) = modes::mode_shape(&sys, *k.get_ref(), amplitude.unwrap_or(1.0))
                     .map_err(|e| ctx.at(k.span(), e))?;
                 tracing::info!(
                     "case {}: start in mode {} (f = {:.4} Hz)",
-                    cs.name,
+                    cs.name.get_ref(),
                     k.get_ref(),
                     lambda.max(0.0).sqrt() / (2.0 * std::f64::consts::PI)
                 );
@@ -482,8 +812,18 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
             for (vals, target) in [(&init.displacement, &mut x0), (&init.velocity, &mut v0)] {
                 for v in vals {
-                    for dof in resolve(&ctx, &sys, &mesh, &v.node, &v.node_set, &v.dof, &v.dir)? {
-                        target[dof] = v.value;
+                    let value = number(&ctx, "value", &v.value)?;
+                    for dof in resolve(
+                        &ctx,
+                        &sys,
+                        &mesh,
+                        v.value.span(),
+                        &v.node,
+                        &v.node_set,
+                        &v.dof,
+                        &v.dir,
+                    )? {
+                        target[dof] = value;
                     }
                 }
             }
@@ -493,7 +833,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         cases.push(case);
     }
     let params = Params {
-        scheme: scheme(&ctx, t)?,
+        scheme,
         dt,
         energy_audit: t.energy_audit,
         parallel: true,
@@ -564,7 +904,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             translations,
             &elements,
             max_segments,
-            scen.output.scene_scale.unwrap_or(1.0),
+            scen.output
+                .scene_scale
+                .as_ref()
+                .map_or(1.0, |s| *s.get_ref()),
             scene_every,
             "world",
         );
@@ -575,7 +918,11 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         }
         geom
     });
-    let every = scen.output.every.unwrap_or_else(|| (steps / 1000).max(1));
+    let every = scen
+        .output
+        .every
+        .as_ref()
+        .map_or_else(|| (steps / 1000).max(1), |e| *e.get_ref());
     let part_names: Vec<String> = params
         .damping_parts
         .iter()
