@@ -345,7 +345,7 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
     // a positive key: a frequency or a duration
     let positive = |v: &Option<Spanned<f64>>, key: &str| -> anyhow::Result<f64> {
         let x = need(v, key)?;
-        if !(x > 0.0) {
+        if x <= 0.0 {
             let span = v.as_ref().map_or(f.function.span(), |s| s.span());
             return Err(ctx.at(
                 span,
@@ -492,13 +492,13 @@ fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
     let t = &scen.time;
     let dt = *t.dt.get_ref();
     let duration = *t.duration.get_ref();
-    if !(dt > 0.0) || !dt.is_finite() {
+    if !dt.is_finite() || dt <= 0.0 {
         return Err(ctx.at(t.dt.span(), "dt must be positive"));
     }
     if !duration.is_finite() {
         return Err(ctx.at(t.duration.span(), "duration must be finite"));
     }
-    if !(duration >= dt) {
+    if duration < dt {
         return Err(ctx.at(t.duration.span(), "duration must be at least dt"));
     }
     let steps = (duration / dt).round();
