@@ -1042,3 +1042,80 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `parse` of `text` as the file `s.toml`: the error message.
+    fn parse_err(text: &str) -> String {
+        let ctx = Ctx {
+            file: "s.toml".into(),
+            text,
+        };
+        match parse(&ctx) {
+            Ok(_) => panic!("accepted:\n{text}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    const CASE: &str = "[[case]]\nname = \"f\"\n";
+
+    #[test]
+    fn file_wide_checks_name_the_line() {
+        let t = "[time]\ndt = 0.01\nduration = 0.1\n";
+        assert_eq!(
+            parse_err(t),
+            "s.toml: no load case: give at least one [[case]] (with a `name`)"
+        );
+        assert_eq!(
+            parse_err(&format!("{t}{CASE}{CASE}")),
+            "s.toml:7: case name \"f\" used twice (first at line 5)"
+        );
+        assert!(
+            parse_err(&format!("{t}[output]\nevery = 0\n{CASE}")).starts_with("s.toml:5: every")
+        );
+        assert!(parse_err("[time]\ndt = 1e-12\nduration = 1e3\n")
+            .starts_with("s.toml:2: dt = 1e-12 over duration = 1000 s is 1.000e15 steps"));
+        assert!(parse_err(&format!(
+            "[time]\ndt = 0.01\nduration = 0.1\nalpha = -0.1\n{CASE}"
+        ))
+        .starts_with("s.toml:4: scheme `average_acceleration` takes no `alpha`"));
+        assert!(parse_err(&format!(
+            "[time]\nscheme = \"generalized_alpha\"\ndt = 0.01\nduration = 0.1\nrho_inf = 2.0\n{CASE}"
+        ))
+        .starts_with("s.toml:5: invalid parameter rho_inf = 2"));
+    }
+
+    #[test]
+    fn time_functions_check_their_keys() {
+        let f = |keys: &str| {
+            let text = format!("node = 1\ndir = \"ux\"\n{keys}");
+            let spec: ForceSpec = toml::from_str(&text).unwrap();
+            let ctx = Ctx {
+                file: "s.toml".into(),
+                text: &text,
+            };
+            time_function(&ctx, &spec, 0.01, Path::new(".")).map_err(|e| e.to_string())
+        };
+        assert_eq!(
+            f("function = \"harmonic\"\nfrequency = -1.0\n").unwrap_err(),
+            "s.toml:4: frequency = -1: function `harmonic` needs frequency > 0"
+        );
+        assert!(
+            f("function = \"sine_sweep\"\nf0 = 1.0\nf1 = 0.0\nduration = 1.0\n")
+                .unwrap_err()
+                .starts_with("s.toml:5: f1 = 0")
+        );
+        assert!(f("function = \"step\"\nphase = 1.0\n")
+            .unwrap_err()
+            .starts_with("s.toml:4: function `step` takes no `phase`"));
+        assert_eq!(
+            f("function = \"impulse\"\nstart = 0.5\n").unwrap(),
+            TimeFunction::Impulse {
+                start: 0.5,
+                duration: 0.1
+            }
+        );
+    }
+}
