@@ -181,3 +181,64 @@ fn cli_info_reports_the_model() {
         Some(mesh.nodes.len() as u64)
     );
 }
+
+/// Sizes a spec cannot generate are refused before anything is
+/// allocated, at the key responsible, naming the DOF estimate; no integer
+/// makes the generator panic (`bays = i64::MAX` was a capacity overflow).
+#[test]
+fn oversized_specs_are_refused_with_the_estimate() {
+    let cases = [
+        (GOOD.replace("bays = 3", "bays = 9223372036854775807"), 2, "bays"),
+        (GOOD.replace("bays = 3", "bays = 4000000000"), 2, "bays"),
+        (GOOD.replace("width = 3.0", "width = 3.0\nrefine = 100000000"), 5, "refine"),
+        (GOOD.replace("width = 3.0", "width = 3.0\nrefine = 9223372036854775807"), 5, "refine"),
+        (GOOD.replace("width = 3.0", "width = 3.0\nelement_size = 1e-9"), 5, "element_size"),
+        (GOOD.replace("width = 3.0", "width = 3.0\nelement_size = 1e-300"), 5, "element_size"),
+        (GOOD.replace("length = 10.0", "length = 10.0\npanels = 9223372036854775807"), 10, "panels"),
+        (
+            GOOD.replace(
+                "[[station.docking]]",
+                "[[station.module]]\nbay = 1\nside = \"+z\"\nlength = 5.0\nradius = 1.0\nthickness = 0.01\nsegments = 100000000000\n\n[[station.docking]]",
+            ),
+            18,
+            "segments",
+        ),
+    ];
+    for (text, line, key) in cases {
+        let err = error_at(&text, line);
+        assert!(
+            err.contains(key) && err.contains("DOF") && err.contains("limit"),
+            "{err}"
+        );
+    }
+    // the limit leaves the shipped models (up to 10⁶ DOF) alone
+    error_at(&GOOD.replace("bays = 3", "bays = 2000000"), 2);
+    assert!(parse_spec(&GOOD.replace("bays = 3", "bays = 300"), "ok.toml").is_ok());
+}
+
+#[test]
+fn cli_refuses_an_oversized_spec_without_panicking() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("huge.toml");
+    std::fs::write(
+        &path,
+        GOOD.replace("bays = 3", "bays = 9223372036854775807"),
+    )
+    .unwrap();
+    run(["info", path.to_str().unwrap()])
+        .failed()
+        .no_panic()
+        .says(&["huge.toml:2:", "DOF"]);
+}
+
+/// An absurd modulus is refused at its key (E = 1e308 used to end in a
+/// zero pivot that named nothing).
+#[test]
+fn absurd_youngs_modulus_is_refused_at_its_key() {
+    let text = GOOD.replace(
+        "width = 3.0\n",
+        "width = 3.0\n[station.material]\nyoungs_modulus = 1e308\npoisson_ratio = 0.3\ndensity = 1000.0\n",
+    );
+    let err = error_at(&text, 6);
+    assert!(err.contains("youngs_modulus"), "{err}");
+}

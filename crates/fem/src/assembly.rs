@@ -219,6 +219,14 @@ fn element_data(mesh: &Mesh, k: usize) -> Result<ElemData> {
             material: mat_idx,
         })?;
     positive(e.id, "Young's modulus E", mat.youngs_modulus)?;
+    if mat.youngs_modulus > crate::MAX_MODULUS {
+        return Err(FemError::BadProperty {
+            element: e.id,
+            what: "Young's modulus E",
+            value: mat.youngs_modulus,
+            rule: "at most 1e30 Pa",
+        });
+    }
     nonnegative(e.id, "density", mat.density)?;
     let l = element::length(na.x, nb.x);
     let scale =
@@ -231,6 +239,14 @@ fn element_data(mesh: &Mesh, k: usize) -> Result<ElemData> {
             a: na.id,
             b: nb.id,
             length: l,
+            scale,
+        });
+    }
+    if !(l <= crate::MAX_ELEMENT_LENGTH) {
+        return Err(FemError::TooLong {
+            element: e.id,
+            length: l,
+            max: crate::MAX_ELEMENT_LENGTH,
         });
     }
     match (e.kind, sec) {

@@ -19,8 +19,10 @@ pub type Mat12 = SMatrix<f64, 12, 12>;
 pub type Mat6 = SMatrix<f64, 6, 6>;
 
 /// Length of the segment `a → b`.
+/// (scaled: no overflow of the squares for long elements, no underflow for
+/// short ones).
 pub fn length(a: [f64; 3], b: [f64; 3]) -> f64 {
-    (Vector3::from(b) - Vector3::from(a)).norm()
+    crate::mesh::scaled_norm(std::array::from_fn(|c| b[c] - a[c]))
 }
 
 /// Truss bar stiffness in global axes,
@@ -88,18 +90,19 @@ impl Frame {
     /// (local = R · global), or `None` when `v ∥ e1` (or `L = 0`).
     pub fn local_axes(&self) -> Option<(f64, Matrix3<f64>)> {
         let d = Vector3::from(self.b) - Vector3::from(self.a);
-        let l = d.norm();
-        if l == 0.0 {
+        let l = length(self.a, self.b);
+        if l == 0.0 || !l.is_finite() {
             return None;
         }
         let e1 = d / l;
-        let v = Vector3::from(self.orientation);
-        let vn = v.norm();
-        if vn == 0.0 {
+        let vn = crate::mesh::scaled_norm(self.orientation);
+        if vn == 0.0 || !vn.is_finite() {
             return None;
         }
+        // unit n1: the parallel test is then independent of both scales
+        let v = Vector3::from(self.orientation) / vn;
         let perp = v - e1 * e1.dot(&v);
-        if perp.norm() <= 1e-9 * vn {
+        if perp.norm() <= 1e-9 {
             return None;
         }
         let e2 = perp.normalize();

@@ -40,14 +40,20 @@ pub enum FemError {
         node: usize,
         count: usize,
     },
-    /// The two nodes of an element coincide.
-    #[error("element {element}: zero length (nodes {a} and {b} coincide, length {length:e} m)")]
+    /// The two nodes of an element coincide, or nearly: the length is at
+    /// most `10⁻¹²` of the coordinates' magnitude (at least 1 m).
+    #[error("element {element}: zero length (nodes {a} and {b} coincide or nearly: length {length:e} m, at most 1e-12 of the coordinate scale {scale:e} m)")]
     ZeroLength {
         element: u64,
         a: u64,
         b: u64,
         length: f64,
+        scale: f64,
     },
+    /// An element longer than [`crate::MAX_ELEMENT_LENGTH`] (or whose
+    /// length overflows).
+    #[error("element {element}: length {length:e} m exceeds {max:e} m (its stiffness E I / L³ would underflow)")]
+    TooLong { element: u64, length: f64, max: f64 },
     /// An element refers to a section that does not exist or has the
     /// wrong kind (a beam section on a truss element or vice versa).
     #[error("element {element}: {reason}")]

@@ -7,6 +7,28 @@ use std::collections::BTreeMap;
 use dashpot_core::{Direction, NodeId};
 use serde::{Deserialize, Serialize};
 
+/// The largest Young's (or shear) modulus a reader accepts, in Pa: far
+/// above any real material (diamond ≈ 1.2·10¹² Pa), far enough below
+/// `f64::MAX` that `E A`, `E I / L³` and their sums in `K` stay finite.
+pub const MAX_MODULUS: f64 = 1.0e30;
+
+/// The longest element the assembly accepts, in m. A frame's bending
+/// stiffness is `E I / L³`; beyond about 10¹⁰ m it underflows against the
+/// axial term of the same matrix and the factorisation fails with a
+/// message that names no element.
+pub const MAX_ELEMENT_LENGTH: f64 = 1.0e10;
+
+/// `|v|` without overflow or underflow of the squares (scaled by the
+/// largest component): finite for every finite `v`, `+∞` only when the
+/// true norm exceeds `f64::MAX`.
+pub fn scaled_norm(v: [f64; 3]) -> f64 {
+    let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if m == 0.0 || !m.is_finite() {
+        return m;
+    }
+    m * v.iter().map(|x| (x / m) * (x / m)).sum::<f64>().sqrt()
+}
+
 /// A node: user number and coordinates (m).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Node {

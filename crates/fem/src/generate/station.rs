@@ -31,6 +31,7 @@
 //! (`wing1`, …) and radiator (`radiator1`, …) `NAME_root` (2 root nodes),
 //! `NAME_tip` (2 tip nodes).
 use std::collections::HashMap;
+use std::ops::Range;
 
 use dashpot_core::Direction;
 use toml::Spanned;
@@ -262,6 +263,87 @@ fn name_of(
     }
 }
 
+/// The largest model a spec may generate, in DOF (6 per node): about
+/// 5·10⁷, i.e. ≈ 8.3·10⁶ nodes. Beyond it the mesh alone takes gigabytes
+/// and the matrices many more; the spec is refused before anything is
+/// allocated (documented in `models/README.md`).
+pub const MAX_GENERATED_DOF: f64 = 5.0e7;
+
+/// Node count of the station, estimated in floating point from the
+/// (validated) backbone values and the raw item values (an invalid item
+/// value counts as its default; it is reported later). Returns the total
+/// and, for the message, the span and key of the largest contribution.
+fn estimate_nodes(
+    spec: &StationSpec,
+    bays: usize,
+    bay: f64,
+    w: f64,
+    refine: usize,
+    element_size: Option<f64>,
+) -> (f64, Range<usize>, &'static str) {
+    let refine_f = refine as f64;
+    // interior nodes of one member of length `len`
+    let interior = |len: f64| -> f64 {
+        let parts = match element_size {
+            Some(h) => refine_f.max((len / h).ceil()),
+            None => refine_f,
+        };
+        (parts - 1.0).max(0.0)
+    };
+    let valid = |v: f64, default: f64| if v > 0.0 && v.is_finite() { v } else { default };
+    let count = |v: &Option<Spanned<usize>>, default: usize| -> f64 {
+        v.as_ref()
+            .map(|c| *c.get_ref())
+            .filter(|&c| c >= 1)
+            .unwrap_or(default) as f64
+    };
+    let nb = bays as f64;
+    let diag = (bay * bay + w * w).sqrt();
+    // corners, and per section 4 battens + 1 batten diagonal, per bay 4
+    // longerons + 4 face diagonals
+    let backbone = 4.0 * (nb + 1.0)
+        + (nb + 1.0) * (4.0 * interior(w) + interior(w * std::f64::consts::SQRT_2))
+        + nb * 4.0 * (interior(bay) + interior(diag));
+    let backbone_key = match (&spec.element_size, &spec.refine) {
+        (Some(h), _) if interior(bay.max(diag)) >= refine_f => (h.span(), "element_size"),
+        (_, Some(r)) if refine > 1 => (r.span(), "refine"),
+        _ => (spec.bays.span(), "bays"),
+    };
+    let mut total = backbone;
+    let mut worst = (backbone, backbone_key.0, backbone_key.1);
+    let mut consider = |n: f64, span: Range<usize>, key: &'static str| {
+        total += n;
+        if n > worst.0 {
+            worst = (n, span, key);
+        }
+    };
+    for m in &spec.module {
+        let segments = count(&m.segments, 4);
+        let length = valid(*m.length.get_ref(), 1.0);
+        let standoff = m
+            .standoff
+            .as_ref()
+            .map_or(1.0, |s| valid(*s.get_ref(), 1.0));
+        let strut = (bay * bay / 4.0 + w * w / 4.0 + standoff * standoff).sqrt();
+        let n = 1.0 + 4.0 * interior(strut) + segments * (1.0 + interior(length / segments));
+        let span = m.segments.as_ref().map_or(m.length.span(), |s| s.span());
+        consider(n, span, "segments");
+    }
+    let ladders = spec
+        .wing
+        .iter()
+        .map(|l| (&l.panels, &l.length, 6, w))
+        .chain(spec.radiator.iter().map(|l| (&l.panels, &l.length, 3, bay)));
+    for (panels, length_key, default, rung) in ladders {
+        let p = count(panels, default);
+        let length = valid(*length_key.get_ref(), 1.0);
+        let n = p * (2.0 + 2.0 * interior(length / p) + interior(rung));
+        let span = panels.as_ref().map_or(length_key.span(), |s| s.span());
+        consider(n, span, "panels");
+    }
+    (total, worst.1, worst.2)
+}
+
 pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
     let bays = ctx.count(&spec.bays, "bays")?;
     let bay = ctx.pos(&spec.bay_length, "bay_length")?;
@@ -274,6 +356,16 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
         Some(h) => Some(ctx.pos(h, "element_size")?),
         None => None,
     };
+    let (nodes, span, key) = estimate_nodes(spec, bays, bay, w, refine, element_size);
+    let dof = 6.0 * nodes;
+    if !(dof <= MAX_GENERATED_DOF) {
+        return Err(ctx.err(
+            span,
+            format!(
+                "{key}: the station would have about {dof:.3e} DOF ({nodes:.3e} nodes), more than the limit of {MAX_GENERATED_DOF:.0e} DOF a spec may generate"
+            ),
+        ));
+    }
     let material = match &spec.material {
         None => Material {
             name: "aluminium".into(),
@@ -291,7 +383,16 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
             }
             Material {
                 name: "material".into(),
-                youngs_modulus: ctx.pos(&m.youngs_modulus, "youngs_modulus")?,
+                youngs_modulus: {
+                    let e = ctx.pos(&m.youngs_modulus, "youngs_modulus")?;
+                    if e > crate::MAX_MODULUS {
+                        return Err(ctx.err(
+                            m.youngs_modulus.span(),
+                            format!("youngs_modulus = {e:e} exceeds {:e} Pa (no material is that stiff; K would overflow)", crate::MAX_MODULUS),
+                        ));
+                    }
+                    e
+                },
                 poisson_ratio: nu,
                 density: ctx.nonneg(&m.density, "density")?,
             }
@@ -525,4 +626,44 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
         }
     }
     Ok(b.mesh)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::spec::parse_spec;
+
+    /// The size estimate follows the generator (it guards the DOF limit).
+    #[test]
+    fn node_estimate_matches_the_generated_mesh() {
+        for name in ["station_small", "station_medium", "station_large"] {
+            let path = format!("{}/../../models/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            let spec: crate::spec::SpecFile = toml::from_str(&text).unwrap();
+            let s = spec.station.as_ref().unwrap();
+            let refine = s.refine.as_ref().map_or(1, |r| *r.get_ref());
+            let h = s.element_size.as_ref().map(|h| *h.get_ref());
+            let (est, _, _) = super::estimate_nodes(
+                s,
+                *s.bays.get_ref(),
+                *s.bay_length.get_ref(),
+                *s.width.get_ref(),
+                refine,
+                h,
+            );
+            if name == "station_large" {
+                // 1e6 DOF: generating it here is too slow for a unit test
+                assert!(
+                    (6.0 * est - 1_003_506.0).abs() < 0.01 * 1_003_506.0,
+                    "{est}"
+                );
+                continue;
+            }
+            let mesh = parse_spec(&text, &path).unwrap();
+            let n = mesh.nodes.len() as f64;
+            assert!(
+                (est - n).abs() <= 0.01 * n,
+                "{name}: estimate {est}, {n} nodes"
+            );
+        }
+    }
 }
