@@ -22,7 +22,20 @@
 //! `M, D, K`: they are skipped with a [`Warning`]. Any other keyword
 //! (`*SHELL SECTION`, `*EQUATION`, `*TRANSFORM`, `*PART` …) would change
 //! the physics if skipped and is an [`IoError::Unsupported`] naming the
-//! keyword and the line.
+//! keyword and the line. So is a parameter the reader does not read on a
+//! keyword it does (`*ELASTIC, DEPENDENCIES=1`, `*DAMPING, GAMMA=3`, a
+//! misspelt `ELEST=`): the message names it and the parameters read.
+//!
+//! Values are checked where they are written: Rayleigh `ALPHA`, `BETA`
+//! must be non-negative, `E` and `G` positive and at most
+//! [`MAX_MODULUS`](dashpot_fem::MAX_MODULUS) = 10³⁰ Pa; an element must be
+//! longer than 10⁻¹² of its coordinates' magnitude (at least 1 m) and at
+//! most [`MAX_ELEMENT_LENGTH`](dashpot_fem::MAX_ELEMENT_LENGTH) = 10¹⁰ m.
+//! Every member of an `*NSET`/`*ELSET` (listed or `GENERATE`d) must be a
+//! node/element the deck defines, anywhere in the deck (as in Abaqus
+//! model data, a set may name items defined further down); the first
+//! undefined one is an error at its data line, found without expanding
+//! the range.
 //!
 //! ## What is written
 //! A flat deck (no parts) CalculiX runs: nodes, one element set per

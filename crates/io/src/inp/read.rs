@@ -1,10 +1,10 @@
 //! Deck → [`Mesh`].
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 
 use dashpot_core::Direction;
 use dashpot_fem::{
     BeamShape, Discrete, Element, ElementKind, MassFormulation, Material, Mesh, Node, PointMass,
-    Rayleigh, Section, Support,
+    Rayleigh, Section, Support, MAX_ELEMENT_LENGTH, MAX_MODULUS,
 };
 
 use super::parse::{cards, Card, DataLine};
@@ -43,6 +43,34 @@ const HARMLESS: &[&str] = &[
     "CONDUCTIVITY",
     "SPECIFIC HEAT",
     "PHYSICAL CONSTANTS",
+];
+
+/// The keyword parameters the reader understands, per supported keyword.
+/// Any other parameter is an error: an unread parameter (`DEPENDENCIES=`,
+/// `OFFSET=`, a misspelt `ALHPA=` …) would silently change the model,
+/// like an unsupported keyword. Some listed ones are still refused with a
+/// specific reason (`*SPRING, NONLINEAR`, `*DAMPING, STRUCTURAL` …).
+const PARAMETERS: &[(&str, &[&str])] = &[
+    ("NODE", &["NSET", "SYSTEM"]),
+    ("ELEMENT", &["TYPE", "ELSET"]),
+    ("NSET", &["NSET", "GENERATE"]),
+    ("ELSET", &["ELSET", "GENERATE"]),
+    ("MATERIAL", &["NAME"]),
+    ("ELASTIC", &["TYPE"]),
+    ("DENSITY", &[]),
+    ("DAMPING", &["ALPHA", "BETA", "STRUCTURAL", "COMPOSITE"]),
+    ("SOLID SECTION", &["ELSET", "MATERIAL"]),
+    ("BEAM SECTION", &["ELSET", "MATERIAL", "SECTION", "LUMPED"]),
+    (
+        "BEAM GENERAL SECTION",
+        &["ELSET", "SECTION", "MATERIAL", "DENSITY", "LUMPED"],
+    ),
+    ("SPRING", &["ELSET", "NONLINEAR", "ORIENTATION"]),
+    ("DASHPOT", &["ELSET", "NONLINEAR", "ORIENTATION"]),
+    ("MASS", &["ELSET", "ALPHA"]),
+    ("ROTARY INERTIA", &["ELSET", "ORIENTATION"]),
+    ("NONSTRUCTURAL MASS", &["ELSET", "UNITS"]),
+    ("BOUNDARY", &["TYPE"]),
 ];
 
 /// The element types dashpot reads.
@@ -114,6 +142,11 @@ struct Reader<'a> {
     node_line: HashMap<u64, usize>,
     elements: Vec<RawElement>,
     element_index: HashMap<u64, usize>,
+    /// Every node / element number the deck defines, anywhere (sets may
+    /// name items defined further down): found before the first pass, so
+    /// a set member can be checked where it is written.
+    deck_nodes: HashSet<u64>,
+    deck_elements: HashSet<u64>,
     /// Set names as written, keyed by upper case; members as user ids.
     nsets: BTreeMap<String, (String, Vec<u64>, usize)>,
     elsets: BTreeMap<String, (String, Vec<u64>, usize)>,
@@ -151,6 +184,33 @@ impl<'a> Reader<'a> {
         }
     }
 
+    /// Refuses a parameter of `card` that the reader does not understand
+    /// (see [`PARAMETERS`]).
+    fn check_params(&self, card: &Card) -> Result<(), IoError> {
+        let Some((_, allowed)) = PARAMETERS.iter().find(|(k, _)| *k == card.keyword) else {
+            return Ok(());
+        };
+        for (k, v) in &card.params {
+            if !allowed.contains(&k.as_str()) {
+                let written = if v.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{k}={v}")
+                };
+                let known = if allowed.is_empty() {
+                    "none".to_string()
+                } else {
+                    allowed.join(", ")
+                };
+                return Err(self.unsupported(
+                    card,
+                    format!("unknown or unsupported parameter {written} (dashpot reads: {known})"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn warn(&mut self, line: usize, message: impl Into<String>) {
         self.warnings.push(Warning {
             file: self.file.to_string(),
@@ -177,6 +237,19 @@ impl<'a> Reader<'a> {
         } else {
             Err(self.err(d.line, format!("{what} = {v} must be positive")))
         }
+    }
+
+    /// Field `k` as an elastic modulus: positive and at most
+    /// [`MAX_MODULUS`].
+    fn modulus(&self, d: &DataLine, k: usize, what: &str) -> Result<f64, IoError> {
+        let v = self.positive(d, k, what)?;
+        if v > MAX_MODULUS {
+            return Err(self.err(
+                d.line,
+                format!("{what} = {v:e} exceeds {MAX_MODULUS:e} Pa (no material is that stiff; K would overflow)"),
+            ));
+        }
+        Ok(v)
     }
 
     /// Field `k` as a real that must be non-negative and finite (a mass,
@@ -291,8 +364,9 @@ impl<'a> Reader<'a> {
         let e = map
             .entry(name.to_ascii_uppercase())
             .or_insert_with(|| (name.to_string(), Vec::new(), line));
+        let mut seen: HashSet<u64> = e.1.iter().copied().collect();
         for id in ids {
-            if !e.1.contains(&id) {
+            if seen.insert(id) {
                 e.1.push(id);
             }
         }
@@ -365,14 +439,27 @@ impl<'a> Reader<'a> {
                 if s == 0 || b < a {
                     return Err(self.err(d.line, format!("bad GENERATE range {a}, {b}, {s}")));
                 }
-                ids.extend((a..=b).step_by(s as usize));
+                // every member must be defined, so the walk stops at the
+                // first undefined one: at most (defined items + 1) steps,
+                // whatever the range
+                let mut id = a;
+                loop {
+                    self.defined_member(d, &name, nodes, id)?;
+                    ids.push(id);
+                    match id.checked_add(s) {
+                        Some(next) if next <= b => id = next,
+                        _ => break,
+                    }
+                }
             } else {
                 for (k, f) in d.fields.iter().enumerate() {
                     if f.is_empty() {
                         continue;
                     }
                     if f.chars().next().is_some_and(|c| c.is_ascii_digit()) {
-                        ids.push(self.int(d, k, "member")?);
+                        let id = self.int(d, k, "member")?;
+                        self.defined_member(d, &name, nodes, id)?;
+                        ids.push(id);
                     } else {
                         let map = if nodes { &self.nsets } else { &self.elsets };
                         let members = map
@@ -388,6 +475,27 @@ impl<'a> Reader<'a> {
         }
         self.add_set(nodes, &name, ids, card.line);
         Ok(())
+    }
+
+    /// Set member `id` (written on `d`) must be a node / element the deck
+    /// defines.
+    fn defined_member(&self, d: &DataLine, set: &str, nodes: bool, id: u64) -> Result<(), IoError> {
+        let (defined, key, what) = if nodes {
+            (&self.deck_nodes, "NSET", "node")
+        } else {
+            (&self.deck_elements, "ELSET", "element")
+        };
+        if defined.contains(&id) {
+            Ok(())
+        } else {
+            Err(self.err(
+                d.line,
+                format!(
+                    "*{key} {key}={set}: undefined {what} {id} (the deck defines {} {what}s)",
+                    defined.len()
+                ),
+            ))
+        }
     }
 
     fn material_card(&mut self, card: &Card) -> Result<usize, IoError> {
@@ -563,8 +671,14 @@ impl<'a> Reader<'a> {
                         "*BEAM GENERAL SECTION without MATERIAL= needs E, G on the third data line",
                     )
                 })?;
-                let e = self.positive(d3, 0, "E")?;
+                let e = self.modulus(d3, 0, "E")?;
                 let g = self.float(d3, 1, "G")?;
+                if g > MAX_MODULUS {
+                    return Err(self.err(
+                        d3.line,
+                        format!("shear modulus G = {g:e} exceeds {MAX_MODULUS:e} Pa (no material is that stiff; K would overflow)"),
+                    ));
+                }
                 let density = match card.param("DENSITY") {
                     Some(v) => parse_float(v).ok_or_else(|| {
                         self.err(card.line, format!("malformed number '{v}' for DENSITY"))
@@ -825,6 +939,14 @@ impl<'a> Reader<'a> {
             }
         };
         let (alpha, beta) = (get("ALPHA")?, get("BETA")?);
+        for (k, v) in [("ALPHA", alpha), ("BETA", beta)] {
+            if v < 0.0 {
+                return Err(self.err(
+                    card.line,
+                    format!("*DAMPING: {k} = {v} must be non-negative (Rayleigh D = αM + βK with α, β ≥ 0)"),
+                ));
+            }
+        }
         self.material_extra[m] = MatExtra {
             alpha,
             beta,
@@ -872,12 +994,30 @@ impl<'a> Reader<'a> {
                         .chain(&xb)
                         .fold(0.0f64, |m, v| m.max(v.abs()))
                         .max(1.0);
-                    if len <= 1e-12 * scale {
+                    if len == 0.0 {
                         return Err(self.err(
                             e.line,
                             format!(
                                 "element {}: zero length (nodes {} and {} coincide)",
                                 e.id, e.nodes[0], e.nodes[1]
+                            ),
+                        ));
+                    }
+                    if len <= 1e-12 * scale {
+                        return Err(self.err(
+                            e.line,
+                            format!(
+                                "element {} is {len:e} m long: shorter than 1e-12 of its coordinates' magnitude ({scale:e} m), too short to resolve (nodes {} and {} nearly coincide)",
+                                e.id, e.nodes[0], e.nodes[1]
+                            ),
+                        ));
+                    }
+                    if !(len <= MAX_ELEMENT_LENGTH) {
+                        return Err(self.err(
+                            e.line,
+                            format!(
+                                "element {} is {len:e} m long: longer than {MAX_ELEMENT_LENGTH:e} m (its bending stiffness E I / L³ would underflow)",
+                                e.id
                             ),
                         ));
                     }
@@ -962,7 +1102,7 @@ impl<'a> Reader<'a> {
                             let d: Vec<f64> = (0..3)
                                 .map(|c| self.nodes[b].x[c] - self.nodes[a].x[c])
                                 .collect();
-                            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                            let len = dashpot_fem::scaled_norm([d[0], d[1], d[2]]);
                             let axis = (0..3)
                                 .find(|&c| d[c].abs() > 0.0 && (len - d[c].abs()) <= 1e-12 * len);
                             match axis {
@@ -1058,15 +1198,23 @@ impl<'a> Reader<'a> {
         for e in &mesh.elements {
             if let Section::Beam { orientation, .. } = &self.sections[e.section] {
                 let (xa, xb) = (self.nodes[e.nodes[0]].x, self.nodes[e.nodes[1]].x);
+                // unit vectors first: the test must not depend on the
+                // element's length or n1's magnitude (no overflow of the
+                // cross product for long elements, no underflow for short)
                 let t: [f64; 3] = std::array::from_fn(|c| xb[c] - xa[c]);
                 let n = orientation;
+                let (lt, ln) = (dashpot_fem::scaled_norm(t), dashpot_fem::scaled_norm(*n));
+                let (t, u) = if ln > 0.0 {
+                    (t.map(|x| x / lt), n.map(|x| x / ln))
+                } else {
+                    ([0.0; 3], [0.0; 3])
+                };
                 let cross = [
-                    t[1] * n[2] - t[2] * n[1],
-                    t[2] * n[0] - t[0] * n[2],
-                    t[0] * n[1] - t[1] * n[0],
+                    t[1] * u[2] - t[2] * u[1],
+                    t[2] * u[0] - t[0] * u[2],
+                    t[0] * u[1] - t[1] * u[0],
                 ];
-                let norm = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if norm(&cross) <= 1e-9 * norm(&t) * norm(n) {
+                if dashpot_fem::scaled_norm(cross) <= 1e-9 {
                     let line = self.elements[self.element_index[&e.id]].line;
                     return Err(self.err(
                         line,
@@ -1195,8 +1343,9 @@ fn norm(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// Distance, scaled (no overflow or underflow of the squares).
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    dashpot_fem::scaled_norm(std::array::from_fn(|c| a[c] - b[c]))
 }
 
 /// Parses a Fortran-style real (`1.5`, `2e3`, `2.D3`, `.5`). Rejects NaN
@@ -1218,6 +1367,8 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
         node_line: HashMap::new(),
         elements: Vec::new(),
         element_index: HashMap::new(),
+        deck_nodes: HashSet::new(),
+        deck_elements: HashSet::new(),
         nsets: BTreeMap::new(),
         elsets: BTreeMap::new(),
         materials: Vec::new(),
@@ -1234,11 +1385,28 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
         nsm: HashMap::new(),
         mass_alpha: None,
     };
+    // pass 0: the node and element numbers (a malformed one is reported
+    // by pass 1)
+    let (mut deck_nodes, mut deck_elements) = (HashSet::new(), HashSet::new());
+    for card in &cards {
+        let defined = match card.keyword.as_str() {
+            "NODE" => &mut deck_nodes,
+            "ELEMENT" => &mut deck_elements,
+            _ => continue,
+        };
+        for d in &card.data {
+            if let Ok(id) = r.int(d, 0, "number") {
+                defined.insert(id);
+            }
+        }
+    }
+    (r.deck_nodes, r.deck_elements) = (deck_nodes, deck_elements);
     // pass 1: geometry, sets, materials (sections may name materials and
     // sets defined further down)
     let mut material: Option<usize> = None;
     for card in &cards {
         let kw = card.keyword.as_str();
+        r.check_params(card)?;
         match kw {
             "" => return Err(r.err(card.line, "data line before the first keyword")),
             "NODE" => r.node_card(card)?,
@@ -1261,7 +1429,7 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                     ));
                 }
                 let d = r.first_data(card, "E, ν")?;
-                let e = r.positive(d, 0, "Young's modulus")?;
+                let e = r.modulus(d, 0, "Young's modulus")?;
                 let nu = r.float_or(d, 1, "Poisson's ratio", 0.0)?;
                 if !(nu > -1.0 && nu < 0.5) {
                     return Err(r.err(

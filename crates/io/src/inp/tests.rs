@@ -497,7 +497,7 @@ fn bad_decks_name_file_and_line() {
     bad("1, 2, 3\n", 1, "before the first keyword");
     bad(
         &format!("{HEAD}*NSET, NSET=S\n1, 5\n"),
-        9,
+        10,
         "undefined node 5",
     );
     bad("*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n*MATERIAL, NAME=M\n*DENSITY\n1\n*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n", 4, "no *ELASTIC");
@@ -768,4 +768,170 @@ fn calculix_flavour_station_deck_is_consistent() {
         rel < 1e-6,
         "deck mass {deck_mass} vs model {total} (relative {rel:e})"
     );
+}
+
+/// Two nodes `L` apart along x, one B31 with section n1 = (0, 0, 1).
+fn beam_deck(l: &str, e: &str) -> String {
+    format!("*NODE\n1, 0, 0, 0\n2, {l}, 0, 0\n*MATERIAL, NAME=M\n*ELASTIC\n{e}, 0.3\n*DENSITY\n1000\n*ELEMENT, TYPE=B31, ELSET=E\n1, 1, 2\n*BEAM SECTION, ELSET=E, MATERIAL=M, SECTION=CIRC\n0.01\n0, 0, 1\n")
+}
+
+#[test]
+fn set_members_must_be_defined_without_expanding_the_range() {
+    // 3·10⁹ members: refused at the data line, at once
+    let t = std::time::Instant::now();
+    bad(
+        &format!("{HEAD}*NSET, NSET=g4, GENERATE\n1, 3000000000, 1\n"),
+        10,
+        "undefined node 3",
+    );
+    assert!(t.elapsed().as_secs() < 5, "{:?}", t.elapsed());
+    bad(
+        &format!("{HEAD}*NSET, NSET=g4, GENERATE\n1, 18446744073709551615, 1\n"),
+        10,
+        "NSET=g4: undefined node 3",
+    );
+    bad(
+        &format!("{HEAD}*NSET, NSET=g4\n1, 2, 7\n"),
+        10,
+        "undefined node 7",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n*ELSET, ELSET=big, GENERATE\n1, 4000000000, 1\n"),
+        14,
+        "ELSET=big: undefined element 2",
+    );
+    // members defined further down are still accepted (the reader always
+    // has: sets are resolved against the whole deck)
+    let deck = format!(
+        "*NSET, NSET=ends, GENERATE\n1, 2, 1\n{HEAD}*NSET, NSET=last\n2\n*BOUNDARY\nends, 1, 6\n"
+    );
+    let mesh = parse_inp(&deck, "fwd.inp").unwrap().0;
+    assert_eq!(mesh.node_sets["ends"], vec![0, 1]);
+    // a GENERATE that ends exactly at u64::MAX without overflowing
+    let deck = "*NODE\n18446744073709551615, 0, 0, 0\n*NSET, NSET=top, GENERATE\n18446744073709551615, 18446744073709551615, 7\n";
+    assert_eq!(
+        parse_inp(deck, "max.inp").unwrap().0.node_sets["top"],
+        vec![0]
+    );
+}
+
+#[test]
+fn negative_rayleigh_coefficients_are_refused() {
+    let deck = |p: &str| {
+        format!("{HEAD}*DAMPING, {p}\n*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n")
+    };
+    bad(&deck("ALPHA=-1"), 9, "ALPHA = -1 must be non-negative");
+    bad(
+        &deck("ALPHA=0.1, BETA=-1e-4"),
+        9,
+        "BETA = -0.0001 must be non-negative",
+    );
+    let mesh = parse_inp(&deck("ALPHA=0.1, BETA=1e-4"), "ok.inp")
+        .unwrap()
+        .0;
+    assert_eq!(mesh.rayleigh.map(|r| r.alpha), Some(0.1));
+}
+
+#[test]
+fn unknown_parameters_of_supported_keywords_are_refused() {
+    let truss =
+        "*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n";
+    bad(
+        &format!("{HEAD}*DAMPING, GAMMA=3\n{truss}"),
+        9,
+        "parameter GAMMA=3 (dashpot reads: ALPHA, BETA",
+    );
+    bad(
+        &HEAD.replace("*ELASTIC", "*ELASTIC, FOO=BAR"),
+        5,
+        "parameter FOO=BAR (dashpot reads: TYPE)",
+    );
+    bad(
+        &HEAD.replace("*ELASTIC", "*ELASTIC, DEPENDENCIES=1"),
+        5,
+        "DEPENDENCIES=1",
+    );
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E, FOO=2\n1, 1, 2\n"),
+        9,
+        "parameter FOO=2 (dashpot reads: TYPE, ELSET)",
+    );
+    bad(
+        &beam_deck("1", "1e9").replace("SECTION=CIRC", "SECTION=CIRC, FOO=1"),
+        11,
+        "unsupported keyword *BEAM SECTION: unknown or unsupported parameter FOO=1",
+    );
+    bad(
+        &HEAD.replace("*DENSITY", "*DENSITY, DEPENDENCIES=1"),
+        7,
+        "(dashpot reads: none)",
+    );
+    // the specific refusals still come first for the parameters they name
+    bad(
+        &format!(
+            "{HEAD}*ELEMENT, TYPE=SPRINGA, ELSET=S\n1, 1, 2\n*SPRING, ELSET=S, NONLINEAR\n\n1\n"
+        ),
+        11,
+        "NONLINEAR springs",
+    );
+    // harmless keywords keep their parameters (and are skipped)
+    parse_inp(
+        &format!("{HEAD}*STEP, NLGEOM, INC=100\n*FREQUENCY\n3\n*END STEP\n{truss}"),
+        "ok.inp",
+    )
+    .unwrap();
+}
+
+#[test]
+fn geometry_checks_are_scale_aware() {
+    // 1e200 m along x is perpendicular to n1 = z: not "parallel"
+    let err = parse_inp(&beam_deck("1e200", "1e9"), "long.inp")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("long.inp:10:")
+            && err.contains("1e200 m long")
+            && !err.contains("parallel"),
+        "{err}"
+    );
+    // overflowing geometry: the difference of coordinates is infinite
+    let deck = beam_deck("1e308", "1e9").replace("1, 0, 0, 0", "1, -1e308, 0, 0");
+    let err = parse_inp(&deck, "inf.inp").unwrap_err().to_string();
+    assert!(
+        err.starts_with("inf.inp:10:") && err.contains("inf m long"),
+        "{err}"
+    );
+    // 1e-200 m: the nodes do not coincide, the element is too short
+    let err = parse_inp(&beam_deck("1e-200", "1e9"), "short.inp")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("short.inp:10:")
+            && err.contains("is 1e-200 m long: shorter than 1e-12")
+            && !err.contains("zero length"),
+        "{err}"
+    );
+    // a tiny model (1e-5 m elements) and a big one (1e8 m) are fine, with
+    // n1 ∥ axis still caught at any scale
+    for l in ["1e-5", "1e8"] {
+        parse_inp(&beam_deck(l, "1e9"), "ok.inp").unwrap();
+        let deck = beam_deck(l, "1e9").replace("\n0, 0, 1\n", "\n1e-300, 0, 0\n");
+        let err = parse_inp(&deck, "par.inp").unwrap_err().to_string();
+        assert!(err.contains("parallel to the element axis"), "{err}");
+    }
+}
+
+#[test]
+fn absurd_moduli_are_refused_at_the_data_line() {
+    bad(
+        &beam_deck("1", "1e308"),
+        6,
+        "Young's modulus = 1e308 exceeds 1e30 Pa",
+    );
+    bad(
+        "*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n*ELEMENT, TYPE=B31, ELSET=E\n1, 1, 2\n*BEAM GENERAL SECTION, ELSET=E, SECTION=GENERAL, DENSITY=1\n1, 1, 0, 1, 1\n0, 0, 1\n1e9, 1e300\n",
+        9,
+        "shear modulus G = 1e300 exceeds",
+    );
+    parse_inp(&beam_deck("1", "1e30"), "ok.inp").unwrap();
 }
