@@ -23,6 +23,10 @@ fn cases() -> Vec<(&'static str, String, usize, &'static str)> {
         ("zero-length element", format!("{HEAD}*NODE\n4, 1, 1, 0\n*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n2, 3, 4\n{sec}"), 16, "zero length"),
         ("missing section", format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*ELEMENT, TYPE=T3D2, ELSET=F\n2, 2, 3\n{sec}"), 15, "no section"),
         ("physics keyword", format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n{sec}*EQUATION\n2\n1, 1, 1., 2, 1, -1.\n"), 16, "*EQUATION"),
+        ("set of undefined nodes", format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n{sec}*NSET, NSET=g4, GENERATE\n1, 3000000000, 1\n"), 17, "undefined node 4"),
+        ("negative Rayleigh", format!("{HEAD}*DAMPING, ALPHA=-1\n*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n{sec}"), 12, "ALPHA = -1"),
+        ("unknown parameter", format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E, FOO=2\n1, 1, 2\n{sec}"), 12, "FOO=2"),
+        ("absurd modulus", HEAD.replace("70e9", "1e308") + &format!("*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n{sec}"), 9, "exceeds 1e30 Pa"),
     ]
 }
 
@@ -158,4 +162,38 @@ fn cli_calculix_flavour_refuses_what_calculix_cannot_run() {
         BTreeSet::from(["m.inp".to_string()]),
         "nothing else written"
     );
+}
+
+/// `--beam-divisions 0` is refused (it was silently 1), and an existing
+/// directory named `b.inp` is not filled with Matrix Market files.
+#[test]
+fn cli_generate_refuses_zero_divisions_and_a_directory_named_like_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/station_small.toml");
+    let spec = spec.to_str().unwrap();
+    run_cli(
+        dir.path(),
+        &[
+            "generate",
+            spec,
+            "-o",
+            "c.inp",
+            "--flavour",
+            "calculix",
+            "--beam-divisions",
+            "0",
+        ],
+    )
+    .refused(&["--beam-divisions 0"]);
+    assert!(!dir.path().join("c.inp").exists());
+    for name in ["b.inp", "b.vtu"] {
+        std::fs::create_dir(dir.path().join(name)).unwrap();
+        run_cli(dir.path(), &["generate", spec, "-o", name]).refused(&[name, "existing directory"]);
+        let inside = std::fs::read_dir(dir.path().join(name)).unwrap().count();
+        assert_eq!(inside, 0, "{name}: files written into the directory");
+    }
+    // an existing directory without a file extension still takes the matrices
+    std::fs::create_dir(dir.path().join("mtx")).unwrap();
+    run_cli(dir.path(), &["generate", spec, "-o", "mtx"]).ok();
+    assert!(dir.path().join("mtx/K.mtx").is_file());
 }

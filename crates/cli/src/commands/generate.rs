@@ -3,7 +3,8 @@
 //! model (a `.toml` generator spec or an `.inp` deck), assembles it (which
 //! validates it) and writes it as an Abaqus/CalculiX deck (`OUT.inp`), a
 //! VTK grid (`OUT.vtu`) or a directory of Matrix Market files (`OUT` with
-//! no extension, or ending in `/`). A deck is written for Abaqus (the
+//! no extension, or ending in `/`; an existing directory named `*.inp` or
+//! `*.vtu` is an error). A deck is written for Abaqus (the
 //! default, read back exactly by dashpot) or for CalculiX 2.20
 //! (`--flavour calculix`: B32R beams, DASHPOTA, rotary inertia on
 //! satellite masses; what it cannot carry is a warning; see
@@ -49,7 +50,7 @@ pub struct GenerateArgs {
     /// warnings).
     #[arg(long, value_enum, default_value = "abaqus")]
     pub flavour: FlavourArg,
-    /// With --flavour calculix: B32R elements per frame element (one
+    /// With --flavour calculix: B32R elements per frame element, at least 1 (one
     /// quadratic B32R is far stiffer than a Hermite frame in double
     /// curvature).
     #[arg(long, value_name = "N", default_value_t = 4)]
@@ -82,13 +83,24 @@ enum Format {
 
 fn format_of(out: &Path) -> anyhow::Result<Format> {
     let s = out.to_string_lossy();
-    if s.ends_with('/') || s.ends_with(std::path::MAIN_SEPARATOR) || out.is_dir() {
+    if s.ends_with('/') || s.ends_with(std::path::MAIN_SEPARATOR) {
         return Ok(Format::MtxDir);
     }
-    match out
+    let ext = out
         .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-    {
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    if out.is_dir() {
+        // an existing directory takes the matrices, unless its name asks
+        // for a file (writing .mtx files into `b.inp/` is not what was meant)
+        return match ext.as_deref() {
+            Some(e @ ("inp" | "vtu")) => bail!(
+                "{}: is an existing directory, but the .{e} extension asks for a file; remove it or choose another name",
+                out.display()
+            ),
+            _ => Ok(Format::MtxDir),
+        };
+    }
+    match ext {
         None => Ok(Format::MtxDir),
         Some(e) if e == "inp" => Ok(Format::Inp),
         Some(e) if e == "vtu" => Ok(Format::Vtu),
@@ -102,6 +114,9 @@ fn format_of(out: &Path) -> anyhow::Result<Format> {
 /// Runs `dashpot generate`.
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     let format = format_of(&args.output)?;
+    if args.beam_divisions == 0 {
+        bail!("--beam-divisions 0: a frame element needs at least 1 B32R element (default 4)");
+    }
     if args.flavour != FlavourArg::Abaqus && format != Format::Inp {
         bail!(
             "{}: --flavour applies to an .inp deck only",
