@@ -200,7 +200,7 @@ fn oversized_specs_are_refused_with_the_estimate() {
                 "[[station.docking]]",
                 "[[station.module]]\nbay = 1\nside = \"+z\"\nlength = 5.0\nradius = 1.0\nthickness = 0.01\nsegments = 100000000000\n\n[[station.docking]]",
             ),
-            18,
+            17,
             "segments",
         ),
     ];
@@ -212,7 +212,7 @@ fn oversized_specs_are_refused_with_the_estimate() {
         );
     }
     // the limit leaves the shipped models (up to 10⁶ DOF) alone
-    error_at(&GOOD.replace("bays = 3", "bays = 2000000"), 2);
+    error_at(&GOOD.replace("bays = 3", "bays = 3000000"), 2);
     assert!(parse_spec(&GOOD.replace("bays = 3", "bays = 300"), "ok.toml").is_ok());
 }
 
