@@ -242,7 +242,7 @@ fn element_data(mesh: &Mesh, k: usize) -> Result<ElemData> {
             scale,
         });
     }
-    if !(l <= crate::MAX_ELEMENT_LENGTH) {
+    if l.is_nan() || l > crate::MAX_ELEMENT_LENGTH {
         return Err(FemError::TooLong {
             element: e.id,
             length: l,

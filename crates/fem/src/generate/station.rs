@@ -358,7 +358,7 @@ pub(crate) fn generate(ctx: &Ctx<'_>, spec: &StationSpec) -> Result<Mesh> {
     };
     let (nodes, span, key) = estimate_nodes(spec, bays, bay, w, refine, element_size);
     let dof = 6.0 * nodes;
-    if !(dof <= MAX_GENERATED_DOF) {
+    if dof.is_nan() || dof > MAX_GENERATED_DOF {
         return Err(ctx.err(
             span,
             format!(

@@ -1012,7 +1012,7 @@ impl<'a> Reader<'a> {
                             ),
                         ));
                     }
-                    if !(len <= MAX_ELEMENT_LENGTH) {
+                    if len.is_nan() || len > MAX_ELEMENT_LENGTH {
                         return Err(self.err(
                             e.line,
                             format!(
