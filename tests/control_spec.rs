@@ -70,6 +70,37 @@ fn bad_references_name_what_is_wrong() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("not passive"), "{err}");
+    // an element joins exactly two points: three (the third was dropped
+    // silently) and one are refused at the table's line
+    for between in ["[\"m\", \"ground\", \"m\"]", "[\"m\"]"] {
+        let text = format!("[[port]]\nname = \"m\"\nnode_set = \"m1\"\ndir = \"ux\"\n[[spring]]\nbetween = {between}\nk = 1.0\n");
+        let err = parse_controller(&text, "c.toml", &sets)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("c.toml:5:1:") && err.contains("exactly two"),
+            "{between}: {err}"
+        );
+    }
+    // an unknown sensor quantity is named as the user wrote it (it was
+    // printed as `Some("jerk")`); a missing one is asked for
+    let bundled =
+        std::fs::read_to_string(root().join("models/controllers/paper_example3.toml")).unwrap();
+    let (sets3, _) = plant("models/paper_example3.toml");
+    assert!(parse_controller(&bundled, "c.toml", &sets3).is_ok());
+    let jerk = bundled.replacen("quantity = \"displacement\"", "quantity = \"jerk\"", 1);
+    let err = parse_controller(&jerk, "c.toml", &sets3)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("quantity = \"jerk\"") && !err.contains("Some("),
+        "{err}"
+    );
+    let none = bundled.replacen("quantity = \"displacement\"\n", "", 1);
+    let err = parse_controller(&none, "c.toml", &sets3)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("give `quantity`"), "{err}");
     // a node of the spec that the plant lacks: typed error naming the channel and DOF
     let (sets, sys) = plant("models/paper_example1.toml");
     let text = "[[port]]\nname = \"far\"\nnode = 7\ndir = \"ux\"\n[[dashpot]]\nbetween = [\"far\", \"ground\"]\nc = 1.0\n";

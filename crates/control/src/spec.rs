@@ -118,7 +118,8 @@ struct MassSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ElementSpec {
-    between: [String; 2],
+    /// exactly two points (checked with the table's line)
+    between: Vec<String>,
     k: Option<f64>,
     c: Option<f64>,
     b: Option<f64>,
@@ -484,6 +485,16 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
         for e in list {
             let span = e.span();
             let e = e.get_ref();
+            if e.between.len() != 2 {
+                return Err(ctx.err(
+                    span,
+                    format!(
+                        "[[{table}]]: between = {:?} names {} point(s); an element joins exactly two",
+                        e.between,
+                        e.between.len()
+                    ),
+                ));
+            }
             let what = format!("[[{table}]] {} – {}", e.between[0], e.between[1]);
             let value = match (kind, e.k, e.c, e.b) {
                 (ElementKind::Spring, Some(v), None, None)
@@ -605,8 +616,11 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
             Some("displacement") => Quantity::Displacement,
             Some("velocity") => Quantity::Velocity,
             Some("acceleration") => Quantity::Acceleration,
-            other => {
+            Some(other) => {
                 return Err(ctx.err(sp, format!("{what}: quantity = {other:?} (expected \"displacement\", \"velocity\" or \"acceleration\")")))
+            }
+            None => {
+                return Err(ctx.err(sp, format!("{what}: give `quantity` (\"displacement\", \"velocity\" or \"acceleration\")")))
             }
         };
         sensors.push(Sensor {
