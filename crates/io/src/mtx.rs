@@ -51,8 +51,25 @@ pub fn write_system_dir(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoErr
     // build the whole export beside the target, then move it into place
     // (into an existing directory too: a failure never leaves a mix of
     // new and old files)
-    crate::stage::write_dir(dir, IoError::io, |staging| write_files(sys, staging))
+    crate::stage::write_dir(dir, &FILES, IoError::io, |staging| {
+        write_files(sys, staging)
+    })
 }
+
+/// Every file [`write_system_dir`] can write (the `H` matrices only with
+/// sensors): those an earlier export left and this one does not write are
+/// removed.
+const FILES: [&str; 9] = [
+    "K.mtx",
+    "M.mtx",
+    "D.mtx",
+    "B.mtx",
+    "Ha.mtx",
+    "Hv.mtx",
+    "Hd.mtx",
+    "dofs.csv",
+    "channels.csv",
+];
 
 fn write_files(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {
     for (name, a) in [("K", &sys.K), ("M", &sys.M), ("D", &sys.D)] {

@@ -274,7 +274,10 @@ pub fn write_system_dir(
         path: p.to_path_buf(),
         source: e,
     };
-    crate::stage::write_dir(dir, io_err, |staging| {
+    // an earlier export's B.petsc (a model with actuators) must not stay
+    // beside the K, M, D of one without
+    let family = ["K.petsc", "M.petsc", "D.petsc", "B.petsc"];
+    crate::stage::write_dir(dir, &family, io_err, |staging| {
         for (name, a) in &mats {
             write_petsc_mat(a, &staging.join(format!("{name}.petsc")), opts)?;
         }

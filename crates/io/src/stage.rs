@@ -9,8 +9,15 @@ use dashpot_core::atomic::temp_path;
 
 /// Runs `write` on a fresh staging directory for `dir`, then moves its
 /// files into `dir`. `io_err` turns an OS error on a path into `E`.
+///
+/// `family` names every file an export of this kind can write. Those of
+/// them that an earlier export left in an existing `dir` and this one did
+/// not write (the `B.petsc` of a model with a controller, after an export
+/// without one) are removed, so the directory never mixes two exports.
+/// Other files in `dir` are left alone.
 pub(crate) fn write_dir<E>(
     dir: &Path,
+    family: &[&str],
     io_err: impl Fn(&Path, std::io::Error) -> E,
     write: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
@@ -20,10 +27,23 @@ pub(crate) fn write_dir<E>(
     let result = write(&staging).and_then(|()| {
         if dir.is_dir() {
             let entries = std::fs::read_dir(&staging).map_err(|e| io_err(&staging, e))?;
+            let mut written = Vec::new();
             for entry in entries {
                 let entry = entry.map_err(|e| io_err(&staging, e))?;
                 let to = dir.join(entry.file_name());
                 std::fs::rename(entry.path(), &to).map_err(|e| io_err(&to, e))?;
+                written.push(entry.file_name());
+            }
+            for name in family {
+                let stale = dir.join(name);
+                if !written
+                    .iter()
+                    .any(|w| w.as_os_str() == std::ffi::OsStr::new(name))
+                    && stale.is_file()
+                {
+                    std::fs::remove_file(&stale).map_err(|e| io_err(&stale, e))?;
+                    tracing::info!("removed {} (left by an earlier export)", stale.display());
+                }
             }
             std::fs::remove_dir(&staging).map_err(|e| io_err(&staging, e))
         } else {
@@ -57,7 +77,7 @@ mod tests {
     fn a_failure_leaves_no_new_directory_and_no_staging() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("out");
-        let r = write_dir(&dir, |_, e| e, fail_after_one_file);
+        let r = write_dir(&dir, &[], |_, e| e, fail_after_one_file);
         assert!(r.is_err());
         assert!(!dir.exists(), "no half-written export");
         assert!(leftovers(tmp.path()).is_empty());
@@ -70,7 +90,7 @@ mod tests {
         std::fs::create_dir(&dir).unwrap();
         std::fs::write(dir.join("K.mtx"), "old").unwrap();
         std::fs::write(dir.join("M.mtx"), "old").unwrap();
-        assert!(write_dir(&dir, |_, e| e, fail_after_one_file).is_err());
+        assert!(write_dir(&dir, &[], |_, e| e, fail_after_one_file).is_err());
         for f in ["K.mtx", "M.mtx"] {
             assert_eq!(std::fs::read_to_string(dir.join(f)).unwrap(), "old", "{f}");
         }
@@ -84,8 +104,11 @@ mod tests {
         std::fs::create_dir(&dir).unwrap();
         std::fs::write(dir.join("K.mtx"), "old").unwrap();
         std::fs::write(dir.join("notes.txt"), "user").unwrap();
+        // the earlier export had a controller: its B.mtx is stale now
+        std::fs::write(dir.join("B.mtx"), "old").unwrap();
         write_dir(
             &dir,
+            &["K.mtx", "M.mtx", "B.mtx"],
             |_, e| e,
             |s| {
                 std::fs::write(s.join("K.mtx"), "new")?;
@@ -97,7 +120,12 @@ mod tests {
         assert_eq!(std::fs::read_to_string(dir.join("M.mtx")).unwrap(), "new");
         assert_eq!(
             std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
-            "user"
+            "user",
+            "a file outside the export's family is left alone"
+        );
+        assert!(
+            !dir.join("B.mtx").exists(),
+            "the earlier export's B.mtx is removed"
         );
         assert!(leftovers(tmp.path()).is_empty());
     }
