@@ -104,3 +104,36 @@ fn report_on_the_small_station_writes_a_consistent_self_contained_page() {
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(md.contains("## Closed-loop modes"));
 }
+
+/// The HTML, JSON and Markdown of a report go out together: when the last
+/// path cannot be written, none of the three is left behind.
+#[test]
+fn a_report_whose_markdown_path_fails_writes_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/station_small.toml");
+    let ctrl = workspace("models/controllers/station.toml");
+    let out = dashpot()
+        .current_dir(dir.path())
+        .args([
+            "--quiet",
+            "report",
+            &model,
+            "--controller",
+            &ctrl,
+            "-o",
+            "r.html",
+            "--json",
+            "r.json",
+            "--md",
+            "missing/r.md",
+        ])
+        .run()
+        .failed()
+        .no_panic();
+    assert!(out.stderr.contains("missing/r.md"), "{}", out.stderr);
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

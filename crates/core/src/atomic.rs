@@ -36,6 +36,42 @@ pub fn write_atomic<T>(
     }
 }
 
+/// Writes several files as one output: each goes to its temporary name
+/// first, and only when every one is complete are they renamed into
+/// place, so a failure on any path (a read-only folder for the last of
+/// three reports) leaves none of them new. On error the path that failed
+/// comes with the error.
+pub fn write_files_atomic(files: &[(&Path, &[u8])]) -> Result<(), (PathBuf, io::Error)> {
+    let mut done: Vec<(PathBuf, &Path)> = Vec::with_capacity(files.len());
+    let clean = |done: &[(PathBuf, &Path)]| {
+        for (tmp, _) in done {
+            let _ = std::fs::remove_file(tmp);
+        }
+    };
+    for (path, bytes) in files {
+        let tmp = temp_path(path);
+        let written = (|| {
+            let mut w = BufWriter::new(File::create(&tmp)?);
+            w.write_all(bytes)?;
+            w.flush()?;
+            w.get_ref().sync_all()
+        })();
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            clean(&done);
+            return Err((path.to_path_buf(), e));
+        }
+        done.push((tmp, path));
+    }
+    for (i, (tmp, path)) in done.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            clean(&done[i..]);
+            return Err((path.to_path_buf(), e));
+        }
+    }
+    Ok(())
+}
+
 /// The temporary name used for `path`: `.NAME.tmp-PID` in the same folder.
 pub fn temp_path(path: &Path) -> PathBuf {
     let name = path
@@ -87,6 +123,21 @@ mod tests {
             "{:?}",
             leftovers(tmp.path())
         );
+    }
+
+    #[test]
+    fn a_set_of_files_with_one_unwritable_path_writes_none() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (a, b) = (tmp.path().join("r.html"), tmp.path().join("r.json"));
+        let bad = tmp.path().join("missing").join("r.md");
+        let r = write_files_atomic(&[(&a, b"html"), (&b, b"json"), (&bad, b"md")]);
+        let (path, _) = r.unwrap_err();
+        assert_eq!(path, bad, "the error names the path that failed");
+        assert!(!a.exists() && !b.exists(), "no report is half-delivered");
+        assert!(leftovers(tmp.path()).is_empty());
+        write_files_atomic(&[(&a, b"html"), (&b, b"json")]).unwrap();
+        assert_eq!(std::fs::read_to_string(&b).unwrap(), "json");
+        assert!(leftovers(tmp.path()).is_empty());
     }
 
     #[test]

@@ -343,14 +343,29 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         timings,
     };
 
+    // the HTML, JSON and Markdown go out together or not at all
     let html = dashpot_report::html::render(&data);
-    write_text(&args.output, &html)?;
-    if let Some(path) = &args.json {
-        write_text(path, &serde_json::to_string_pretty(&data)?)?;
+    let json = args
+        .json
+        .as_ref()
+        .map(|_| serde_json::to_string_pretty(&data))
+        .transpose()?;
+    let md = args
+        .md
+        .as_ref()
+        .map(|_| dashpot_report::markdown::render(&data));
+    let mut files: Vec<(&std::path::Path, &[u8])> = vec![(&args.output, html.as_bytes())];
+    for (path, text) in [(&args.json, &json), (&args.md, &md)] {
+        if let (Some(p), Some(t)) = (path, text) {
+            files.push((p, t.as_bytes()));
+        }
     }
-    if let Some(path) = &args.md {
-        write_text(path, &dashpot_report::markdown::render(&data))?;
-    }
+    dashpot_core::atomic::write_files_atomic(&files).map_err(|(path, e)| {
+        anyhow::anyhow!(
+            "{}: cannot write: {e} (no report file was written)",
+            path.display()
+        )
+    })?;
     println!(
         "{}: {} — {} plant DOF + {} controller DOF, {} open / {} closed modes; wrote {}",
         source,
@@ -457,12 +472,4 @@ fn controller_matrices(c: &Controller) -> Vec<NamedMatrix> {
         entries: sparse::entries(m).filter(|e| e.2 != 0.0).collect(),
     })
     .collect()
-}
-
-fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    dashpot_core::atomic::write_atomic(path, |w| {
-        use std::io::Write;
-        w.write_all(text.as_bytes())
-    })
-    .with_context(|| format!("{}: cannot write", path.display()))
 }
