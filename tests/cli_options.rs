@@ -34,3 +34,13 @@ fn a_json_path_that_is_a_directory_fails_and_leaves_no_temporary_file() {
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// `report --frf-points` takes 2 to 100000 (0 and 1 were silently 2).
+#[test]
+fn report_frf_points_outside_two_to_100000_are_refused() {
+    for bad in ["0", "1", "100001"] {
+        run(["report", "--frf-points", bad])
+            .refused(&["--frf-points"])
+            .no_panic();
+    }
+}

@@ -70,9 +70,11 @@ pub struct ReportArgs {
     /// Number of flexible (non-rigid-body) modes to tabulate, open and closed loop.
     #[arg(long, value_name = "N", default_value_t = 12)]
     pub modes: usize,
-    /// Number of frequencies of each FRF curve (log grid around the tabulated modes).
-    #[arg(long, value_name = "N", default_value_t = 120)]
-    pub frf_points: usize,
+    /// Number of frequencies of each FRF curve (log grid around the
+    /// tabulated modes), 2 to 100000.
+    #[arg(long, value_name = "N", default_value_t = 120,
+          value_parser = clap::value_parser!(u32).range(2..=100_000))]
+    pub frf_points: u32,
     /// Number of open-loop mode shapes to draw.
     #[arg(long, value_name = "N", default_value_t = 4)]
     pub shapes: usize,
@@ -261,7 +263,11 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     if plant.p() > 0 && plant.m() > 0 && !flexible_open.is_empty() {
         let f_lo = flexible_open.first().map_or(0.01, |r| r.frequency_hz) * 0.5;
         let f_hi = flexible_open.last().map_or(1.0, |r| r.frequency_hz) * 2.0;
-        let omegas = frf::log_grid_hz(f_lo, f_hi, args.frf_points.max(2));
+        let omegas = frf::log_grid_hz(
+            f_lo,
+            f_hi,
+            usize::try_from(args.frf_points).unwrap_or(usize::MAX),
+        );
         let params = FrfParams {
             inputs: vec![Input::Actuator(0)],
             outputs: vec![Output::Sensor(0)],
