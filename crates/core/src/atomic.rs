@@ -11,29 +11,13 @@ pub fn write_atomic<T>(
     write: impl FnOnce(&mut BufWriter<File>) -> io::Result<T>,
 ) -> io::Result<T> {
     let tmp = temp_path(path);
-    let result = (|| {
-        let file = File::create(&tmp)?;
-        let mut w = BufWriter::new(file);
-        let out = write(&mut w)?;
-        w.flush()?;
-        w.get_ref().sync_all()?;
-        Ok(out)
-    })();
-    match result {
-        Ok(out) => match std::fs::rename(&tmp, path) {
-            Ok(()) => Ok(out),
-            Err(e) => {
-                // e.g. the target is a directory: the finished temporary
-                // file must not stay behind either
-                let _ = std::fs::remove_file(&tmp);
-                Err(e)
-            }
-        },
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+    let out = write_temp(&tmp, write)?;
+    // a failed rename (e.g. the target is a directory) must not leave the
+    // finished temporary file behind either
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })?;
+    Ok(out)
 }
 
 /// Writes several files as one output: each goes to its temporary name
@@ -50,14 +34,7 @@ pub fn write_files_atomic(files: &[(&Path, &[u8])]) -> Result<(), (PathBuf, io::
     };
     for (path, bytes) in files {
         let tmp = temp_path(path);
-        let written = (|| {
-            let mut w = BufWriter::new(File::create(&tmp)?);
-            w.write_all(bytes)?;
-            w.flush()?;
-            w.get_ref().sync_all()
-        })();
-        if let Err(e) = written {
-            let _ = std::fs::remove_file(&tmp);
+        if let Err(e) = write_temp(&tmp, |w| w.write_all(bytes)) {
             clean(&done);
             return Err((path.to_path_buf(), e));
         }
@@ -70,6 +47,25 @@ pub fn write_files_atomic(files: &[(&Path, &[u8])]) -> Result<(), (PathBuf, io::
         }
     }
     Ok(())
+}
+
+/// Writes the temporary file `tmp` through `write`, flushed and synced;
+/// on any error it is removed.
+fn write_temp<T>(
+    tmp: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> io::Result<T>,
+) -> io::Result<T> {
+    let result = (|| {
+        let mut w = BufWriter::new(File::create(tmp)?);
+        let out = write(&mut w)?;
+        w.flush()?;
+        w.get_ref().sync_all()?;
+        Ok(out)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(tmp);
+    }
+    result
 }
 
 /// The temporary name used for `path`: `.NAME.tmp-PID` in the same folder.
