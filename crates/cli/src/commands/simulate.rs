@@ -287,6 +287,28 @@ fn resolve(
         .collect()
 }
 
+/// Refuses the first key given (`Some` span) that `owner` does not take,
+/// at its line, listing the ones it takes (as its `noun`).
+fn only_keys<const N: usize>(
+    ctx: &Ctx,
+    owner: &str,
+    noun: &str,
+    takes: &[&str],
+    given: [(&str, Option<Range<usize>>); N],
+) -> anyhow::Result<()> {
+    for (key, span) in given {
+        if let Some(span) = span.filter(|_| !takes.contains(&key)) {
+            let taken = if takes.is_empty() {
+                "it has no parameters".to_string()
+            } else {
+                format!("its {noun}: {}", takes.join(", "))
+            };
+            return Err(ctx.at(span, format!("{owner} takes no `{key}` ({taken})")));
+        }
+    }
+    Ok(())
+}
+
 /// The time function of a force or actuator command; every number is
 /// checked here, with the line of its key.
 fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Result<TimeFunction> {
@@ -316,23 +338,7 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
         ("f1", f.f1.as_ref().map(|v| v.span())),
         ("file", f.file.as_ref().map(|v| v.span())),
     ];
-    for (key, span) in keys {
-        if let Some(span) = span {
-            if !takes.contains(&key) {
-                return Err(ctx.at(
-                    span,
-                    format!(
-                        "function `{name}` takes no `{key}` ({})",
-                        if takes.is_empty() {
-                            "it has no parameters".to_string()
-                        } else {
-                            format!("its keys: {}", takes.join(", "))
-                        }
-                    ),
-                ));
-            }
-        }
-    }
+    only_keys(ctx, &format!("function `{name}`"), "keys", takes, keys)?;
     let need = |v: &Option<Spanned<f64>>, key: &str| -> anyhow::Result<f64> {
         let s = v.as_ref().ok_or_else(|| {
             ctx.at(
@@ -429,21 +435,10 @@ fn scheme(ctx: &Ctx, t: &TimeSpec) -> anyhow::Result<Scheme> {
         ("beta", &t.beta),
         ("gamma", &t.gamma),
     ];
+    let owner = format!("scheme `{name}`");
     for (key, v) in params {
         if let Some(v) = v {
-            if !takes.contains(&key) {
-                return Err(ctx.at(
-                    v.span(),
-                    format!(
-                        "scheme `{name}` takes no `{key}` ({})",
-                        if takes.is_empty() {
-                            "it has no parameters".to_string()
-                        } else {
-                            format!("its parameters: {}", takes.join(", "))
-                        }
-                    ),
-                ));
-            }
+            only_keys(ctx, &owner, "parameters", takes, [(key, Some(v.span()))])?;
             number(ctx, key, v)?;
         }
     }
