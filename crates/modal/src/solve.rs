@@ -151,7 +151,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     };
 
     let two_pi = 2.0 * std::f64::consts::PI;
-    let (lam_lo, lam_hi) = band_edges(params, zero_level_estimate(K, M));
+    let (lam_lo, lam_hi) = band_edges(params, K, M);
 
     // lowest modes with the automatic shift: place σ from a Sturm bound
     // of λ_want (guard included) straight away, with the automatic
@@ -924,16 +924,21 @@ fn zero_level_estimate(K: &SparseMat, M: &SparseMat) -> f64 {
 }
 
 /// The band edges in eigenvalue units, moved out of the rounding noise of
-/// the zero eigenvalues (`|λ| ≲ zero_level`): there a Sturm count splits
+/// the zero eigenvalues (`|λ| ≲` [`ZERO_EDGE`] times
+/// [`zero_level_estimate`]): there a Sturm count splits
 /// the rigid-body modes at random, and the slices placed inside the noise
 /// find some of them more than once. An upper edge inside the noise is
 /// raised above it (`--max-freq 0` asks for the rigid-body modes: all of
 /// them are returned), a lower edge inside it is dropped (the band starts
-/// at the bottom of the spectrum, zero modes included).
-fn band_edges(params: &ModalParams, zero_level: f64) -> (Option<f64>, Option<f64>) {
+/// at the bottom of the spectrum, zero modes included). The estimate, a
+/// pass over `K` and `M`, is made only when a band edge is given.
+fn band_edges(params: &ModalParams, K: &SparseMat, M: &SparseMat) -> (Option<f64>, Option<f64>) {
+    if params.min_freq.is_none() && params.max_freq.is_none() {
+        return (None, None);
+    }
     let two_pi = 2.0 * std::f64::consts::PI;
     let hz = |l: f64| l.max(0.0).sqrt() / two_pi;
-    let noise = ZERO_EDGE * zero_level;
+    let noise = ZERO_EDGE * zero_level_estimate(K, M);
     let lam_lo = params.min_freq.map(|f| (two_pi * f).powi(2)).filter(|&lo| {
         let inside = lo < noise;
         if inside {
