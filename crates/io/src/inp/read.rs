@@ -243,6 +243,11 @@ impl<'a> Reader<'a> {
     /// [`MAX_MODULUS`].
     fn modulus(&self, d: &DataLine, k: usize, what: &str) -> Result<f64, IoError> {
         let v = self.positive(d, k, what)?;
+        self.at_most_max_modulus(d, v, what)
+    }
+
+    /// `v` (a modulus read from `d`) if it is at most [`MAX_MODULUS`].
+    fn at_most_max_modulus(&self, d: &DataLine, v: f64, what: &str) -> Result<f64, IoError> {
         if v > MAX_MODULUS {
             return Err(self.err(
                 d.line,
@@ -673,12 +678,7 @@ impl<'a> Reader<'a> {
                 })?;
                 let e = self.modulus(d3, 0, "E")?;
                 let g = self.float(d3, 1, "G")?;
-                if g > MAX_MODULUS {
-                    return Err(self.err(
-                        d3.line,
-                        format!("shear modulus G = {g:e} exceeds {MAX_MODULUS:e} Pa (no material is that stiff; K would overflow)"),
-                    ));
-                }
+                let g = self.at_most_max_modulus(d3, g, "shear modulus G")?;
                 let density = match card.param("DENSITY") {
                     Some(v) => parse_float(v).ok_or_else(|| {
                         self.err(card.line, format!("malformed number '{v}' for DENSITY"))
