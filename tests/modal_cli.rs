@@ -189,6 +189,12 @@ fn every_mode_of_a_small_station_is_found_and_proven() {
             m["index"]
         );
     }
+    // the top of the spectrum comes from the direct form L⁻¹KL⁻ᵀ, exact
+    // to rounding there (the shift-invert form alone left 6·10⁻¹⁰)
+    for m in &modes[modes.len() - 10..] {
+        let r = m["residual"].as_f64().unwrap();
+        assert!(r < 1e-13, "mode {}: residual {r:e}", m["index"]);
+    }
     // the effective masses of the whole spectrum add up to the total mass
     // in every direction
     for d in 0..6 {
