@@ -127,8 +127,31 @@ impl TimeFunction {
             {
                 Err(bad("duration", *duration, "must be positive"))
             }
-            TimeFunction::Harmonic { frequency, .. } if !frequency.is_finite() => {
-                Err(bad("frequency", *frequency, "must be finite"))
+            TimeFunction::Harmonic { frequency, .. }
+                if !(*frequency > 0.0 && frequency.is_finite()) =>
+            {
+                Err(bad(
+                    "frequency",
+                    *frequency,
+                    "must be positive and finite (Hz)",
+                ))
+            }
+            TimeFunction::Harmonic { phase, .. } if !phase.is_finite() => {
+                Err(bad("phase", *phase, "must be finite (rad)"))
+            }
+            TimeFunction::SineSweep { f0, .. } if !(*f0 > 0.0 && f0.is_finite()) => {
+                Err(bad("f0", *f0, "must be positive and finite (Hz)"))
+            }
+            TimeFunction::SineSweep { f1, .. } if !(*f1 > 0.0 && f1.is_finite()) => {
+                Err(bad("f1", *f1, "must be positive and finite (Hz)"))
+            }
+            TimeFunction::Step { start }
+            | TimeFunction::Impulse { start, .. }
+            | TimeFunction::Harmonic { start, .. }
+            | TimeFunction::SineSweep { start, .. }
+                if !start.is_finite() =>
+            {
+                Err(bad("start", *start, "must be finite (s)"))
             }
             TimeFunction::Table { t, g } => {
                 let err = |reason: String| IntegrateError::Table {
@@ -336,5 +359,80 @@ impl CompiledCase {
             }
         }
         p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The parameter a rejected function names.
+    fn rejected(f: TimeFunction) -> &'static str {
+        match f.validate("load 1") {
+            Err(IntegrateError::Parameter { name, reason, .. }) => {
+                assert!(reason.starts_with("load 1: "), "{reason}");
+                name
+            }
+            other => panic!("{f:?}: expected a parameter error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn harmonic_frequency_must_be_positive_and_finite() {
+        let h = |frequency: f64| TimeFunction::Harmonic {
+            frequency,
+            phase: 0.0,
+            start: 0.0,
+        };
+        for bad in [-1.0, -1e-9, 0.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(rejected(h(bad)), "frequency", "frequency {bad}");
+        }
+        h(1e-6).validate("load 1").unwrap();
+        h(50.0).validate("load 1").unwrap();
+        let e = h(-2.0).validate("load 1").unwrap_err().to_string();
+        assert!(
+            e.contains("frequency = -2") && e.contains("positive"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn sweep_frequencies_phase_and_start_must_be_finite_and_in_range() {
+        let s = |f0: f64, f1: f64| TimeFunction::SineSweep {
+            f0,
+            f1,
+            start: 0.0,
+            duration: 1.0,
+        };
+        s(0.5, 5.0).validate("load 1").unwrap();
+        s(5.0, 0.5).validate("load 1").unwrap();
+        for bad in [-1.0, 0.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(rejected(s(bad, 1.0)), "f0", "f0 {bad}");
+            assert_eq!(rejected(s(1.0, bad)), "f1", "f1 {bad}");
+        }
+        let phase = TimeFunction::Harmonic {
+            frequency: 1.0,
+            phase: f64::NAN,
+            start: 0.0,
+        };
+        assert_eq!(rejected(phase), "phase");
+        for f in [
+            TimeFunction::Step { start: f64::NAN },
+            TimeFunction::Impulse {
+                start: f64::INFINITY,
+                duration: 1.0,
+            },
+            TimeFunction::Harmonic {
+                frequency: 1.0,
+                phase: 0.0,
+                start: f64::NEG_INFINITY,
+            },
+        ] {
+            assert_eq!(rejected(f), "start");
+        }
+        // a negative start is a function that began before the run
+        TimeFunction::Step { start: -1.0 }
+            .validate("load 1")
+            .unwrap();
     }
 }
