@@ -149,3 +149,42 @@ fn a_bad_zero_frequency_is_a_usage_error_and_writes_no_json() {
     .refused(&["--zero-frequency"]);
     assert!(!json.exists());
 }
+
+/// A zero threshold must lie below the plant's first flexible mode: on
+/// the SDOF of paper example 1 (0.159 Hz, no rigid-body motion) 0.2 Hz and
+/// 1e9 Hz are refused before the controller is read, 0.1 Hz is accepted;
+/// on the free-floating small station 1e9 Hz (it certified "stable" with
+/// 1860 flexible modes counted as zero) is refused.
+#[test]
+fn a_zero_frequency_inside_the_flexible_spectrum_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("cert.json");
+    let ex1 = root("models/paper_example1.toml");
+    let ctrl1 = root("models/controllers/paper_example1.toml");
+    for (bad, shown) in [
+        ("0.2", "0.2"),
+        ("1e9", "1000000000"),
+        ("-1", "-1"),
+        ("inf", "inf"),
+    ] {
+        let arg = format!("--zero-frequency={bad}");
+        certify(&ex1, Path::new(&ctrl1), &json, &[&arg])
+            .refused(&[&format!("--zero-frequency {shown}")])
+            .no_panic();
+        assert!(!json.exists(), "{bad} wrote the certificate");
+    }
+    certify(&ex1, Path::new(&ctrl1), &json, &["--zero-frequency", "0.2"])
+        .says(&["1.5915e-1 Hz", "first flexible mode"]);
+    certify(&ex1, Path::new(&ctrl1), &json, &["--zero-frequency", "0.1"]).ok();
+    assert!(json.exists());
+    std::fs::remove_file(&json).unwrap();
+    certify(
+        &root("models/station_small.toml"),
+        Path::new(&root("models/controllers/station.toml")),
+        &json,
+        &["--zero-frequency", "1e9"],
+    )
+    .refused(&["--zero-frequency 1000000000", "6 rigid-body motion(s)"])
+    .no_panic();
+    assert!(!json.exists());
+}

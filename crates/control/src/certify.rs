@@ -155,6 +155,56 @@ pub fn stiffness_null_space(
     )
 }
 
+/// An upper bound on the `count`-th lowest eigenvalue of `K φ = λ M φ`
+/// from `count` mutually uncoupled DOFs (no stored entry of `K` or `M`
+/// between any two of them) with `K_ii > 0` and `M_ii > 0`: on their span
+/// the Rayleigh quotient is `Σ x_i² K_ii / Σ x_i² M_ii <= max K_ii/M_ii`,
+/// so by the Courant–Fischer minimax principle at least `count`
+/// eigenvalues lie at or below that maximum. The DOFs are picked greedily
+/// by increasing `K_ii/M_ii` (the tightest bound this choice gives, not
+/// the eigenvalue). `None` when fewer than `count` such DOFs exist. One
+/// pass over the patterns and a sort: no factorization.
+pub fn uncoupled_eigenvalue_bound(k: &SparseMat, m: &SparseMat, count: usize) -> Option<f64> {
+    let n = k.nrows();
+    if count == 0 || m.nrows() != n {
+        return None;
+    }
+    let (dk, dm) = (sparse::diagonal(k), sparse::diagonal(m));
+    let ratio = |i: usize| dk[i] / dm[i];
+    let mut order: Vec<usize> = (0..n)
+        .filter(|&i| dk[i] > 0.0 && dm[i] > 0.0 && ratio(i).is_finite())
+        .collect();
+    order.sort_by(|&a, &b| ratio(a).total_cmp(&ratio(b)));
+    let mut picked = vec![false; n];
+    let mut blocked = vec![false; n];
+    let mut found = 0;
+    for i in order {
+        // either triangle may be stored: check i's column against the
+        // picked DOFs, and block the rows of each picked column
+        let coupled = [k, m].iter().any(|a| {
+            a.symbolic()
+                .row_idx_of_col_raw(i)
+                .iter()
+                .any(|&r| r != i && picked[r])
+        });
+        if blocked[i] || coupled {
+            continue;
+        }
+        picked[i] = true;
+        for a in [k, m] {
+            for &r in a.symbolic().row_idx_of_col_raw(i) {
+                blocked[r] = true;
+            }
+        }
+        found += 1;
+        if found == count {
+            // ascending order: the last one picked has the largest ratio
+            return Some(ratio(i));
+        }
+    }
+    None
+}
+
 /// Sylvester counts of one matrix.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Counts {
@@ -906,5 +956,66 @@ pub fn certify_design_with_rigid_body(
             None,
         )),
         Err(e) => Err(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A free-free chain of 5 unit masses and unit springs, `K` stored
+    /// full or as its lower triangle: eigenvalues `2 − 2cos(jπ/5)`.
+    fn chain(lower: bool) -> (SparseMat, SparseMat) {
+        let n = 5;
+        let mut t = Vec::new();
+        for i in 0..n - 1 {
+            t.push((i, i, 1.0));
+            t.push((i + 1, i + 1, 1.0));
+            t.push((i + 1, i, -1.0));
+            if !lower {
+                t.push((i, i + 1, -1.0));
+            }
+        }
+        let m: Vec<_> = (0..n).map(|i| (i, i, 1.0)).collect();
+        (
+            sparse::from_triplets(n, n, &t),
+            sparse::from_triplets(n, n, &m),
+        )
+    }
+
+    #[test]
+    fn the_uncoupled_bound_is_above_the_eigenvalue_it_bounds() {
+        let exact: Vec<f64> = (0..5)
+            .map(|j| 2.0 - 2.0 * (j as f64 * std::f64::consts::PI / 5.0).cos())
+            .collect();
+        for lower in [false, true] {
+            let (k, m) = chain(lower);
+            // ends (K_ii/M_ii = 1) first, then the middle mass (2); the
+            // neighbours of a picked DOF are coupled to it
+            let got: Vec<Option<f64>> = (1..=4)
+                .map(|c| uncoupled_eigenvalue_bound(&k, &m, c))
+                .collect();
+            assert_eq!(
+                got,
+                [Some(1.0), Some(1.0), Some(2.0), None],
+                "lower {lower}"
+            );
+            for (c, b) in got.iter().enumerate() {
+                if let Some(b) = b {
+                    assert!(
+                        *b >= exact[c],
+                        "λ_{} = {} above its bound {b}",
+                        c + 1,
+                        exact[c]
+                    );
+                }
+            }
+        }
+        let (k, m) = chain(false);
+        assert_eq!(uncoupled_eigenvalue_bound(&k, &m, 0), None);
+        // a massless or stiffness-free DOF gives no bound
+        let zero = sparse::from_triplets(5, 5, &[]);
+        assert_eq!(uncoupled_eigenvalue_bound(&k, &zero, 1), None);
+        assert_eq!(uncoupled_eigenvalue_bound(&zero, &m, 1), None);
     }
 }

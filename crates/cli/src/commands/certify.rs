@@ -7,10 +7,12 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::Args;
 use dashpot_control::certify::{
-    certify_design_with_rigid_body, not_certified, CertifyParams, Verdict,
+    certify_design_with_rigid_body, not_certified, stiffness_null_space,
+    uncoupled_eigenvalue_bound, CertifyParams, Verdict,
 };
 use dashpot_control::spec::{load_controller_file, NodeSets};
 use dashpot_control::ControlError;
+use dashpot_core::SecondOrderSystem;
 
 /// Arguments of `dashpot certify`.
 #[derive(Debug, Args)]
@@ -40,23 +42,29 @@ pub struct CertifyArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Flexible modes of (Kt, Mt) below this frequency count as zero
-    /// modes (the model's rigid-body motions are deflated exactly).
+    /// modes (the model's rigid-body motions are deflated exactly). A
+    /// positive frequency below the plant's first flexible mode: a value at
+    /// or above sqrt(max K_ii/M_ii)/2π over r + 1 mutually uncoupled DOFs
+    /// (r = the plant's rigid-body motions) is refused, since at least
+    /// r + 1 natural frequencies lie below it.
     #[arg(long, value_name = "HZ", default_value_t = CertifyParams::default().zero_frequency_hz)]
     pub zero_frequency: f64,
 }
 
 /// Runs `dashpot certify`.
 pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
+    let f0 = args.zero_frequency;
+    if !(f0.is_finite() && f0 > 0.0) {
+        bail!("--zero-frequency {f0}: must be a positive, finite frequency (Hz)");
+    }
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let sets: NodeSets = crate::model::node_sets(&mesh);
     // the geometry's rigid-body motions, deflated exactly from the counts
     // (the certificate checks which of them the closed loop leaves free)
     let rigid: Vec<Vec<f64>> = dashpot_fem::rigid::rigid_body_vectors(&mesh, &plant.dofs).into();
     drop(mesh);
+    check_zero_frequency(f0, &plant, &rigid)?;
     let spec = load_controller_file(&args.controller, &sets)?;
-    if !(args.zero_frequency.is_finite() && args.zero_frequency > 0.0) {
-        bail!("--zero-frequency {} must be positive", args.zero_frequency);
-    }
     let params = CertifyParams {
         zero_frequency_hz: args.zero_frequency,
         ..CertifyParams::default()
@@ -129,6 +137,43 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     }
     if cert.verdict == Verdict::NotCertified {
         bail!("not certified: {}", cert.reason);
+    }
+    Ok(())
+}
+
+/// Refuses a zero threshold `f0` that reaches into the plant's flexible
+/// spectrum. With `r` rigid-body motions (the candidates that are null
+/// vectors of K), `r + 1` mutually uncoupled DOFs bound `λ_{r+1}` from
+/// above (`uncoupled_eigenvalue_bound`): at or above that frequency at
+/// least one mode that is not a rigid-body motion would count as zero, and
+/// a negative eigenvalue within the threshold would go undetected.
+fn check_zero_frequency(
+    f0: f64,
+    plant: &SecondOrderSystem,
+    rigid: &[Vec<f64>],
+) -> anyhow::Result<()> {
+    let r = if rigid.is_empty() {
+        0
+    } else {
+        // on a failure, every candidate may be free (a looser bound)
+        stiffness_null_space(&plant.K, &plant.M, rigid, &CertifyParams::default())
+            .map_or(rigid.len(), |ns| ns.vectors.len())
+    };
+    let Some(lambda) = uncoupled_eigenvalue_bound(&plant.K, &plant.M, r + 1) else {
+        return Ok(());
+    };
+    let cap = lambda.sqrt() / (2.0 * std::f64::consts::PI);
+    if f0 >= cap {
+        bail!(
+            "--zero-frequency {f0}: not below the plant's first flexible mode: the plant has \
+             {r} rigid-body motion(s) and at least {} natural frequencies at or below \
+             {cap:.4e} Hz (Rayleigh bound on {} uncoupled DOFs), so a mode that is not a \
+             rigid-body motion would count as zero; give a threshold below {cap:.4e} Hz \
+             (default {} Hz)",
+            r + 1,
+            r + 1,
+            CertifyParams::default().zero_frequency_hz
+        );
     }
     Ok(())
 }
