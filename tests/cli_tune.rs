@@ -13,7 +13,8 @@
 //! - On a free-floating 12-mass chain (a rigid-body mode) the modal path
 //!   (`--modes N`: dashpot-modal's lowest N modes, residual correction)
 //!   converges to the exact path and to the direct check as N grows.
-//! - Bad input: an unknown node, a missing DOF, mass ≤ 0, a band above the
+//! - Bad input: an unknown node, a missing DOF, mass ≤ 0 or above the
+//!   plant's total mass, --check-points outside 3..=100000, a band above the
 //!   modes computed: non-zero exit, a message naming it, no file written.
 mod cli_common;
 
@@ -216,6 +217,32 @@ fn bad_input_is_refused_and_writes_nothing() {
         (&sdof, "--at 1:uz --mass 0.1 --band 0.5:1.5", "no free uz"),
         (&sdof, "--at 1:ux --mass 0 --band 0.5:1.5", "mass"),
         (&sdof, "--at 1:ux --mass -1 --band 0.5:1.5", "mass"),
+        // heavier than the whole structure (2 kg)
+        (
+            &sdof,
+            "--at 1:ux --mass 1e30 --band 0.5:1.5",
+            "--mass 1000000000000000000000000000000 kg exceeds the total mass",
+        ),
+        (
+            &sdof,
+            "--at 1:ux --mass 2.5 --band 0.5:1.5",
+            "--mass 2.5 kg exceeds the total mass",
+        ),
+        (
+            &station,
+            "--at 101:uz --mass 1e12 --band 0.1:0.3",
+            "exceeds the total mass",
+        ),
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:1.5 --check-points 100001",
+            "--check-points 100001",
+        ),
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:1.5 --check-points 2",
+            "--check-points 2",
+        ),
         // three modes computed (0, 0.340, 0.668 Hz), band reaching 0.9 Hz
         (
             &free12,

@@ -35,6 +35,9 @@ use serde_json::json;
 /// Hessenberg form) unless `--modes` is given.
 pub const EXACT_MAX_DOF: usize = 32;
 
+/// Most frequencies of each grid of the direct check (as `report --frf-points`).
+const MAX_CHECK_POINTS: usize = 100_000;
+
 /// Default number of modes of the modal receptance model.
 const DEFAULT_MODES: usize = 20;
 
@@ -68,7 +71,9 @@ pub struct TuneArgs {
     /// or `lab_end:uz`.
     #[arg(long, value_name = "NODE:DIR")]
     pub at: String,
-    /// Absorber (virtual) mass budget mc in kg, > 0.
+    /// Absorber (virtual) mass budget mc in kg: positive and at most the
+    /// plant's total mass (as `dashpot info` reports it); usual absorbers
+    /// are a few percent of the targeted mode's effective mass.
     #[arg(long, value_name = "KG")]
     pub mass: f64,
     /// Frequency band LO:HI in Hz over which the peak is minimised.
@@ -92,7 +97,7 @@ pub struct TuneArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Frequencies of the direct check, per grid (one over the band, one
-    /// fine grid within ±2 % of the tuned peak).
+    /// fine grid within ±2 % of the tuned peak): 3 to 100000.
     #[arg(long, value_name = "N", default_value_t = 60)]
     pub check_points: usize,
 }
@@ -233,8 +238,11 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     }
     let band_hz = parse_band(&args.band)?;
     let band = (2.0 * PI * band_hz.0, 2.0 * PI * band_hz.1);
-    if args.check_points < 3 {
-        bail!("--check-points must be at least 3");
+    if !(3..=MAX_CHECK_POINTS).contains(&args.check_points) {
+        bail!(
+            "--check-points {}: must be 3 to {MAX_CHECK_POINTS} (one sparse factorization per point and grid)",
+            args.check_points
+        );
     }
     if args.modes == Some(0) {
         bail!("--modes must be at least 1");
@@ -243,6 +251,18 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     plant
         .validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
+    // an absorber heavier than the whole structure is not an absorber (and
+    // 1e30 kg only makes the closed loop's numbers meaningless)
+    let (total_mass, _) = dashpot_fem::summary::mass_properties(&mesh);
+    if total_mass > 0.0 && args.mass > total_mass {
+        bail!(
+            "--mass {} kg exceeds the total mass of {} ({total_mass:.6e} kg): \
+             an absorber is a fraction of the structure it damps \
+             (usually a few percent of the targeted mode's effective mass)",
+            args.mass,
+            args.model.display()
+        );
+    }
     let at = locate(&args.at, "--at", &args.model, &mesh, &plant)?;
     let resp = match &args.response {
         Some(r) => locate(r, "--response", &args.model, &mesh, &plant)?,
