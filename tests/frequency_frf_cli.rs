@@ -254,3 +254,33 @@ fn channel_errors_name_the_node_or_dof_and_write_nothing() {
         assert!(!dir.path().join("h.csv").exists() && !dir.path().join("h.json").exists());
     }
 }
+
+/// `--compare` checks fast or krylov against direct: with direct (given,
+/// or the default) it has nothing to compare and is refused before any
+/// solve, with no file written; with fast it prints the comparison.
+#[test]
+fn compare_with_the_direct_method_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    let base = [
+        "frf", &model, "--input", "1:ux", "--output", "1:ux", "--points", "5", "--json", "h.json",
+    ];
+    for extra in [&["--method", "direct", "--compare"][..], &["--compare"][..]] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        dashpot(dir.path(), &args)
+            .refused(&["--compare", "--method direct", "--method fast --compare"])
+            .no_panic();
+        assert!(
+            !dir.path().join("h.json").exists(),
+            "{extra:?} wrote h.json"
+        );
+    }
+    let args: Vec<&str> = base
+        .iter()
+        .chain(&["--method", "fast", "--modes", "1", "--compare"])
+        .copied()
+        .collect();
+    let out = dashpot(dir.path(), &args).ok();
+    assert!(out.stdout.contains("fast vs direct"), "{}", out.stdout);
+    assert!(read_json(&dir.path().join("h.json"))["fast_vs_direct"].is_object());
+}

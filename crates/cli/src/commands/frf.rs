@@ -71,7 +71,9 @@ METHODS
           is slower than direct (benches/results/frf.md); it warns when it
           stops uncertified. Use direct or fast for production numbers.
   both    direct and fast; prints max |H_fast − H_direct| / max |H_direct|.
-  --compare (with krylov or fast) also runs direct and prints the error.
+  --compare (with krylov or fast) also runs direct and prints the error; with
+          direct (the default method) there is nothing to compare and it is
+          refused; both already prints the comparison.
 
 EXAMPLES
   dashpot frf models/station_small.toml --input 101:uz --output 101:uz --output 205:uy:acc
@@ -110,7 +112,9 @@ pub struct FrfArgs {
     /// Krylov: cap on the number of expansion points (factorizations).
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub max_points: usize,
-    /// Also run the direct method and print the approximate method's error against it.
+    /// With --method fast or krylov: also run the direct method and print the
+    /// approximate method's error against it (refused with direct, the
+    /// reference itself; both compares already).
     #[arg(long)]
     pub compare: bool,
     /// Write the response as CSV: f, ω, then re/im/abs per method and channel pair.
@@ -335,6 +339,13 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     }
     if args.max_points == 0 {
         bail!("--max-points must be at least 1");
+    }
+    if args.compare && args.method == Method::Direct {
+        bail!(
+            "--compare with --method direct: --compare checks an approximate method \
+             (fast or krylov) against direct, and direct is the reference itself; \
+             use --method fast --compare, --method krylov --compare or --method both"
+        );
     }
     let t = Instant::now();
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
