@@ -199,3 +199,65 @@ fn every_mode_of_a_small_station_is_found_and_proven() {
         assert!((sum - 1.0).abs() < 1e-6, "direction {d}: {sum}");
     }
 }
+
+/// Every file and folder below `dir`, relative, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `--vtu` paths that cannot be written are refused before the solve (no
+/// mode table on stdout) and leave nothing behind; a missing folder is
+/// made, as the help's example `--vtu shapes/mode` shows.
+#[test]
+fn an_unwritable_vtu_path_is_refused_before_the_solve() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    std::fs::write(dir.path().join("afile"), "x").unwrap();
+    std::fs::create_dir(dir.path().join("shape.pvd")).unwrap();
+    let before = tree(dir.path());
+    for (vtu, says) in [
+        ("afile/shape", "afile is not a folder"),
+        ("afile/deeper/shape", "afile is not a folder"),
+        ("shape", "shape.pvd is a folder"),
+    ] {
+        let out = dashpot()
+            .current_dir(dir.path())
+            .args(["modes", &model, "--count", "1", "--vtu", vtu])
+            .run()
+            .refused(&[&format!("--vtu {vtu}"), says])
+            .no_panic();
+        assert!(
+            !out.stdout.contains("completeness"),
+            "{vtu}: solved before refusing: {}",
+            out.stdout
+        );
+        assert_eq!(tree(dir.path()), before, "{vtu} left something behind");
+    }
+    dashpot()
+        .current_dir(dir.path())
+        .args([
+            "-q",
+            "modes",
+            &model,
+            "--count",
+            "1",
+            "--vtu",
+            "new/sub/mode",
+        ])
+        .run()
+        .ok();
+    assert!(dir.path().join("new/sub/mode-001.vtu").is_file());
+    assert!(dir.path().join("new/sub/mode.pvd").is_file());
+}

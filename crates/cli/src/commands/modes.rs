@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 use clap::Args;
 use dashpot_core::{Dof, DofMap};
 use dashpot_modal::{
@@ -59,7 +59,9 @@ pub struct ModesArgs {
     /// Write the modes as JSON.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// Write mode shapes: FILE-001.vtu, FILE-002.vtu, … and FILE.pvd.
+    /// Write mode shapes: FILE-001.vtu, FILE-002.vtu, … and FILE.pvd. A
+    /// missing folder of FILE is made (after the solve); a path that
+    /// cannot be written is refused before the solve.
     #[arg(long, value_name = "FILE")]
     pub vtu: Option<PathBuf>,
     /// Lanczos block size.
@@ -79,6 +81,8 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     if args.damped {
         return super::damped::run(args);
     }
+    // an unwritable --vtu fails here, not after the solve
+    let shapes = args.vtu.as_deref().map(ShapeOutput::check).transpose()?;
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     sys.validate_structure()
         .with_context(|| format!("{}: invalid system", args.model.display()))?;
@@ -119,8 +123,8 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         write_json(path, &result, &part, &check, &sys.dofs)?;
     }
-    if let Some(path) = &args.vtu {
-        write_shapes(path, &mesh, &sys.dofs, &result)?;
+    if let Some(out) = &shapes {
+        out.write(&mesh, &sys.dofs, &result)?;
     }
     Ok(())
 }
@@ -334,38 +338,124 @@ fn write_json(
     Ok(())
 }
 
-/// `out.vtu` → `out-001.vtu`, … (beside it) and `out.pvd`.
-fn write_shapes(
-    path: &Path,
-    mesh: &dashpot_fem::Mesh,
-    map: &DofMap,
-    r: &ModalResult,
-) -> anyhow::Result<()> {
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "modes".into());
-    let dir = path.parent().unwrap_or(Path::new(""));
-    if !dir.as_os_str().is_empty() {
-        // `--vtu shapes/mode`: the folder is made, as the example shows
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+/// Where `--vtu FILE` writes: `FILE-001.vtu`, … beside `FILE.pvd`, in
+/// FILE's folder, made if missing (`--vtu shapes/mode`, as the example
+/// shows).
+struct ShapeOutput {
+    /// `--vtu` as given.
+    path: PathBuf,
+    stem: String,
+    dir: PathBuf,
+}
+
+impl ShapeOutput {
+    /// Refuses, before anything is computed or created, a path whose
+    /// files cannot be written: no file name, a folder (or one of its
+    /// ancestors) that is a file, a `.pvd` that is a folder, a folder in
+    /// which no file can be created.
+    fn check(path: &Path) -> anyhow::Result<ShapeOutput> {
+        let flag = format!("--vtu {}", path.display());
+        let Some(stem) = path
+            .file_stem()
+            .filter(|_| path.file_name().is_some())
+            .map(|s| s.to_string_lossy().into_owned())
+        else {
+            bail!("{flag}: expected a file name (mode shapes go to FILE-001.vtu, … and FILE.pvd)");
+        };
+        let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
+        // the nearest existing folder: the files' folder, or where it is made
+        let mut existing = dir.as_path();
+        while !existing.as_os_str().is_empty() && !existing.exists() {
+            existing = existing.parent().unwrap_or(Path::new(""));
+        }
+        let shown = if existing.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            existing
+        };
+        if !shown.is_dir() {
+            bail!(
+                "{flag}: {} is not a folder, so the mode shapes cannot be written below it",
+                shown.display()
+            );
+        }
+        let pvd = path.with_extension("pvd");
+        if pvd.is_dir() {
+            bail!(
+                "{flag}: {} is a folder, not the collection file to write",
+                pvd.display()
+            );
+        }
+        // a folder that takes no new file (read-only, no permission)
+        let probe = dashpot_core::atomic::temp_path(&shown.join(format!("{stem}.pvd")));
+        std::fs::File::create(&probe)
+            .with_context(|| format!("{flag}: cannot create files in {}", shown.display()))?;
+        let _ = std::fs::remove_file(&probe);
+        Ok(ShapeOutput {
+            path: path.to_path_buf(),
+            stem,
+            dir,
+        })
     }
-    let mut entries = Vec::with_capacity(r.modes.len());
-    for m in &r.modes {
-        let file = dir.join(format!("{stem}-{:03}.vtu", m.index));
-        let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
-        dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
-            .context("cannot write a mode shape")?;
-        entries.push((m.index as f64, file));
+
+    /// Makes the missing folders and writes the shapes and the `.pvd`; on
+    /// any error the files written and the folders made are removed.
+    fn write(&self, mesh: &dashpot_fem::Mesh, map: &DofMap, r: &ModalResult) -> anyhow::Result<()> {
+        let mut made: Vec<PathBuf> = Vec::new();
+        let mut written: Vec<PathBuf> = Vec::new();
+        let result = self.write_into(mesh, map, r, &mut made, &mut written);
+        if result.is_err() {
+            for f in &written {
+                let _ = std::fs::remove_file(f);
+            }
+            // innermost first; remove_dir leaves a folder someone filled
+            for d in made.iter().rev() {
+                let _ = std::fs::remove_dir(d);
+            }
+        }
+        result
     }
-    let pvd = path.with_extension("pvd");
-    dashpot_io::vtu::write_pvd_file(&entries, &pvd)
-        .context("cannot write the mode-shape collection")?;
-    eprintln!(
-        "wrote {} mode shape(s) and {}",
-        entries.len(),
-        pvd.display()
-    );
-    Ok(())
+
+    fn write_into(
+        &self,
+        mesh: &dashpot_fem::Mesh,
+        map: &DofMap,
+        r: &ModalResult,
+        made: &mut Vec<PathBuf>,
+        written: &mut Vec<PathBuf>,
+    ) -> anyhow::Result<()> {
+        let missing: Vec<&Path> = self
+            .dir
+            .ancestors()
+            .take_while(|d| !d.as_os_str().is_empty() && !d.exists())
+            .collect();
+        for d in missing.into_iter().rev() {
+            std::fs::create_dir(d).with_context(|| {
+                format!(
+                    "--vtu {}: cannot create the folder {}",
+                    self.path.display(),
+                    d.display()
+                )
+            })?;
+            made.push(d.to_path_buf());
+        }
+        let mut entries = Vec::with_capacity(r.modes.len());
+        for m in &r.modes {
+            let file = self.dir.join(format!("{}-{:03}.vtu", self.stem, m.index));
+            let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
+            dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
+                .context("cannot write a mode shape")?;
+            written.push(file.clone());
+            entries.push((m.index as f64, file));
+        }
+        let pvd = self.path.with_extension("pvd");
+        dashpot_io::vtu::write_pvd_file(&entries, &pvd)
+            .context("cannot write the mode-shape collection")?;
+        eprintln!(
+            "wrote {} mode shape(s) and {}",
+            entries.len(),
+            pvd.display()
+        );
+        Ok(())
+    }
 }
