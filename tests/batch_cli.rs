@@ -295,3 +295,111 @@ fn petsc_export_reads_back_to_the_assembled_matrices() {
     ])
     .refused(&["bad.toml", "bogus"]);
 }
+
+/// A one-analysis (`info`) study over Example 1 in `dir/{file}`: fast
+/// cases. `sweep` is the `[sweep.model]` body.
+fn write_info_batch(dir: &Path, file: &str, name: &str, sweep: &str) -> PathBuf {
+    let m = root().join("models");
+    let text = format!(
+        "name = {name:?}\nmodel = {:?}\ncontroller = {:?}\nanalyses = [\"info\"]\n[sweep.model]\n{sweep}\n",
+        m.join("paper_example1.toml").display().to_string(),
+        m.join("controllers/paper_example1.toml").display().to_string(),
+    );
+    let p = dir.join(file);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn case_dirs(out: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(out.join("cases"))
+        .map(|rd| {
+            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_used_output_folder_refuses_another_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_info_batch(
+        dir.path(),
+        "a.toml",
+        "masses",
+        "\"chain.masses.0\" = [1.0, 2.0, 3.0]",
+    );
+    let b = write_info_batch(
+        dir.path(),
+        "b.toml",
+        "springs",
+        "\"chain.link.0.k\" = [5.0, 6.0]",
+    );
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    run(["batch", a.to_str().unwrap(), "--out", o]).ok();
+    let before = case_dirs(&out);
+    assert_eq!(before.len(), 3);
+    let summary = std::fs::read(out.join("summary.csv")).unwrap();
+    // another study: refused before anything is written, naming the
+    // folder, both studies and what to do
+    run(["batch", b.to_str().unwrap(), "--out", o])
+        .refused(&[
+            o,
+            "another study",
+            "`masses`",
+            "`springs`",
+            "model.chain.link.0.k",
+            "--out",
+        ])
+        .no_panic();
+    run([
+        "batch",
+        b.to_str().unwrap(),
+        "--out",
+        o,
+        "--resume",
+        "--shard",
+        "1/2",
+    ])
+    .refused(&[o, "another study"]);
+    assert_eq!(case_dirs(&out), before);
+    assert_eq!(std::fs::read(out.join("summary.csv")).unwrap(), summary);
+    // the same study again (resumed): its finished cases are kept
+    let r = run(["batch", a.to_str().unwrap(), "--out", o, "--resume"]).ok();
+    assert!(
+        r.stdout.contains("(0 run now, 3 already done)"),
+        "{}",
+        r.stdout
+    );
+    // a fresh folder takes the other study
+    let fresh = dir.path().join("fresh");
+    run([
+        "batch",
+        b.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ])
+    .ok();
+    assert_eq!(case_dirs(&fresh).len(), 2);
+    // and merging the two studies' folders is refused, naming both
+    let merged = dir.path().join("merged");
+    run([
+        "batch",
+        "--merge",
+        o,
+        fresh.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ])
+    .refused(&[
+        o,
+        fresh.to_str().unwrap(),
+        "different studies",
+        "model.chain.masses.0",
+        "model.chain.link.0.k",
+    ])
+    .no_panic();
+    assert!(!merged.exists());
+}

@@ -509,3 +509,151 @@ fn memory_budget_is_never_exceeded() {
         .contains("exceeds the memory budget"));
     assert_eq!(skipped[0].dof, Some(20_000_000));
 }
+
+/// The case folders under `out/cases`, sorted.
+fn case_dirs(out: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(out.join("cases"))
+        .map(|rd| {
+            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn an_output_folder_takes_only_the_same_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = setup(dir.path(), "[1, 2, 3]", "[0]");
+    let out = dir.path().join("out");
+    let fake = Arc::new(FakeModes::new(dir.path().join("calls.log")));
+    run(&spec, fake.clone(), options(&out, 1, Shard::ALL, false));
+    let before = case_dirs(&out);
+    assert_eq!(before.len(), 3);
+    let plan = std::fs::read(out.join("plan.json")).unwrap();
+
+    // another study (other sweep keys) into the same folder is refused,
+    // naming the folder, both studies and the way out; nothing is written
+    let other_dir = dir.path().join("other");
+    std::fs::create_dir(&other_dir).unwrap();
+    std::fs::write(other_dir.join("m.toml"), "[chain]\nx = 0\nz = 0\n").unwrap();
+    std::fs::write(
+        other_dir.join("other.toml"),
+        "name = \"other\"\nmodel = \"m.toml\"\nanalyses = [\"modes\"]\n[sweep.model]\nchain.z = [7, 8]\n",
+    )
+    .unwrap();
+    let other = BatchSpec::from_file(&other_dir.join("other.toml")).unwrap();
+    for resume in [false, true] {
+        let e = Runner {
+            spec: &other,
+            analyses: vec![fake.clone()],
+            sizer: None,
+            options: options(&out, 1, Shard::ALL, resume),
+        }
+        .run()
+        .unwrap_err();
+        let msg = e.to_string();
+        for needle in [
+            out.display().to_string().as_str(),
+            "another study",
+            "`study`",
+            "model.chain.x",
+            "`other`",
+            "model.chain.z",
+            "--out",
+        ] {
+            assert!(msg.contains(needle), "{needle:?} not in: {msg}");
+        }
+    }
+    assert_eq!(case_dirs(&out), before);
+    assert_eq!(std::fs::read(out.join("plan.json")).unwrap(), plan);
+
+    // the same study with fewer values: its finished cases are kept and
+    // resumed; the dropped case stays on disk but is in no summary
+    let narrowed = setup(dir.path(), "[1, 2]", "[0]");
+    let info = run(&narrowed, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!((info.ran, info.resumed, info.ok), (0, 2, 2));
+    assert_eq!(case_dirs(&out), before);
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let m = summary::merge(std::slice::from_ref(&out), &dir.path().join("merged")).unwrap();
+    assert_eq!((m.merged, m.not_in_plan), (2, 1));
+    // ... and with more values again, the third case's result is reused
+    let widened = setup(dir.path(), "[1, 2, 3, 4]", "[0]");
+    let info = run(&widened, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!((info.ran, info.resumed, info.ok), (1, 3, 4));
+
+    // case folders without a plan are not taken as this study's either
+    std::fs::remove_file(out.join("plan.json")).unwrap();
+    let e = Runner {
+        spec: &widened,
+        analyses: vec![fake.clone()],
+        sizer: None,
+        options: options(&out, 1, Shard::ALL, true),
+    }
+    .run()
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("no plan.json") && e.to_string().contains(&*out.to_string_lossy()),
+        "{e}"
+    );
+    assert!(!out.join("plan.json").exists());
+}
+
+#[test]
+fn merge_refuses_folders_of_different_studies() {
+    let dir = tempfile::tempdir().unwrap();
+    let fake = Arc::new(FakeModes::new(dir.path().join("calls.log")));
+    // shard 0 of a study over x and y ...
+    let a = dir.path().join("a");
+    let spec = setup(dir.path(), "[1, 2, 3]", "[0]");
+    run(
+        &spec,
+        fake.clone(),
+        options(&a, 1, Shard::new(0, 2).unwrap(), false),
+    );
+    // ... and shard 1 of a study over x only (other keys: other ids)
+    let b_dir = dir.path().join("b_spec");
+    std::fs::create_dir(&b_dir).unwrap();
+    std::fs::write(b_dir.join("m.toml"), "[chain]\nx = 0\ny = 0\n").unwrap();
+    std::fs::write(
+        b_dir.join("study.toml"),
+        "model = \"m.toml\"\nanalyses = [\"modes\"]\n[sweep.model]\nchain.x = [1, 2, 3]\n",
+    )
+    .unwrap();
+    let spec_b = BatchSpec::from_file(&b_dir.join("study.toml")).unwrap();
+    let b = dir.path().join("b");
+    run(
+        &spec_b,
+        fake.clone(),
+        options(&b, 1, Shard::new(1, 2).unwrap(), false),
+    );
+
+    let merged = dir.path().join("merged");
+    let e = summary::merge(&[a.clone(), b.clone()], &merged).unwrap_err();
+    let msg = e.to_string();
+    for needle in [
+        a.display().to_string().as_str(),
+        b.display().to_string().as_str(),
+        "different studies",
+        "model.chain.y",
+    ] {
+        assert!(msg.contains(needle), "{needle:?} not in: {msg}");
+    }
+    assert!(!merged.exists(), "a refused merge writes nothing");
+
+    // a folder without a plan is judged by its results' parameters
+    std::fs::remove_file(b.join("plan.json")).unwrap();
+    let msg = summary::merge(&[a.clone(), b.clone()], &merged)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("different studies") && msg.contains("result.json"),
+        "{msg}"
+    );
+    assert!(!merged.exists());
+    // one study's shards still merge
+    let info = summary::merge(std::slice::from_ref(&a), &merged).unwrap();
+    assert_eq!(info.merged, 2);
+}

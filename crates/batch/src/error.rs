@@ -44,6 +44,11 @@ pub enum BatchError {
     /// A results file could not be parsed.
     #[error("{path}: {message}", path = path.display())]
     Results { path: PathBuf, message: String },
+    /// Output folders of different studies: a run into a folder that holds
+    /// another study's results, or a merge of two studies. The message
+    /// names the folders and what differs.
+    #[error("{0}")]
+    Study(String),
 }
 
 impl BatchError {

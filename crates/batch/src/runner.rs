@@ -323,6 +323,7 @@ impl Runner<'_> {
         let spec = self.spec;
         let cases = expand(spec)?;
         let mine = o.shard.select(&cases);
+        summary::check_output_folder(&o.out, spec)?;
         std::fs::create_dir_all(o.out.join("cases")).map_err(|e| BatchError::io(&o.out, e))?;
         summary::write_plan(&o.out.join("plan.json"), spec, &cases)?;
 

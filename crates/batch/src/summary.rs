@@ -1,7 +1,7 @@
 //! Summaries: the figures read from each case's analysis outputs, the
 //! plan of a batch, `summary.csv` / `summary.json`, and merging the
 //! results of several shards (or runs) into one summary.
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -94,6 +94,146 @@ pub fn dof_from_outputs(outputs: &[(String, Value)]) -> Option<usize> {
                 .and_then(Value::as_u64)
         })
         .map(|d| d as usize)
+}
+
+/// What an output folder's `plan.json` says about the study it holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// The batch's name.
+    pub name: String,
+    /// The parameter names in dimension order (the summary's columns).
+    pub params: Vec<String>,
+    /// The sweep keys (parameter names), sorted: they make up the case
+    /// ids, so two plans with other keys are two different studies.
+    pub keys: Vec<String>,
+    /// The ids of every case of the plan.
+    pub ids: Vec<String>,
+}
+
+impl Plan {
+    /// Reads a `plan.json`; `None` when there is no such file.
+    pub fn read(path: &Path) -> Result<Option<Plan>> {
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(BatchError::io(path, e)),
+        };
+        let bad = |message: String| BatchError::Results {
+            path: path.to_path_buf(),
+            message: format!("not a batch plan: {message}"),
+        };
+        let plan: Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let dims = plan
+            .get("dimensions")
+            .and_then(Value::as_array)
+            .ok_or_else(|| bad("no `dimensions` list".into()))?;
+        let mut keys = Vec::with_capacity(dims.len());
+        for d in dims {
+            let name = d
+                .get("name")
+                .and_then(Value::as_str)
+                .ok_or_else(|| bad("a dimension without a `name`".into()))?;
+            keys.push(name.to_string());
+        }
+        let params = keys.clone();
+        keys.sort();
+        let ids = plan
+            .get("cases")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+            .filter_map(|c| c.get("id").and_then(Value::as_str).map(str::to_string))
+            .collect();
+        Ok(Some(Plan {
+            name: plan
+                .get("name")
+                .and_then(Value::as_str)
+                .unwrap_or("?")
+                .to_string(),
+            params,
+            keys,
+            ids,
+        }))
+    }
+}
+
+/// The sweep keys of a spec (its dimensions' names), sorted as in
+/// [`Plan::keys`].
+pub fn study_keys(spec: &BatchSpec) -> Vec<String> {
+    let mut keys: Vec<String> = spec.dimensions.iter().map(|d| d.name()).collect();
+    keys.sort();
+    keys
+}
+
+/// `` `name` with sweep keys a, b `` for messages.
+fn study_text(name: Option<&str>, keys: &[String]) -> String {
+    let keys = if keys.is_empty() {
+        "no sweep keys".to_string()
+    } else {
+        format!("sweep keys {}", keys.join(", "))
+    };
+    match name {
+        Some(n) => format!("`{n}` with {keys}"),
+        None => format!("results with {keys}"),
+    }
+}
+
+/// ` (only A sweeps x; only B sweeps y)`, the keys that differ.
+fn key_difference(a_name: &str, a: &[String], b_name: &str, b: &[String]) -> String {
+    let only_in = |x: &[String], y: &[String]| -> Vec<String> {
+        x.iter().filter(|k| !y.contains(k)).cloned().collect()
+    };
+    let mut parts = Vec::new();
+    for (name, keys) in [(a_name, only_in(a, b)), (b_name, only_in(b, a))] {
+        if !keys.is_empty() {
+            parts.push(format!("only {name} sweeps {}", keys.join(", ")));
+        }
+    }
+    format!(" ({})", parts.join("; "))
+}
+
+/// Checks that the output folder `out` may take the results of `spec`:
+/// it is new, or empty, or holds the results of the same study (the same
+/// sweep keys; the values may differ: the case ids of the values they
+/// share are the same, so `--resume` keeps those cases). A folder that
+/// holds another study's results, or case folders without a plan, is
+/// refused, naming the folder, both studies and what to do; nothing is
+/// written then.
+pub fn check_output_folder(out: &Path, spec: &BatchSpec) -> Result<()> {
+    let plan_path = out.join("plan.json");
+    let d = out.display();
+    match Plan::read(&plan_path)? {
+        Some(plan) => {
+            let keys = study_keys(spec);
+            if plan.keys != keys {
+                return Err(BatchError::Study(format!(
+                    "output folder {d} holds the results of another study, {}, not {}{}: \
+                     its case folders would mix with this study's. Give a fresh folder with \
+                     --out, or delete {d} if its results are no longer needed",
+                    study_text(Some(&plan.name), &plan.keys),
+                    study_text(Some(&spec.name), &keys),
+                    key_difference("the folder's study", &plan.keys, "this one", &keys),
+                )));
+            }
+        }
+        None => {
+            let cases = out.join("cases");
+            let used = match std::fs::read_dir(&cases) {
+                Ok(mut rd) => rd.next().is_some(),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+                Err(e) => return Err(BatchError::io(&cases, e)),
+            };
+            if used {
+                return Err(BatchError::Study(format!(
+                    "output folder {d} holds case folders ({}) but no plan.json, so whose \
+                     results they are is unknown. Give a fresh folder with --out, or delete {d} \
+                     if its results are no longer needed",
+                    cases.display()
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Writes `plan.json`: every case of the batch with its id, position,
@@ -259,61 +399,91 @@ pub struct MergeInfo {
     pub missing: Vec<String>,
     /// Cases with results in more than one folder (the most recent kept).
     pub duplicates: usize,
+    /// Case results left out because their folder's plan does not list
+    /// them (cases of an earlier run of the study with other values).
+    pub not_in_plan: usize,
     pub ok: usize,
     pub failed: usize,
     pub skipped: usize,
+}
+
+/// The study of a merge input, for the check that all inputs hold one.
+struct Reference {
+    /// The folder (or results file) the keys were read from.
+    source: PathBuf,
+    /// The study's name, when its plan gives one.
+    name: Option<String>,
+    keys: Vec<String>,
+}
+
+impl Reference {
+    /// Refuses `other` when it sweeps other keys.
+    fn check(&self, other: &Reference) -> Result<()> {
+        if self.keys == other.keys {
+            return Ok(());
+        }
+        let (a, b) = (self.source.display(), other.source.display());
+        Err(BatchError::Study(format!(
+            "cannot merge {a} and {b}: they hold different studies: {a} has {}, {b} has {}{}. \
+             Merge only the output folders of one batch spec",
+            study_text(self.name.as_deref(), &self.keys),
+            study_text(other.name.as_deref(), &other.keys),
+            key_difference(&a.to_string(), &self.keys, &b.to_string(), &other.keys),
+        )))
+    }
 }
 
 /// Merges the results of several output folders (shards of one batch, or
 /// runs of one batch on different machines) into one `summary.csv` and
 /// `summary.json` in `out`. Reads every `cases/*/result.json`, so it works
 /// for shards that were killed before writing their summary; reports the
-/// cases of the plan that have no result.
+/// cases of the plan that have no result. A folder with a `plan.json`
+/// contributes only the cases its plan lists. Folders of different
+/// studies (other sweep keys) are refused before anything is written.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
     let mut by_id: BTreeMap<String, CaseResult> = BTreeMap::new();
     let mut info = MergeInfo::default();
     let mut plan_ids: Vec<String> = Vec::new();
+    let mut seen_in_plans: HashSet<String> = HashSet::new();
     let mut params: Vec<String> = Vec::new();
     let mut analyses: Vec<String> = Vec::new();
     let mut name = String::from("merged");
+    let mut reference: Option<Reference> = None;
+    let mut check = |r: Reference| -> Result<()> {
+        match &reference {
+            Some(first) => first.check(&r),
+            None => {
+                reference = Some(r);
+                Ok(())
+            }
+        }
+    };
     for dir in dirs {
         let plan_path = dir.join("plan.json");
-        if plan_path.exists() {
-            let text =
-                std::fs::read_to_string(&plan_path).map_err(|e| BatchError::io(&plan_path, e))?;
-            let plan: Value = serde_json::from_str(&text).map_err(|e| BatchError::Results {
-                path: plan_path.clone(),
-                message: e.to_string(),
+        let plan = Plan::read(&plan_path)?;
+        if let Some(p) = &plan {
+            check(Reference {
+                source: dir.clone(),
+                name: Some(p.name.clone()),
+                keys: p.keys.clone(),
             })?;
-            if let Some(n) = plan.get("name").and_then(Value::as_str) {
-                name = n.to_string();
-            }
+            name = p.name.clone();
             if params.is_empty() {
-                params = plan
-                    .get("dimensions")
-                    .and_then(Value::as_array)
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|d| d.get("name").and_then(Value::as_str).map(str::to_string))
-                    .collect();
+                params = p.params.clone();
             }
-            for c in plan
-                .get("cases")
-                .and_then(Value::as_array)
-                .into_iter()
-                .flatten()
-            {
-                if let Some(id) = c.get("id").and_then(Value::as_str) {
-                    if !plan_ids.iter().any(|p| p == id) {
-                        plan_ids.push(id.to_string());
-                    }
+            for id in &p.ids {
+                if seen_in_plans.insert(id.clone()) {
+                    plan_ids.push(id.clone());
                 }
             }
         }
+        let in_plan: Option<HashSet<&str>> = plan
+            .as_ref()
+            .map(|p| p.ids.iter().map(String::as_str).collect());
         let cases_dir = dir.join("cases");
         let entries = match std::fs::read_dir(&cases_dir) {
             Ok(e) => e,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound && plan_path.exists() => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && plan.is_some() => continue,
             Err(e) => return Err(BatchError::io(&cases_dir, e)),
         };
         for entry in entries {
@@ -323,6 +493,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
                 continue;
             }
             let r = CaseResult::read(&path)?;
+            match &in_plan {
+                Some(ids) => {
+                    if !ids.contains(r.id.as_str()) {
+                        info.not_in_plan += 1;
+                        continue;
+                    }
+                }
+                None => {
+                    let mut keys: Vec<String> = r.params.keys().cloned().collect();
+                    keys.sort();
+                    check(Reference {
+                        source: path.clone(),
+                        name: None,
+                        keys,
+                    })?;
+                }
+            }
             for a in &r.analyses {
                 if a.name != "size" && !analyses.contains(&a.name) {
                     analyses.push(a.name.clone());

@@ -24,6 +24,15 @@ pub struct BatchArgs {
     #[arg(long, value_name = "i/n")]
     pub shard: Option<String>,
     /// Output folder (default: BATCH's stem + "-results"; with --merge: "merged").
+    ///
+    /// A folder holds one study. The same study (the same sweep keys; its
+    /// values may have been added or removed) may run into it again, one
+    /// shard or all: its case folders are kept and --resume skips the
+    /// finished ones; cases that are no longer in the study stay on disk but
+    /// are left out of the summaries and of --merge. A folder that holds
+    /// another study's results is refused, and nothing is written: give a
+    /// fresh folder, or delete the old one if its results are no longer
+    /// needed.
     #[arg(short, long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Skip cases already finished in OUT (same inputs).
@@ -39,7 +48,9 @@ pub struct BatchArgs {
     /// List the cases of the shard (id and parameters) and exit.
     #[arg(long)]
     pub list: bool,
-    /// Merge the results of these output folders into OUT's summary.
+    /// Merge the results of these output folders into OUT's summary. The
+    /// folders must hold one study (the same sweep keys): folders of
+    /// different studies are refused.
     #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["batch", "resume", "list", "shard"])]
     pub merge: Vec<PathBuf>,
 }
@@ -58,6 +69,12 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
             info.duplicates,
             out.join("summary.csv").display()
         );
+        if info.not_in_plan > 0 {
+            tracing::warn!(
+                "{} case result(s) left out: their folder's plan.json does not list them (cases of an earlier run of the study with other values)",
+                info.not_in_plan
+            );
+        }
         if !info.missing.is_empty() {
             let shown: Vec<&str> = info.missing.iter().take(10).map(String::as_str).collect();
             bail!(
