@@ -403,3 +403,73 @@ fn a_used_output_folder_refuses_another_study() {
     .no_panic();
     assert!(!merged.exists());
 }
+
+#[test]
+fn list_checks_the_cases_as_a_run_would() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = root().join("models/paper_example1.toml");
+    let base = base.to_str().unwrap();
+    // a negative mass fails the model's validation
+    let bad = write_info_batch(
+        dir.path(),
+        "bad.toml",
+        "bad",
+        "\"chain.masses.0\" = [1.0, -2.0, 3.0]",
+    );
+    let l = run(["batch", bad.to_str().unwrap(), "--list"])
+        .refused(&[
+            "model.chain.masses.0=-2.0",
+            base,
+            "masses[0]",
+            "must be positive",
+            "1 of 3 cases",
+        ])
+        .no_panic();
+    assert_eq!(l.stdout.lines().count(), 3, "{}", l.stdout);
+    assert!(
+        !l.stderr.contains("=1.0)"),
+        "a valid case reported: {}",
+        l.stderr
+    );
+    // an override that cannot be applied fails the case at setup
+    let bad = write_info_batch(
+        dir.path(),
+        "bad2.toml",
+        "bad2",
+        "\"chain.masses.3\" = [1.0]",
+    );
+    run(["batch", bad.to_str().unwrap(), "--list"]).refused(&[
+        "setup",
+        base,
+        "cannot set `chain.masses.3`",
+        "out of range",
+    ]);
+    // a controller value the controller spec refuses
+    let ctrl = dir.path().join("ctrl.toml");
+    let m = root().join("models");
+    std::fs::write(
+        &ctrl,
+        format!(
+            "model = {:?}\ncontroller = {:?}\nanalyses = [\"certify\"]\n[sweep.controller]\n\"dashpot.0.c\" = [0.5, -1.0]\n",
+            m.join("paper_example1.toml").display().to_string(),
+            m.join("controllers/paper_example1.toml").display().to_string(),
+        ),
+    )
+    .unwrap();
+    let c = run(["batch", ctrl.to_str().unwrap(), "--list"]).refused(&[
+        "controller.dashpot.0.c=-1.0",
+        "controllers/paper_example1.toml",
+        "1 of 2 cases",
+    ]);
+    assert!(!c.stderr.contains("=0.5)"), "{}", c.stderr);
+    // a valid study lists with exit 0 and nothing on stderr
+    let good = write_info_batch(
+        dir.path(),
+        "good.toml",
+        "good",
+        "\"chain.masses.0\" = [1.0, 2.0]",
+    );
+    let g = run(["batch", good.to_str().unwrap(), "--list"]).ok();
+    assert_eq!(g.stdout.lines().count(), 2);
+    assert!(!g.stderr.contains("error"), "{}", g.stderr);
+}

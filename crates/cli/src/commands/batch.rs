@@ -45,7 +45,10 @@ pub struct BatchArgs {
     /// [memory] budget_gb, else 80% of the available memory).
     #[arg(long, value_name = "GB")]
     pub memory_gb: Option<f64>,
-    /// List the cases of the shard (id and parameters) and exit.
+    /// List the cases of the shard (id and parameters) and exit. Checks
+    /// each case's inputs as a run would before its analyses (overrides,
+    /// model, controller, scenario): an invalid case is an error on stderr
+    /// and the exit status is non-zero.
     #[arg(long)]
     pub list: bool,
     /// Merge the results of these output folders into OUT's summary. The
@@ -53,6 +56,70 @@ pub struct BatchArgs {
     /// different studies are refused.
     #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["batch", "resume", "list", "shard"])]
     pub merge: Vec<PathBuf>,
+}
+
+/// The invalid cases `--list` names one by one; the rest are counted.
+const MAX_LISTED_ERRORS: usize = 20;
+
+/// The case's error message with `origin`'s position (`origin:LINE:` or
+/// `origin:LINE:COL:`) replaced by `base`: the positions are in the case's
+/// generated document, which `--list` does not write, so they would send
+/// the reader to lines of a file that does not exist.
+fn at_base(message: &str, origin: &str, base: &std::path::Path) -> String {
+    let Some(mut rest) = message
+        .strip_prefix(origin)
+        .and_then(|r| r.strip_prefix(':'))
+    else {
+        return format!("{} with the case's values: {message}", base.display());
+    };
+    for _ in 0..2 {
+        match rest.split_once(':') {
+            Some((n, r)) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => rest = r,
+            _ => break,
+        }
+    }
+    format!(
+        "{} with the case's values: {}",
+        base.display(),
+        rest.trim_start()
+    )
+}
+
+/// The checks a run makes of a case's inputs before its analyses compute
+/// anything: the sweep's overrides apply to the base documents (else the
+/// run fails the case at setup), and the generated model, controller and
+/// scenario load as `info`, `certify` and `simulate` load them (model
+/// generated and assembled, the controller built on it). The errors name
+/// the base file and the key.
+fn check_case(spec: &BatchSpec, case: &expand::Case) -> anyhow::Result<()> {
+    let docs = expand::case_documents(case, &spec.dimensions).context("setup")?;
+    let origin = |kind: &str| format!("<case {} {kind}>", case.id);
+    let (model_origin, ctrl_origin) = (origin("model"), origin("controller"));
+    let mesh = dashpot_fem::spec::parse_spec(&docs.model, &model_origin)
+        .map_err(|e| anyhow::anyhow!(at_base(&e.to_string(), &model_origin, &case.model)))?;
+    let plant = dashpot_fem::assembly::assemble(&mesh).map_err(|e| {
+        anyhow::anyhow!(
+            "{} with the case's values: assembly failed: {e}",
+            case.model.display()
+        )
+    })?;
+    if let (Some(text), Some(base)) = (&docs.controller, &case.controller) {
+        let sets = crate::model::node_sets(&mesh);
+        let c = dashpot_control::spec::parse_controller(text, &ctrl_origin, &sets)
+            .map_err(|e| anyhow::anyhow!(at_base(&e.to_string(), &ctrl_origin, base)))?;
+        c.build(plant).map_err(|e| {
+            anyhow::anyhow!(
+                "{} with the case's values: controller does not fit the model: {e}",
+                base.display()
+            )
+        })?;
+    }
+    if let (Some(text), Some(base)) = (&docs.scenario, &case.scenario) {
+        let o = origin("scenario");
+        crate::commands::simulate::check_scenario(text, &o)
+            .map_err(|e| anyhow::anyhow!(at_base(&format!("{e:#}"), &o, base)))?;
+    }
+    Ok(())
 }
 
 /// Runs `dashpot batch`.
@@ -94,9 +161,33 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     };
     if args.list {
         let cases = expand::expand(&spec)?;
-        for c in shard.select(&cases) {
+        let mine = shard.select(&cases);
+        let mut invalid = 0usize;
+        for c in &mine {
             let params: Vec<String> = c.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
             println!("{} {:>5} {}", c.id, c.index, params.join(" "));
+            if let Err(e) = check_case(&spec, c) {
+                invalid += 1;
+                if invalid <= MAX_LISTED_ERRORS {
+                    eprintln!(
+                        "error: case {} ({}): {}",
+                        c.id,
+                        params.join(" "),
+                        crate::error_message(&e)
+                    );
+                }
+            }
+        }
+        if invalid > 0 {
+            if invalid > MAX_LISTED_ERRORS {
+                eprintln!("error: … and {} more", invalid - MAX_LISTED_ERRORS);
+            }
+            bail!(
+                "{invalid} of {} cases in shard {} of {} are invalid: a run would fail them",
+                mine.len(),
+                shard.label(),
+                batch.display()
+            );
         }
         return Ok(());
     }

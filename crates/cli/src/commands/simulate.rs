@@ -482,6 +482,16 @@ struct Parsed {
     steps: usize,
 }
 
+/// The checks of a scenario that need no model (as [`run`] makes them
+/// first), on `text` named `origin` in errors: for `batch --list`.
+pub(crate) fn check_scenario(text: &str, origin: &str) -> anyhow::Result<()> {
+    parse(&Ctx {
+        file: origin.to_string(),
+        text,
+    })
+    .map(|_| ())
+}
+
 fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
     let scen: ScenarioFile = toml::from_str(ctx.text).map_err(|e| anyhow!("{}: {e}", ctx.file))?;
     let t = &scen.time;
