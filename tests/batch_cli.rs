@@ -473,3 +473,43 @@ fn list_checks_the_cases_as_a_run_would() {
     assert_eq!(g.stdout.lines().count(), 2);
     assert!(!g.stderr.contains("error"), "{}", g.stderr);
 }
+
+#[test]
+fn verbose_batch_logs_each_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_info_batch(dir.path(), "a.toml", "v", "\"chain.masses.0\" = [1.0, 2.0]");
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    // without -v: no line per case
+    let quiet = run(["batch", a.to_str().unwrap(), "--out", o]).ok();
+    assert!(!quiet.stderr.contains("case "), "{}", quiet.stderr);
+    let ids = case_dirs(&out);
+    assert_eq!(ids.len(), 2);
+    // -v: started and finished with its time, per case
+    std::fs::remove_dir_all(&out).unwrap();
+    let v = run(["-v", "batch", a.to_str().unwrap(), "--out", o]).ok();
+    for id in &ids {
+        assert!(
+            v.stderr
+                .contains(&format!("case {id} (model.chain.masses.0=")),
+            "{}",
+            v.stderr
+        );
+    }
+    assert_eq!(v.stderr.matches(": started").count(), 2, "{}", v.stderr);
+    assert_eq!(v.stderr.matches(": ok in ").count(), 2, "{}", v.stderr);
+    assert!(
+        v.stderr.contains("(info "),
+        "per-analysis time: {}",
+        v.stderr
+    );
+    // resumed: skipped cases are said so
+    let r = run(["batch", a.to_str().unwrap(), "--out", o, "--resume", "-v"]).ok();
+    assert_eq!(
+        r.stderr.matches("skipped, already ok").count(),
+        2,
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains(": started"), "{}", r.stderr);
+}

@@ -34,6 +34,26 @@ use crate::memory::{Admission, Budget, MemoryModel};
 use crate::spec::BatchSpec;
 use crate::summary::{self, Figures};
 
+/// The `tracing` target of the per-case progress lines (started, finished
+/// with its time, already done, too large): info level, so `dashpot -v`
+/// shows them, while the CLI's default filter keeps this target at warn
+/// level (a long batch would print a line per case).
+pub const PROGRESS_TARGET: &str = "dashpot_batch::case";
+
+/// `id (name=value …)` of a case, for log lines.
+fn case_label(case: &Case) -> String {
+    let params: Vec<String> = case
+        .params
+        .iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if params.is_empty() {
+        case.id.clone()
+    } else {
+        format!("{} ({})", case.id, params.join(" "))
+    }
+}
+
 /// What an analysis sees of a case.
 #[derive(Debug)]
 pub struct CaseJob<'a> {
@@ -262,6 +282,14 @@ pub fn summary_paths(out: &Path, shard: Shard) -> (PathBuf, PathBuf) {
     }
 }
 
+fn status_word(s: CaseStatus) -> &'static str {
+    match s {
+        CaseStatus::Ok => "ok",
+        CaseStatus::Failed => "failed",
+        CaseStatus::Skipped => "too large",
+    }
+}
+
 fn now_unix() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -304,6 +332,8 @@ fn seal(r: &mut CaseResult, t0: Instant, path: &Path) -> Result<()> {
 
 struct Shared<'a> {
     results: Mutex<Vec<Option<CaseResult>>>,
+    /// Cases in the shard.
+    cases: usize,
     counts: Mutex<(usize, usize, usize, usize)>, // ran, ok, failed, skipped
     bar: ProgressBar,
     budget: Budget,
@@ -345,6 +375,7 @@ impl Runner<'_> {
         bar.set_prefix(format!("batch {} shard {}", spec.name, o.shard.label()));
         let shared = Shared {
             results: Mutex::new(vec![None; mine.len()]),
+            cases: mine.len(),
             counts: Mutex::new((0, 0, 0, 0)),
             bar,
             budget: Budget::new(o.budget_bytes, o.memory),
@@ -370,7 +401,7 @@ impl Runner<'_> {
                             if was_resumed {
                                 resumed.fetch_add(1, Ordering::SeqCst);
                             }
-                            self.finished(k, result, was_resumed, &shared);
+                            self.finished(k, mine[k], result, was_resumed, &shared);
                         }
                         Err(e) => {
                             *fatal.lock().unwrap() = Some(e);
@@ -403,8 +434,15 @@ impl Runner<'_> {
         })
     }
 
-    fn finished(&self, k: usize, result: CaseResult, was_resumed: bool, sh: &Shared<'_>) {
-        {
+    fn finished(
+        &self,
+        k: usize,
+        case: &Case,
+        result: CaseResult,
+        was_resumed: bool,
+        sh: &Shared<'_>,
+    ) {
+        let done = {
             let mut c = sh.counts.lock().unwrap();
             if !was_resumed {
                 c.0 += 1;
@@ -419,16 +457,50 @@ impl Runner<'_> {
                 msg.push_str(&format!(", {} too large", c.3));
             }
             sh.bar.set_message(msg);
-        }
-        if result.status == CaseStatus::Failed && !was_resumed {
-            sh.bar.suspend(|| {
-                tracing::warn!(
+            c.1 + c.2 + c.3
+        };
+        let (label, of) = (case_label(case), sh.cases);
+        sh.bar.suspend(|| {
+            if was_resumed {
+                tracing::info!(
+                    target: PROGRESS_TARGET,
+                    "[{done}/{of}] case {label}: skipped, already {} in an earlier run",
+                    status_word(result.status)
+                );
+                return;
+            }
+            let times: Vec<String> = result
+                .analyses
+                .iter()
+                .map(|a| format!("{} {:.2} s", a.name, a.wall_s))
+                .collect();
+            match result.status {
+                CaseStatus::Ok => tracing::info!(
+                    target: PROGRESS_TARGET,
+                    "[{done}/{of}] case {label}: ok in {:.2} s ({})",
+                    result.wall_s,
+                    times.join(", ")
+                ),
+                CaseStatus::Failed => tracing::warn!(
                     "case {} failed: {}",
                     result.id,
                     result.error.as_deref().unwrap_or("?")
-                )
-            });
-        }
+                ),
+                CaseStatus::Skipped => tracing::info!(
+                    target: PROGRESS_TARGET,
+                    "[{done}/{of}] case {label}: not run, {}",
+                    result.error.as_deref().unwrap_or("too large for the memory budget")
+                ),
+            }
+            if result.status == CaseStatus::Failed {
+                tracing::info!(
+                    target: PROGRESS_TARGET,
+                    "[{done}/{of}] case {label}: failed in {:.2} s ({})",
+                    result.wall_s,
+                    times.join(", ")
+                );
+            }
+        });
         sh.results.lock().unwrap()[k] = Some(result);
         sh.bar.inc(1);
         // keep a partial summary on disk during long runs
@@ -545,6 +617,10 @@ impl Runner<'_> {
                 }
             }
         }
+
+        sh.bar.suspend(
+            || tracing::info!(target: PROGRESS_TARGET, "case {}: started", case_label(case)),
+        );
 
         // 3. write the case inputs
         let model = dir.join("model.toml");

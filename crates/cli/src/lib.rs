@@ -24,7 +24,9 @@ fn init_logging(verbose: u8, quiet: bool) {
         "error"
     } else {
         match verbose {
-            0 => "warn,dashpot=info",
+            // the dashpot crates' info lines, but not batch's line per
+            // case (dashpot_batch::runner::PROGRESS_TARGET): -v shows those
+            0 => "warn,dashpot=info,dashpot_batch::case=warn",
             1 => "info",
             2 => "debug",
             _ => "trace",

@@ -12,6 +12,11 @@ use dashpot_batch::{expand, memory, summary, BatchSpec, RunOptions, Runner, Shar
 
 /// Arguments of `dashpot batch`.
 #[derive(Debug, Args)]
+#[command(
+    after_long_help = "Logging: -v prints a line per case on stderr: started, finished (its status, \
+wall time and the time of each analysis), skipped because already done (--resume), or not \
+run because too large for the memory budget. Without -v only failed cases get a line."
+)]
 pub struct BatchArgs {
     /// The batch spec (see models/batches/).
     #[arg(required_unless_present = "merge")]
