@@ -512,4 +512,48 @@ fn verbose_batch_logs_each_case() {
         r.stderr
     );
     assert!(!r.stderr.contains(": started"), "{}", r.stderr);
+    // a failed case: the warning always, its time with -v
+    let bad = write_info_batch(
+        dir.path(),
+        "bad.toml",
+        "b",
+        "\"chain.masses.0\" = [1.0, -1.0]",
+    );
+    let out = dir.path().join("bad");
+    let plain = run([
+        "batch",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .failed();
+    assert_eq!(
+        plain.stderr.matches(" failed: size: info").count(),
+        1,
+        "{}",
+        plain.stderr
+    );
+    assert!(!plain.stderr.contains(": failed in "), "{}", plain.stderr);
+    std::fs::remove_dir_all(&out).unwrap();
+    let v = run([
+        "-v",
+        "batch",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .failed();
+    assert_eq!(
+        v.stderr.matches(" failed: size: info").count(),
+        1,
+        "{}",
+        v.stderr
+    );
+    assert_eq!(
+        v.stderr.matches("=-1.0): failed in ").count(),
+        1,
+        "{}",
+        v.stderr
+    );
+    assert_eq!(v.stderr.matches(": ok in ").count(), 1, "{}", v.stderr);
 }

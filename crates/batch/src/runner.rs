@@ -459,48 +459,53 @@ impl Runner<'_> {
             sh.bar.set_message(msg);
             c.1 + c.2 + c.3
         };
+        // a visible progress bar is redrawn only when a line is printed
+        let verbose = tracing::enabled!(target: PROGRESS_TARGET, tracing::Level::INFO);
+        let failed = result.status == CaseStatus::Failed && !was_resumed;
         let (label, of) = (case_label(case), sh.cases);
-        sh.bar.suspend(|| {
-            if was_resumed {
-                tracing::info!(
-                    target: PROGRESS_TARGET,
-                    "[{done}/{of}] case {label}: skipped, already {} in an earlier run",
-                    status_word(result.status)
-                );
-                return;
-            }
-            let times: Vec<String> = result
-                .analyses
-                .iter()
-                .map(|a| format!("{} {:.2} s", a.name, a.wall_s))
-                .collect();
-            match result.status {
-                CaseStatus::Ok => tracing::info!(
-                    target: PROGRESS_TARGET,
-                    "[{done}/{of}] case {label}: ok in {:.2} s ({})",
-                    result.wall_s,
-                    times.join(", ")
-                ),
-                CaseStatus::Failed => tracing::warn!(
-                    "case {} failed: {}",
-                    result.id,
-                    result.error.as_deref().unwrap_or("?")
-                ),
-                CaseStatus::Skipped => tracing::info!(
-                    target: PROGRESS_TARGET,
-                    "[{done}/{of}] case {label}: not run, {}",
-                    result.error.as_deref().unwrap_or("too large for the memory budget")
-                ),
-            }
-            if result.status == CaseStatus::Failed {
-                tracing::info!(
-                    target: PROGRESS_TARGET,
-                    "[{done}/{of}] case {label}: failed in {:.2} s ({})",
-                    result.wall_s,
-                    times.join(", ")
-                );
-            }
-        });
+        if verbose || failed {
+            sh.bar.suspend(|| {
+                if was_resumed {
+                    tracing::info!(
+                        target: PROGRESS_TARGET,
+                        "[{done}/{of}] case {label}: skipped, already {} in an earlier run",
+                        status_word(result.status)
+                    );
+                    return;
+                }
+                let times: Vec<String> = result
+                    .analyses
+                    .iter()
+                    .map(|a| format!("{} {:.2} s", a.name, a.wall_s))
+                    .collect();
+                match result.status {
+                    CaseStatus::Ok => tracing::info!(
+                        target: PROGRESS_TARGET,
+                        "[{done}/{of}] case {label}: ok in {:.2} s ({})",
+                        result.wall_s,
+                        times.join(", ")
+                    ),
+                    CaseStatus::Failed => tracing::warn!(
+                        "case {} failed: {}",
+                        result.id,
+                        result.error.as_deref().unwrap_or("?")
+                    ),
+                    CaseStatus::Skipped => tracing::info!(
+                        target: PROGRESS_TARGET,
+                        "[{done}/{of}] case {label}: not run, {}",
+                        result.error.as_deref().unwrap_or("too large for the memory budget")
+                    ),
+                }
+                if result.status == CaseStatus::Failed {
+                    tracing::info!(
+                        target: PROGRESS_TARGET,
+                        "[{done}/{of}] case {label}: failed in {:.2} s ({})",
+                        result.wall_s,
+                        times.join(", ")
+                    );
+                }
+            });
+        }
         sh.results.lock().unwrap()[k] = Some(result);
         sh.bar.inc(1);
         // keep a partial summary on disk during long runs
@@ -618,9 +623,11 @@ impl Runner<'_> {
             }
         }
 
-        sh.bar.suspend(
-            || tracing::info!(target: PROGRESS_TARGET, "case {}: started", case_label(case)),
-        );
+        if tracing::enabled!(target: PROGRESS_TARGET, tracing::Level::INFO) {
+            sh.bar.suspend(
+                || tracing::info!(target: PROGRESS_TARGET, "case {}: started", case_label(case)),
+            );
+        }
 
         // 3. write the case inputs
         let model = dir.join("model.toml");
