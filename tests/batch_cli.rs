@@ -295,3 +295,265 @@ fn petsc_export_reads_back_to_the_assembled_matrices() {
     ])
     .refused(&["bad.toml", "bogus"]);
 }
+
+/// A one-analysis (`info`) study over Example 1 in `dir/{file}`: fast
+/// cases. `sweep` is the `[sweep.model]` body.
+fn write_info_batch(dir: &Path, file: &str, name: &str, sweep: &str) -> PathBuf {
+    let m = root().join("models");
+    let text = format!(
+        "name = {name:?}\nmodel = {:?}\ncontroller = {:?}\nanalyses = [\"info\"]\n[sweep.model]\n{sweep}\n",
+        m.join("paper_example1.toml").display().to_string(),
+        m.join("controllers/paper_example1.toml").display().to_string(),
+    );
+    let p = dir.join(file);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn case_dirs(out: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(out.join("cases"))
+        .map(|rd| {
+            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_used_output_folder_refuses_another_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_info_batch(
+        dir.path(),
+        "a.toml",
+        "masses",
+        "\"chain.masses.0\" = [1.0, 2.0, 3.0]",
+    );
+    let b = write_info_batch(
+        dir.path(),
+        "b.toml",
+        "springs",
+        "\"chain.link.0.k\" = [5.0, 6.0]",
+    );
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    run(["batch", a.to_str().unwrap(), "--out", o]).ok();
+    let before = case_dirs(&out);
+    assert_eq!(before.len(), 3);
+    let summary = std::fs::read(out.join("summary.csv")).unwrap();
+    // another study: refused before anything is written, naming the
+    // folder, both studies and what to do
+    run(["batch", b.to_str().unwrap(), "--out", o])
+        .refused(&[
+            o,
+            "another study",
+            "`masses`",
+            "`springs`",
+            "model.chain.link.0.k",
+            "--out",
+        ])
+        .no_panic();
+    run([
+        "batch",
+        b.to_str().unwrap(),
+        "--out",
+        o,
+        "--resume",
+        "--shard",
+        "1/2",
+    ])
+    .refused(&[o, "another study"]);
+    assert_eq!(case_dirs(&out), before);
+    assert_eq!(std::fs::read(out.join("summary.csv")).unwrap(), summary);
+    // the same study again (resumed): its finished cases are kept
+    let r = run(["batch", a.to_str().unwrap(), "--out", o, "--resume"]).ok();
+    assert!(
+        r.stdout.contains("(0 run now, 3 already done)"),
+        "{}",
+        r.stdout
+    );
+    // a fresh folder takes the other study
+    let fresh = dir.path().join("fresh");
+    run([
+        "batch",
+        b.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ])
+    .ok();
+    assert_eq!(case_dirs(&fresh).len(), 2);
+    // and merging the two studies' folders is refused, naming both
+    let merged = dir.path().join("merged");
+    run([
+        "batch",
+        "--merge",
+        o,
+        fresh.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ])
+    .refused(&[
+        o,
+        fresh.to_str().unwrap(),
+        "different studies",
+        "model.chain.masses.0",
+        "model.chain.link.0.k",
+    ])
+    .no_panic();
+    assert!(!merged.exists());
+}
+
+#[test]
+fn list_checks_the_cases_as_a_run_would() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = root().join("models/paper_example1.toml");
+    let base = base.to_str().unwrap();
+    // a negative mass fails the model's validation
+    let bad = write_info_batch(
+        dir.path(),
+        "bad.toml",
+        "bad",
+        "\"chain.masses.0\" = [1.0, -2.0, 3.0]",
+    );
+    let l = run(["batch", bad.to_str().unwrap(), "--list"])
+        .refused(&[
+            "model.chain.masses.0=-2.0",
+            base,
+            "masses[0]",
+            "must be positive",
+            "1 of 3 cases",
+        ])
+        .no_panic();
+    assert_eq!(l.stdout.lines().count(), 3, "{}", l.stdout);
+    assert!(
+        !l.stderr.contains("=1.0)"),
+        "a valid case reported: {}",
+        l.stderr
+    );
+    // an override that cannot be applied fails the case at setup
+    let bad = write_info_batch(
+        dir.path(),
+        "bad2.toml",
+        "bad2",
+        "\"chain.masses.3\" = [1.0]",
+    );
+    run(["batch", bad.to_str().unwrap(), "--list"]).refused(&[
+        "setup",
+        base,
+        "cannot set `chain.masses.3`",
+        "out of range",
+    ]);
+    // a controller value the controller spec refuses
+    let ctrl = dir.path().join("ctrl.toml");
+    let m = root().join("models");
+    std::fs::write(
+        &ctrl,
+        format!(
+            "model = {:?}\ncontroller = {:?}\nanalyses = [\"certify\"]\n[sweep.controller]\n\"dashpot.0.c\" = [0.5, -1.0]\n",
+            m.join("paper_example1.toml").display().to_string(),
+            m.join("controllers/paper_example1.toml").display().to_string(),
+        ),
+    )
+    .unwrap();
+    let c = run(["batch", ctrl.to_str().unwrap(), "--list"]).refused(&[
+        "controller.dashpot.0.c=-1.0",
+        "controllers/paper_example1.toml",
+        "1 of 2 cases",
+    ]);
+    assert!(!c.stderr.contains("=0.5)"), "{}", c.stderr);
+    // a valid study lists with exit 0 and nothing on stderr
+    let good = write_info_batch(
+        dir.path(),
+        "good.toml",
+        "good",
+        "\"chain.masses.0\" = [1.0, 2.0]",
+    );
+    let g = run(["batch", good.to_str().unwrap(), "--list"]).ok();
+    assert_eq!(g.stdout.lines().count(), 2);
+    assert!(!g.stderr.contains("error"), "{}", g.stderr);
+}
+
+#[test]
+fn verbose_batch_logs_each_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_info_batch(dir.path(), "a.toml", "v", "\"chain.masses.0\" = [1.0, 2.0]");
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    // without -v: no line per case
+    let quiet = run(["batch", a.to_str().unwrap(), "--out", o]).ok();
+    assert!(!quiet.stderr.contains("case "), "{}", quiet.stderr);
+    let ids = case_dirs(&out);
+    assert_eq!(ids.len(), 2);
+    // -v: started and finished with its time, per case
+    std::fs::remove_dir_all(&out).unwrap();
+    let v = run(["-v", "batch", a.to_str().unwrap(), "--out", o]).ok();
+    for id in &ids {
+        assert!(
+            v.stderr
+                .contains(&format!("case {id} (model.chain.masses.0=")),
+            "{}",
+            v.stderr
+        );
+    }
+    assert_eq!(v.stderr.matches(": started").count(), 2, "{}", v.stderr);
+    assert_eq!(v.stderr.matches(": ok in ").count(), 2, "{}", v.stderr);
+    assert!(
+        v.stderr.contains("(info "),
+        "per-analysis time: {}",
+        v.stderr
+    );
+    // resumed: skipped cases are said so
+    let r = run(["batch", a.to_str().unwrap(), "--out", o, "--resume", "-v"]).ok();
+    assert_eq!(
+        r.stderr.matches("skipped, already ok").count(),
+        2,
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains(": started"), "{}", r.stderr);
+    // a failed case: the warning always, its time with -v
+    let bad = write_info_batch(
+        dir.path(),
+        "bad.toml",
+        "b",
+        "\"chain.masses.0\" = [1.0, -1.0]",
+    );
+    let out = dir.path().join("bad");
+    let plain = run([
+        "batch",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .failed();
+    assert_eq!(
+        plain.stderr.matches(" failed: size: info").count(),
+        1,
+        "{}",
+        plain.stderr
+    );
+    assert!(!plain.stderr.contains(": failed in "), "{}", plain.stderr);
+    std::fs::remove_dir_all(&out).unwrap();
+    let v = run([
+        "-v",
+        "batch",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .failed();
+    assert_eq!(
+        v.stderr.matches(" failed: size: info").count(),
+        1,
+        "{}",
+        v.stderr
+    );
+    assert_eq!(
+        v.stderr.matches("=-1.0): failed in ").count(),
+        1,
+        "{}",
+        v.stderr
+    );
+    assert_eq!(v.stderr.matches(": ok in ").count(), 1, "{}", v.stderr);
+}
