@@ -142,6 +142,9 @@ struct Ritz {
     n: usize,
     vecs: Vec<f64>,
     mvecs: Vec<f64>,
+    /// `K φ` and `|K||φ|`, kept for the result's residuals.
+    kvecs: Vec<f64>,
+    kabs: Vec<f64>,
     lambda: Vec<f64>,
     /// The residual over `max(DIRECT_TRIGGER, 10 · rounding floor)` (0 for
     /// a zero mode): above 1, the pair is not accurate to well inside the
@@ -209,6 +212,8 @@ impl Ritz {
             n,
             vecs: gather(&vecs),
             mvecs: gather(&mvecs),
+            kvecs: gather(&kvecs),
+            kabs: gather(&abs_k),
             lambda: order.iter().map(|&c| lambda[c]).collect(),
             score: order.iter().map(|&c| score[c]).collect(),
             zero_level: order.iter().map(|&c| zero_level[c]).collect(),
@@ -220,11 +225,15 @@ impl Ritz {
     }
 
     fn into_locked(self) -> Locked {
+        let k = self.lambda.len();
         Locked {
             vecs: self.vecs,
             mvecs: self.mvecs,
             lambda: self.lambda,
             zero_level: self.zero_level,
+            kvecs: self.kvecs,
+            kabs: self.kabs,
+            has_k: vec![true; k],
         }
     }
 }
@@ -270,15 +279,16 @@ fn splice(low: Ritz, high: Ritz) -> Ritz {
         high.score[s..].iter().copied().fold(0.0, f64::max),
         gap(s)
     );
-    let mut vecs = low.vecs[..s * n].to_vec();
-    vecs.extend_from_slice(&high.vecs[s * n..]);
-    let mut mvecs = low.mvecs[..s * n].to_vec();
-    mvecs.extend_from_slice(&high.mvecs[s * n..]);
+    let cols = |a: &[f64], b: &[f64]| -> Vec<f64> {
+        a[..s * n].iter().chain(&b[s * n..]).copied().collect()
+    };
     let join = |a: &[f64], b: &[f64]| a[..s].iter().chain(&b[s..]).copied().collect();
     Ritz {
         n,
-        vecs,
-        mvecs,
+        vecs: cols(&low.vecs, &high.vecs),
+        mvecs: cols(&low.mvecs, &high.mvecs),
+        kvecs: cols(&low.kvecs, &high.kvecs),
+        kabs: cols(&low.kabs, &high.kabs),
         lambda: join(&low.lambda, &high.lambda),
         score: join(&low.score, &high.score),
         zero_level: join(&low.zero_level, &high.zero_level),

@@ -112,6 +112,12 @@ pub(crate) struct Locked {
     /// `|λ|` at or below this is rounding noise for that vector (set by
     /// the purification step; 0 until then).
     pub zero_level: Vec<f64>,
+    /// `K Y` and `|K||Y|` (same layout as `vecs`), formed where the zero
+    /// level is (purification, the dense path) and reused by the result's
+    /// residuals; valid for vector `i` only where `has_k[i]`.
+    pub kvecs: Vec<f64>,
+    pub kabs: Vec<f64>,
+    pub has_k: Vec<bool>,
 }
 
 impl Locked {

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use dashpot_core::SparseMat;
 use faer::Mat;
+use rayon::prelude::*;
 
 use crate::dense::sym_gen_eig;
 use crate::error::{ModalError, Result};
@@ -751,76 +752,102 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     const CHUNK: usize = 8;
     let mut scratch = Vec::new();
     let mut prods = vec![vec![0.0; n * CHUNK.min(idx.len())]; 4];
-    let mut phis = Vec::with_capacity(n * CHUNK.min(idx.len()));
+    let mut staged = Vec::new();
     for (chunk_no, chunk) in idx.chunks(CHUNK).enumerate() {
         let k = chunk.len();
-        phis.clear();
-        for &i in chunk {
-            kernels::par_extend_from(&mut phis, &locked.vecs[i * n..(i + 1) * n]);
-        }
+        // the chunk's vectors: in place when they lie in order in `locked`
+        let i0 = chunk[0];
+        let phis: &[f64] = if chunk.iter().enumerate().all(|(c, &i)| i == i0 + c) {
+            &locked.vecs[i0 * n..(i0 + k) * n]
+        } else {
+            staged.clear();
+            for &i in chunk {
+                kernels::par_extend_from(&mut staged, &locked.vecs[i * n..(i + 1) * n]);
+            }
+            &staged
+        };
         let [kp, mp, ak, am] = &mut prods[..] else {
             unreachable!("four products")
         };
         let pair = |a, y: &mut [f64], y_abs: &mut [f64], scratch: &mut Vec<f64>| {
-            kernels::sym_and_abs_matmat(
-                a,
-                &phis,
-                (&mut y[..n * k], &mut y_abs[..n * k]),
-                k,
-                scratch,
-            )
+            kernels::sym_and_abs_matmat(a, phis, (&mut y[..n * k], &mut y_abs[..n * k]), k, scratch)
         };
-        pair(K, kp, ak, &mut scratch);
+        // K Φ and |K||Φ| as purification formed them (one pass over K
+        // fewer), else here
+        let stored = chunk
+            .iter()
+            .all(|&i| locked.has_k.get(i).copied().unwrap_or(false));
+        if !stored {
+            pair(K, kp, ak, &mut scratch);
+        }
         pair(M, mp, am, &mut scratch);
-        for (c, &i) in chunk.iter().enumerate() {
-            let col = c * n..(c + 1) * n;
-            let (phi, kphi, mphi) = (&phis[col.clone()], &kp[col.clone()], &mp[col.clone()]);
-            let (abs_k, abs_m) = (&ak[col.clone()], &am[col]);
-            let lambda = locked.lambda[i];
-            let gm = kernels::dot(phi, mphi);
-            // ‖Kφ − λMφ‖ and ‖|K||φ| + |λ||M||φ|‖ without forming either
-            let res_norm = kphi
-                .iter()
-                .zip(mphi)
-                .map(|(k, m)| (k - lambda * m).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            let rigid = lambda.abs() * kernels::norm2(mphi)
-                <= params.rigid_tol * f64::EPSILON * kernels::norm2(abs_k);
-            if rigid {
-                let level = f64::EPSILON * kernels::norm2(abs_k) / kernels::norm2(mphi);
-                let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
-                zero_floor = Some((f.max(level), l.max(lambda.abs())));
-            }
-            let rounding_floor = if rigid {
-                f64::EPSILON
-            } else {
-                let sum_norm = abs_k
+        let (kp, mp, ak, am) = (&*kp, &*mp, &*ak, &*am);
+        // the modes of the chunk on all threads (a few passes over n each)
+        let done: Vec<(Mode, Option<f64>)> = chunk
+            .par_iter()
+            .enumerate()
+            .map(|(c, &i)| {
+                let col = c * n..(c + 1) * n;
+                let (kphi, abs_k) = if stored {
+                    let at = i * n..(i + 1) * n;
+                    (&locked.kvecs[at.clone()], &locked.kabs[at])
+                } else {
+                    (&kp[col.clone()], &ak[col.clone()])
+                };
+                let (phi, mphi, abs_m) = (&phis[col.clone()], &mp[col.clone()], &am[col]);
+                let lambda = locked.lambda[i];
+                let gm = kernels::dot(phi, mphi);
+                let (nkphi, nmphi, nabs_k) = (
+                    kernels::norm2(kphi),
+                    kernels::norm2(mphi),
+                    kernels::norm2(abs_k),
+                );
+                // ‖Kφ − λMφ‖ and ‖|K||φ| + |λ||M||φ|‖ without forming either
+                let res_norm = kphi
                     .iter()
-                    .zip(abs_m)
-                    .map(|(k, m)| (k + lambda.abs() * m).powi(2))
+                    .zip(mphi)
+                    .map(|(k, m)| (k - lambda * m).powi(2))
                     .sum::<f64>()
                     .sqrt();
-                f64::EPSILON * sum_norm
-                    / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
-            };
-            let residual = if rigid {
-                res_norm / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
-            } else {
-                res_norm / (kernels::norm2(kphi) + lambda.abs() * kernels::norm2(mphi))
-            };
-            let omega = lambda.max(0.0).sqrt();
-            modes.push(Mode {
-                index: chunk_no * CHUNK + c + 1,
-                eigenvalue: lambda,
-                omega_rad_s: omega,
-                frequency_hz: omega / two_pi,
-                rigid_body: rigid,
-                generalized_mass: gm,
-                residual,
-                rounding_floor,
-                vector: kernels::par_to_vec(phi),
-            });
+                let rigid = lambda.abs() * nmphi <= params.rigid_tol * f64::EPSILON * nabs_k;
+                let level = rigid.then(|| f64::EPSILON * nabs_k / nmphi);
+                let rounding_floor = if rigid {
+                    f64::EPSILON
+                } else {
+                    let sum_norm = abs_k
+                        .iter()
+                        .zip(abs_m)
+                        .map(|(k, m)| (k + lambda.abs() * m).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    f64::EPSILON * sum_norm / (nkphi + lambda.abs() * nmphi)
+                };
+                let residual = if rigid {
+                    res_norm / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
+                } else {
+                    res_norm / (nkphi + lambda.abs() * nmphi)
+                };
+                let omega = lambda.max(0.0).sqrt();
+                let mode = Mode {
+                    index: chunk_no * CHUNK + c + 1,
+                    eigenvalue: lambda,
+                    omega_rad_s: omega,
+                    frequency_hz: omega / two_pi,
+                    rigid_body: rigid,
+                    generalized_mass: gm,
+                    residual,
+                    rounding_floor,
+                    vector: phi.to_vec(),
+                };
+                (mode, level)
+            })
+            .collect();
+        for (mode, level) in done {
+            if let Some(level) = level {
+                let (f, l) = zero_floor.unwrap_or((0.0, 0.0));
+                zero_floor = Some((f.max(level), l.max(mode.eigenvalue.abs())));
+            }
+            modes.push(mode);
         }
     }
     if let Some(bad) = modes.iter().find(|m| {
@@ -1203,19 +1230,33 @@ fn purify(
     stats.solve_seconds += solve_seconds;
     stats.solve_columns += k;
     stats.block_solves += 1;
-    for c in 0..k {
-        let s = locked.lambda[from + c] - op.sigma();
+    let sigma = op.sigma();
+    let d: Vec<f64> = (0..k).map(|c| locked.lambda[from + c] - sigma).collect();
+    for (c, &s) in d.iter().enumerate() {
         kernels::scale(s, &mut phi[c * n..(c + 1) * n]);
     }
-    let mut kp = vec![0.0; n * k];
     let mut mp = vec![0.0; n * k];
-    kernels::sym_matmat(K, &phi, &mut kp, k, &mut scratch);
     kernels::sym_matmat(M, &phi, &mut mp, k, &mut scratch);
-    stats.matvec_columns += 2 * k;
+    stats.matvec_columns += k;
+    // ΦᵀKΦ needs no K product: (K − σM) OP Y = M Y, so with Φ = OP Y · D
+    // (D = diag(λ − σ)) K Φ = M Y D + σ M Φ and
+    // ΦᵀKΦ = (ΦᵀM Y) D + σ ΦᵀMΦ, exact up to the solve's backward error,
+    // the order of the rounding of a K product (the returned modes'
+    // residuals are checked with K itself)
     let mut a = Mat::<f64>::zeros(k, k);
     let mut bm = Mat::<f64>::zeros(k, k);
-    kernels::inner(view(&phi, n, k), view(&kp, n, k), a.as_mut(), par);
+    kernels::inner(
+        view(&phi, n, k),
+        view(&locked.mvecs[from * n..], n, k),
+        a.as_mut(),
+        par,
+    );
     kernels::inner(view(&phi, n, k), view(&mp, n, k), bm.as_mut(), par);
+    for j in 0..k {
+        for i in 0..k {
+            a[(i, j)] = a[(i, j)] * d[j] + sigma * bm[(i, j)];
+        }
+    }
     match sym_gen_eig(&a, &bm) {
         Some((mu, u)) => {
             kernels::combine(
@@ -1232,13 +1273,28 @@ fn purify(
                 par,
             );
             locked.lambda[from..].copy_from_slice(&mu);
-            // zero level of each refined vector: rigid_tol·ε‖|K||φ|‖/‖Mφ‖
-            // (|K||Φ| into the buffer of K Φ, no longer needed)
-            kernels::abs_matmat(K, &locked.vecs[from * n..], &mut kp, k, &mut scratch);
+            // K Y and |K||Y| of the refined vectors in one pass over K:
+            // the zero level of each, rigid_tol·ε‖|K||φ|‖/‖Mφ‖, now, and
+            // the result's residuals later (kept beside Y)
+            let len = locked.len();
+            kernels::par_grow(&mut locked.kvecs, n * len);
+            kernels::par_grow(&mut locked.kabs, n * len);
+            locked.has_k.resize(len, false);
+            let rows = from * n..len * n;
+            kernels::sym_and_abs_matmat(
+                K,
+                &locked.vecs[rows.clone()],
+                (&mut locked.kvecs[rows.clone()], &mut locked.kabs[rows]),
+                k,
+                &mut scratch,
+            );
+            stats.matvec_columns += k;
             for c in 0..k {
-                let col = c * n..(c + 1) * n;
-                locked.zero_level[from + c] = rigid_tol * f64::EPSILON * kernels::norm2(&kp[col])
-                    / kernels::norm2(&locked.mvecs[(from + c) * n..(from + c + 1) * n]);
+                let col = (from + c) * n..(from + c + 1) * n;
+                locked.zero_level[from + c] =
+                    rigid_tol * f64::EPSILON * kernels::norm2(&locked.kabs[col.clone()])
+                        / kernels::norm2(&locked.mvecs[col]);
+                locked.has_k[from + c] = true;
             }
         }
         None => {
