@@ -44,3 +44,84 @@ fn report_frf_points_outside_two_to_100000_are_refused() {
             .no_panic();
     }
 }
+
+/// An output file in a folder that does not exist, or that is a folder:
+/// refused before the model is loaded or anything computed (nothing on
+/// stdout: no table, no response, no report line), for every command that
+/// writes one. Before, `modes`, `frf`, `tune`, `certify` and `report`
+/// failed only when writing, after the whole solve.
+#[test]
+fn output_files_in_missing_folders_are_refused_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = workspace("models/station_small.toml");
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl = workspace("models/controllers/station.toml");
+    let missing = dir.path().join("missing");
+    let m = |name: &str| missing.join(name).to_string_lossy().into_owned();
+    let a_dir = dir.path().to_string_lossy().into_owned();
+    let (json, csv, html, md, toml) =
+        (m("x.json"), m("x.csv"), m("r.html"), m("r.md"), m("c.toml"));
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["info", &small, "--json", &json], "--json"),
+        (
+            vec!["modes", &small, "--count", "3", "--json", &json],
+            "--json",
+        ),
+        (
+            vec!["modes", &small, "--count", "3", "--json", &a_dir],
+            "is a directory",
+        ),
+        (
+            vec!["modes", &small, "--damped", "--count", "2", "--json", &json],
+            "--json",
+        ),
+        (
+            vec![
+                "frf", &small, "--input", "1:uz", "--output", "1:uz", "--csv", &csv,
+            ],
+            "--csv",
+        ),
+        (
+            vec![
+                "frf", &small, "--input", "1:uz", "--output", "1:uz", "--json", &json,
+            ],
+            "--json",
+        ),
+        (
+            vec![
+                "tune", &ex1, "--at", "1:ux", "--mass", "0.1", "--band", "0.05:0.3", "-o", &toml,
+            ],
+            "-o",
+        ),
+        (
+            vec!["certify", &small, "--controller", &ctrl, "--json", &json],
+            "--json",
+        ),
+        (
+            vec!["report", &small, "--controller", &ctrl, "-o", &html],
+            "-o",
+        ),
+        (
+            vec!["report", &small, "--controller", &ctrl, "--md", &md],
+            "--md",
+        ),
+    ];
+    for (args, flag) in cases {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(&[flag])
+            .no_panic();
+        assert!(
+            r.stderr.contains("does not exist") || r.stderr.contains("is a directory"),
+            "{args:?}: {}",
+            r.stderr
+        );
+        assert!(
+            r.stdout.is_empty(),
+            "{args:?} ran before failing: {}",
+            r.stdout
+        );
+    }
+    assert!(!missing.exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

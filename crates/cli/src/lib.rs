@@ -4,6 +4,7 @@ use clap::Parser;
 
 pub mod commands;
 pub mod model;
+pub mod output;
 
 /// Parses the command line, sets up logging and runs the chosen command.
 pub fn run() -> anyhow::Result<()> {

@@ -321,6 +321,10 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
 
 /// Runs `dashpot frf`.
 pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
+    crate::output::check_files([
+        ("--csv", args.csv.as_deref()),
+        ("--json", args.json.as_deref()),
+    ])?;
     if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
         bail!(
             "--from {} --to {}: need 0 < from < to (Hz)",

@@ -78,6 +78,7 @@ pub struct ModesArgs {
 
 /// Runs `dashpot modes`.
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
+    crate::output::check_file_opt("--json", args.json.as_deref())?;
     if args.damped {
         return super::damped::run(args);
     }

@@ -82,6 +82,11 @@ pub struct ReportArgs {
 
 /// Runs `dashpot report`.
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
+    crate::output::check_files([
+        ("-o", Some(args.output.as_path())),
+        ("--json", args.json.as_deref()),
+        ("--md", args.md.as_deref()),
+    ])?;
     if args.modes == 0 {
         bail!("--modes must be at least 1");
     }

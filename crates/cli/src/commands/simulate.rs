@@ -578,21 +578,7 @@ fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
 /// naming a file, the two naming the same path, a missing parent folder.
 fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
     let out = &args.output;
-    if out.is_dir() {
-        bail!(
-            "-o {}: is a directory; give the MCAP file to write",
-            out.display()
-        );
-    }
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !parent.is_dir() {
-            bail!(
-                "-o {}: the folder {} does not exist",
-                out.display(),
-                parent.display()
-            );
-        }
-    }
+    crate::output::check_file("-o", out)?;
     if let Some(dir) = &args.csv {
         let norm = |p: &Path| std::fs::canonicalize(p).or_else(|_| std::path::absolute(p));
         let same = match (norm(out), norm(dir)) {

@@ -230,6 +230,10 @@ struct Target {
 
 /// Runs `dashpot tune`.
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
+    crate::output::check_files([
+        ("-o", args.output.as_deref()),
+        ("--json", args.json.as_deref()),
+    ])?;
     if !(args.mass > 0.0 && args.mass.is_finite()) {
         bail!(
             "--mass {}: the absorber mass must be positive (kg)",
