@@ -751,7 +751,9 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     // one per mode and product
     const CHUNK: usize = 8;
     let mut scratch = Vec::new();
-    let mut prods = vec![vec![0.0; n * CHUNK.min(idx.len())]; 4];
+    // the K products only for vectors purification did not form them for
+    // (the buffers are sized on first use: n × 8 values each)
+    let mut prods: [Vec<f64>; 4] = Default::default();
     let mut staged = Vec::new();
     for (chunk_no, chunk) in idx.chunks(CHUNK).enumerate() {
         let k = chunk.len();
@@ -766,9 +768,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
             }
             &staged
         };
-        let [kp, mp, ak, am] = &mut prods[..] else {
-            unreachable!("four products")
-        };
+        let [kp, mp, ak, am] = &mut prods;
         let pair = |a, y: &mut [f64], y_abs: &mut [f64], scratch: &mut Vec<f64>| {
             kernels::sym_and_abs_matmat(a, phis, (&mut y[..n * k], &mut y_abs[..n * k]), k, scratch)
         };
@@ -777,9 +777,19 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         let stored = chunk
             .iter()
             .all(|&i| locked.has_k.get(i).copied().unwrap_or(false));
+        let width = n * CHUNK.min(idx.len());
+        let sized = |v: &mut Vec<f64>| {
+            if v.len() < width {
+                kernels::par_grow(v, width);
+            }
+        };
         if !stored {
+            sized(kp);
+            sized(ak);
             pair(K, kp, ak, &mut scratch);
         }
+        sized(mp);
+        sized(am);
         pair(M, mp, am, &mut scratch);
         let (kp, mp, ak, am) = (&*kp, &*mp, &*ak, &*am);
         // the modes of the chunk on all threads (a few passes over n each)
