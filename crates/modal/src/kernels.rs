@@ -16,8 +16,8 @@ const PAR_MIN_ROWS: usize = 4096;
 /// `A` serves all `b` columns: `y_{j,c} = Σ_k A_{kj} x_{k,c}` (`A = Aᵀ`).
 /// `X` is first staged row-major, so each entry of `A` reads `b`
 /// contiguous values (one cache line for `b ≤ 8`) instead of `b` values
-/// `n` apart. `scratch` is resized to `2 n b` values (row-major staging of
-/// `X` and of the result).
+/// `n` apart. `scratch` is resized to `n b` values (the row-major staging
+/// of `X`); each row of the result goes straight into the columns of `Y`.
 pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
     if b == 1 {
         dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
@@ -136,10 +136,8 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
         }
         return faer::Mat::zeros(0, 0);
     }
-    let outs = if PAIR { 2 } else { 1 };
-    scratch.resize((1 + outs) * n * b, 0.0);
-    let (xr, out) = scratch.split_at_mut(n * b);
-    let (out_r, out_a) = out.split_at_mut(n * b);
+    scratch.resize(n * b, 0.0);
+    let xr = &mut scratch[..n * b];
     let csc = Csc {
         cp: a.symbolic().col_ptr(),
         ri: a.symbolic().row_idx(),
@@ -161,15 +159,18 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
         xr.par_chunks_mut(chunk).enumerate().for_each(rows);
     }
     let xr = &*xr;
-    // per task: its rows of A X (and of |A||X|), and with GRAM their part
-    // of Xᵀ A X
+    // per task: its rows of A X (and of |A||X|), written straight into
+    // the column-major outputs (one row piece of every column), and with
+    // GRAM their part of Xᵀ A X
     let tasks = n.div_ceil(STAGE_ROWS);
-    let abs_parts: Vec<&mut [f64]> = if PAIR {
-        out_a.chunks_mut(chunk).collect()
+    let out_parts = column_pieces(y, n, tasks);
+    let abs_parts = if PAIR {
+        column_pieces(y_abs, n, tasks)
     } else {
-        (0..tasks).map(|_| &mut [][..]).collect()
+        (0..tasks).map(|_| Vec::new()).collect()
     };
-    let prod = |(r0, (out, out_abs)): (usize, (&mut [f64], &mut [f64]))| {
+    let prod = |(r0, (mut out, mut out_abs)): (usize, (Vec<&mut [f64]>, Vec<&mut [f64]>))| {
+        let (out, out_abs) = (&mut out[..], &mut out_abs[..]);
         let j0 = r0 * STAGE_ROWS;
         macro_rules! widths {
             ($($w:literal)*) => {
@@ -189,42 +190,38 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
     };
     let zero = [0.0; MAX_WIDTH * MAX_WIDTH];
     let gram = if n < PAR_MIN_ROWS {
-        out_r
-            .chunks_mut(chunk)
+        out_parts
+            .into_iter()
             .zip(abs_parts)
             .enumerate()
             .map(prod)
             .fold(zero, add)
     } else {
-        out_r
-            .par_chunks_mut(chunk)
+        out_parts
+            .into_par_iter()
             .zip(abs_parts)
             .enumerate()
             .map(prod)
             .reduce(|| zero, add)
     };
-    // transpose the row-major results into the column-major outputs
-    let back = |res: &[f64], y: &mut [f64]| {
-        let col = |(c, yc): (usize, &mut [f64])| {
-            for (j, v) in yc.iter_mut().enumerate() {
-                *v = res[j * b + c];
-            }
-        };
-        if n < PAR_MIN_ROWS {
-            y.chunks_mut(n).enumerate().for_each(col);
-        } else {
-            y.par_chunks_mut(n).enumerate().for_each(col);
-        }
-    };
-    back(out_r, y);
-    if PAIR {
-        back(out_a, y_abs);
-    }
     if GRAM {
         faer::Mat::from_fn(b, b, |i, j| gram[i * b + j])
     } else {
         faer::Mat::zeros(0, 0)
     }
+}
+
+/// The columns of a column-major `y` (`n` rows) cut into the row pieces of
+/// `tasks` tasks of [`STAGE_ROWS`] rows: per task, its piece of every
+/// column.
+fn column_pieces(y: &mut [f64], n: usize, tasks: usize) -> Vec<Vec<&mut [f64]>> {
+    let mut per: Vec<Vec<&mut [f64]>> = (0..tasks).map(|_| Vec::new()).collect();
+    for col in y.chunks_mut(n) {
+        for (t, piece) in col.chunks_mut(STAGE_ROWS).enumerate() {
+            per[t].push(piece);
+        }
+    }
+    per
 }
 
 /// The widest block [`sym_matmat`] and [`abs_matmat`] run in one pass
@@ -253,20 +250,22 @@ impl Csc<'_> {
     }
 }
 
-/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into `out` (and,
-/// with `PAIR`, of `|A||X|` into `out_abs`); with `GRAM`, returns
-/// `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major in the first `B²`
-/// values), else zeros.
+/// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into the `B` column
+/// pieces `out` (and, with `PAIR`, of `|A||X|` into `out_abs`); with
+/// `GRAM`, returns `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major in
+/// the first `B²` values), else zeros.
 #[inline]
 fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: bool>(
     a: Csc<'_>,
     xr: &[f64],
-    out: &mut [f64],
-    out_abs: &mut [f64],
+    out: &mut [&mut [f64]],
+    out_abs: &mut [&mut [f64]],
     j0: usize,
 ) -> [f64; MAX_WIDTH * MAX_WIDTH] {
+    let out: &mut [&mut [f64]; B] = out.try_into().expect("B output columns");
+    let rows = out[0].len();
     let mut g = [[0.0f64; B]; B];
-    for (jj, o) in out.chunks_exact_mut(B).enumerate() {
+    for jj in 0..rows {
         let j = j0 + jj;
         let mut acc = [0.0f64; B];
         let mut acc_abs = [0.0f64; B];
@@ -282,9 +281,13 @@ fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: b
                 }
             }
         }
-        o.copy_from_slice(&acc);
+        for c in 0..B {
+            out[c][jj] = acc[c];
+        }
         if PAIR {
-            out_abs[jj * B..(jj + 1) * B].copy_from_slice(&acc_abs);
+            for c in 0..B {
+                out_abs[c][jj] = acc_abs[c];
+            }
         }
         if GRAM {
             let xj: &[f64; B] = xr[j * B..(j + 1) * B].try_into().expect("B values");
