@@ -169,7 +169,7 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
     } else {
         (0..tasks).map(|_| Vec::new()).collect()
     };
-    let prod = |(r0, (mut out, mut out_abs)): (usize, (Vec<&mut [f64]>, Vec<&mut [f64]>))| {
+    let prod = |(r0, (mut out, mut out_abs)): (usize, (Pieces<'_>, Pieces<'_>))| {
         let (out, out_abs) = (&mut out[..], &mut out_abs[..]);
         let j0 = r0 * STAGE_ROWS;
         macro_rules! widths {
@@ -211,11 +211,14 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
     }
 }
 
+/// One task's row piece of every output column.
+type Pieces<'a> = Vec<&'a mut [f64]>;
+
 /// The columns of a column-major `y` (`n` rows) cut into the row pieces of
 /// `tasks` tasks of [`STAGE_ROWS`] rows: per task, its piece of every
 /// column.
-fn column_pieces(y: &mut [f64], n: usize, tasks: usize) -> Vec<Vec<&mut [f64]>> {
-    let mut per: Vec<Vec<&mut [f64]>> = (0..tasks).map(|_| Vec::new()).collect();
+fn column_pieces(y: &mut [f64], n: usize, tasks: usize) -> Vec<Pieces<'_>> {
+    let mut per: Vec<Pieces<'_>> = (0..tasks).map(|_| Vec::new()).collect();
     for col in y.chunks_mut(n) {
         for (t, piece) in col.chunks_mut(STAGE_ROWS).enumerate() {
             per[t].push(piece);
