@@ -125,3 +125,20 @@ fn output_files_in_missing_folders_are_refused_before_the_run() {
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// `-v` shows more than the default: the solvers' debug lines (here the
+/// Lanczos run's per-restart residual line). Before, `-v` meant "info",
+/// which the default already showed for the dashpot crates.
+#[test]
+fn verbose_adds_the_solvers_debug_lines() {
+    let model = workspace("models/station_small.toml");
+    let plain = run(["modes", &model, "--count", "3"]).ok();
+    let verbose = run(["-v", "modes", &model, "--count", "3"]).ok();
+    let line = "worst wanted residual";
+    assert!(!plain.stderr.contains(line), "{}", plain.stderr);
+    assert!(verbose.stderr.contains(line), "{}", verbose.stderr);
+    // the default's progress lines stay in both
+    for r in [&plain, &verbose] {
+        assert!(r.stderr.contains("ordered in"), "{}", r.stderr);
+    }
+}

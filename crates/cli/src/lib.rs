@@ -25,10 +25,14 @@ fn init_logging(verbose: u8, quiet: bool) {
         "error"
     } else {
         match verbose {
-            // the dashpot crates' info lines, but not batch's line per
-            // case (dashpot_batch::runner::PROGRESS_TARGET): -v shows those
+            // the dashpot crates' info lines (the progress of a run whose
+            // stderr is not a terminal), but not batch's line per case
+            // (dashpot_batch::runner::PROGRESS_TARGET): -v shows those
             0 => "warn,dashpot=info,dashpot_batch::case=warn",
-            1 => "info",
+            // -v: the dashpot crates' debug lines too (per-restart Lanczos
+            // residuals, each Sturm count); before, -v was "info", which
+            // the default already showed for them
+            1 => "info,dashpot=debug",
             2 => "debug",
             _ => "trace",
         }

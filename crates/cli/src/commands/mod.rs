@@ -31,7 +31,10 @@ pub struct Cli {
 /// Options every command takes.
 #[derive(Debug, Args)]
 pub struct GlobalArgs {
-    /// More log output on stderr (-v info, -vv debug, -vvv trace).
+    /// More log output on stderr. The dashpot crates' info lines show by
+    /// default; -v adds their debug lines (per-restart Lanczos residuals,
+    /// each Sturm count, batch's line per case), -vv debug lines of every
+    /// crate, -vvv trace.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub verbose: u8,
     /// Only errors on stderr (no progress bars).
