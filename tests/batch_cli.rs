@@ -557,3 +557,23 @@ fn verbose_batch_logs_each_case() {
     );
     assert_eq!(v.stderr.matches(": ok in ").count(), 1, "{}", v.stderr);
 }
+
+/// `-q`: only errors on stderr. The header line and the progress bar were
+/// printed anyway; the default run still prints the header.
+#[test]
+fn quiet_batch_prints_nothing_but_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_info_batch(dir.path(), "q.toml", "q", "\"chain.masses.0\" = [1.0, 2.0]");
+    let out = dir.path().join("q");
+    let o = out.to_str().unwrap();
+    let quiet = run(["-q", "batch", a.to_str().unwrap(), "--out", o]).ok();
+    assert!(quiet.stderr.is_empty(), "{}", quiet.stderr);
+    assert_eq!(case_dirs(&out).len(), 2);
+    std::fs::remove_dir_all(&out).unwrap();
+    let plain = run(["batch", a.to_str().unwrap(), "--out", o]).ok();
+    assert!(
+        plain.stderr.contains("batch q: 2 cases"),
+        "{}",
+        plain.stderr
+    );
+}

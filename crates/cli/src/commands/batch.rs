@@ -228,18 +228,22 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         retry_failed: args.retry_failed,
         budget_bytes,
         memory: spec.memory.model(),
-        progress: std::io::stderr().is_terminal(),
+        // the bar on a terminal, not with -q (as `modes`' spinner)
+        progress: std::io::stderr().is_terminal() && tracing::enabled!(tracing::Level::WARN),
     };
-    eprintln!(
-        "batch {}: {} cases; shard {}; {} jobs × {} threads; memory budget {:.1} GB; output {}",
-        spec.name,
-        spec.case_count(),
-        shard.label(),
-        args.jobs,
-        threads,
-        budget_bytes as f64 / 1e9,
-        out.display()
-    );
+    // -q: only errors on stderr, so no header either
+    if tracing::enabled!(tracing::Level::WARN) {
+        eprintln!(
+            "batch {}: {} cases; shard {}; {} jobs × {} threads; memory budget {:.1} GB; output {}",
+            spec.name,
+            spec.case_count(),
+            shard.label(),
+            args.jobs,
+            threads,
+            budget_bytes as f64 / 1e9,
+            out.display()
+        );
+    }
     let info = Runner {
         spec: &spec,
         analyses,
