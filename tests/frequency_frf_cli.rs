@@ -246,6 +246,18 @@ fn channel_errors_name_the_node_or_dof_and_write_nothing() {
             "--input 1:uz --output 1:uz --from 2 --to 1",
             "need 0 < from < to",
         ),
+        (
+            "--input 1:uz --output 1:uz --points 0",
+            "--points 0: must be 1 to 100000",
+        ),
+        (
+            "--input 1:uz --output 1:uz --points 1000000000",
+            "--points 1000000000: must be 1 to 100000",
+        ),
+        (
+            "--input 1:uz --output 1:uz --method krylov --max-points 200000",
+            "--max-points 200000: must be 1 to 100000",
+        ),
     ] {
         let mut all = vec!["frf", model.as_str()];
         all.extend(args.split_whitespace());

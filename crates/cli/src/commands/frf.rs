@@ -34,6 +34,10 @@ pub enum Method {
     Both,
 }
 
+/// Most frequencies of the grid, and most Krylov expansion points (as
+/// `report --frf-points` and `tune --check-points`).
+const MAX_POINTS: usize = 100_000;
+
 /// Arguments of `dashpot frf`.
 #[derive(Debug, Args)]
 #[command(after_long_help = "\
@@ -97,7 +101,7 @@ pub struct FrfArgs {
     /// Highest frequency of the log grid (Hz).
     #[arg(long, value_name = "HZ", default_value_t = 10.0)]
     pub to: f64,
-    /// Number of frequencies.
+    /// Number of frequencies, 1 to 100000 (1: --from alone).
     #[arg(long, value_name = "N", default_value_t = 200)]
     pub points: usize,
     /// How to compute the response.
@@ -109,7 +113,8 @@ pub struct FrfArgs {
     /// Krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
     #[arg(long, value_name = "T", default_value_t = 1e-6)]
     pub tol: f64,
-    /// Krylov: cap on the number of expansion points (factorizations).
+    /// Krylov: cap on the number of expansion points (factorizations), 1 to
+    /// 100000.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub max_points: usize,
     /// With --method fast or krylov: also run the direct method and print the
@@ -332,8 +337,11 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             args.to
         );
     }
-    if args.points == 0 {
-        bail!("--points must be at least 1");
+    if !(1..=MAX_POINTS).contains(&args.points) {
+        bail!(
+            "--points {}: must be 1 to {MAX_POINTS} (the direct method factors once per frequency)",
+            args.points
+        );
     }
     if args.modes == 0 {
         bail!("--modes must be at least 1");
@@ -341,8 +349,11 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     if !(args.tol > 0.0 && args.tol < 1.0) {
         bail!("--tol {}: need 0 < tol < 1", args.tol);
     }
-    if args.max_points == 0 {
-        bail!("--max-points must be at least 1");
+    if !(1..=MAX_POINTS).contains(&args.max_points) {
+        bail!(
+            "--max-points {}: must be 1 to {MAX_POINTS} (one factorization per expansion point)",
+            args.max_points
+        );
     }
     if args.compare && args.method == Method::Direct {
         bail!(
