@@ -162,10 +162,8 @@ impl Ritz {
         let mut kvecs = vec![0.0; n * k];
         let mut abs_k = vec![0.0; n * k];
         let mut abs_m = vec![0.0; n * k];
-        kernels::sym_matmat(M, &vecs, &mut mvecs, k, scratch);
-        kernels::sym_matmat(K, &vecs, &mut kvecs, k, scratch);
-        kernels::abs_matmat(K, &vecs, &mut abs_k, k, scratch);
-        kernels::abs_matmat(M, &vecs, &mut abs_m, k, scratch);
+        kernels::sym_and_abs_matmat(M, &vecs, (&mut mvecs, &mut abs_m), k, scratch);
+        kernels::sym_and_abs_matmat(K, &vecs, (&mut kvecs, &mut abs_k), k, scratch);
         let mut lambda = Vec::with_capacity(k);
         let mut score = Vec::with_capacity(k);
         let mut zero_level = Vec::with_capacity(k);
@@ -179,22 +177,16 @@ impl Ritz {
             }
             let (kv, mv) = (&kvecs[col.clone()], &mvecs[col.clone()]);
             let (ak, am) = (&abs_k[col.clone()], &abs_m[col]);
-            let level = rigid_tol * f64::EPSILON * kernels::norm2(ak) / kernels::norm2(mv);
-            let r: f64 = kv.iter().zip(mv).map(|(a, b)| (a - l * b).powi(2)).sum();
+            let level = kernels::zero_level(rigid_tol, ak, mv);
             let denom = kernels::norm2(kv) + l.abs() * kernels::norm2(mv);
-            // the rounding floor ε‖|K||φ| + |λ||M||φ|‖ / (‖Kφ‖ + |λ|‖Mφ‖),
-            // and the residual against the allowance the gate of the
-            // solve gives it (max(tol, 10 floor)), at DIRECT_TRIGGER
-            let floor: f64 = ak
-                .iter()
-                .zip(am)
-                .map(|(a, b)| (a + l.abs() * b).powi(2))
-                .sum();
-            let floor = f64::EPSILON * floor.sqrt() / denom;
+            // the residual against the allowance the gate of the solve
+            // gives it (max(tol, 10 floor)), at DIRECT_TRIGGER
             if l.abs() <= level {
                 score.push(0.0);
             } else {
-                score.push(r.sqrt() / denom / DIRECT_TRIGGER.max(10.0 * floor));
+                let floor = kernels::rounding_floor(ak, am, l, denom);
+                let r = kernels::residual_norm(kv, mv, l);
+                score.push(r / denom / DIRECT_TRIGGER.max(10.0 * floor));
             }
             lambda.push(l);
             zero_level.push(level);

@@ -427,6 +427,35 @@ pub fn norm2(x: &[f64]) -> f64 {
     dot(x, x).sqrt()
 }
 
+/// `‖Kφ − λMφ‖₂` of one pair from its products `Kφ`, `Mφ`, without
+/// forming the difference.
+pub fn residual_norm(kphi: &[f64], mphi: &[f64], lambda: f64) -> f64 {
+    kphi.iter()
+        .zip(mphi)
+        .map(|(k, m)| (k - lambda * m).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The rounding floor of a pair's relative residual,
+/// `ε ‖|K||φ| + |λ||M||φ|‖₂ / (‖Kφ‖₂ + |λ|‖Mφ‖₂)`, from `|K||φ|`, `|M||φ|`
+/// and the denominator.
+pub fn rounding_floor(abs_k: &[f64], abs_m: &[f64], lambda: f64, denom: f64) -> f64 {
+    let sum_norm = abs_k
+        .iter()
+        .zip(abs_m)
+        .map(|(k, m)| (k + lambda.abs() * m).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    f64::EPSILON * sum_norm / denom
+}
+
+/// `|λ|` at or below this is rounding noise for the vector φ:
+/// `rigid_tol · ε ‖|K||φ|‖₂ / ‖Mφ‖₂`.
+pub fn zero_level(rigid_tol: f64, abs_k: &[f64], mphi: &[f64]) -> f64 {
+    rigid_tol * f64::EPSILON * norm2(abs_k) / norm2(mphi)
+}
+
 /// SplitMix64: a tiny, deterministic generator for Lanczos start vectors
 /// (reproducible runs; no dependency).
 #[derive(Clone, Debug)]

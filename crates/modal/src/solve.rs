@@ -812,25 +812,13 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     kernels::norm2(mphi),
                     kernels::norm2(abs_k),
                 );
-                // ‖Kφ − λMφ‖ and ‖|K||φ| + |λ||M||φ|‖ without forming either
-                let res_norm = kphi
-                    .iter()
-                    .zip(mphi)
-                    .map(|(k, m)| (k - lambda * m).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
+                let res_norm = kernels::residual_norm(kphi, mphi, lambda);
                 let rigid = lambda.abs() * nmphi <= params.rigid_tol * f64::EPSILON * nabs_k;
                 let level = rigid.then(|| f64::EPSILON * nabs_k / nmphi);
                 let rounding_floor = if rigid {
                     f64::EPSILON
                 } else {
-                    let sum_norm = abs_k
-                        .iter()
-                        .zip(abs_m)
-                        .map(|(k, m)| (k + lambda.abs() * m).powi(2))
-                        .sum::<f64>()
-                        .sqrt();
-                    f64::EPSILON * sum_norm / (nkphi + lambda.abs() * nmphi)
+                    kernels::rounding_floor(abs_k, abs_m, lambda, nkphi + lambda.abs() * nmphi)
                 };
                 let residual = if rigid {
                     res_norm / ((nk + lambda.abs() * nm) * kernels::norm2(phi))
@@ -1302,8 +1290,7 @@ fn purify(
             for c in 0..k {
                 let col = (from + c) * n..(from + c + 1) * n;
                 locked.zero_level[from + c] =
-                    rigid_tol * f64::EPSILON * kernels::norm2(&locked.kabs[col.clone()])
-                        / kernels::norm2(&locked.mvecs[col]);
+                    kernels::zero_level(rigid_tol, &locked.kabs[col.clone()], &locked.mvecs[col]);
                 locked.has_k[from + c] = true;
             }
         }
