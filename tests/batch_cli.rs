@@ -577,3 +577,124 @@ fn quiet_batch_prints_nothing_but_errors() {
         plain.stderr
     );
 }
+
+/// An `info` study over a copy of Example 1's model in `dir/model.toml`
+/// (its spring stiffness `k`), swept over the first mass.
+fn write_copied_model_batch(dir: &Path, k: &str) -> PathBuf {
+    let model = std::fs::read_to_string(root().join("models/paper_example1.toml")).unwrap();
+    let model = model.replace("k = 1.0", &format!("k = {k}"));
+    assert!(model.contains(&format!("k = {k}")));
+    std::fs::write(dir.join("model.toml"), model).unwrap();
+    let p = dir.join("copied.toml");
+    std::fs::write(
+        &p,
+        "name = \"copied\"\nmodel = \"model.toml\"\nanalyses = [\"info\"]\n[sweep.model]\n\"chain.masses.0\" = [1.0, 2.0]\n",
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn a_used_output_folder_refuses_the_same_keys_over_another_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = write_copied_model_batch(dir.path(), "1.0");
+    let b = batch.to_str().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    run(["batch", b, "--out", o]).ok();
+    let before = case_dirs(&out);
+    assert_eq!(before.len(), 2);
+    let summary = std::fs::read(out.join("summary.csv")).unwrap();
+    let plan = std::fs::read(out.join("plan.json")).unwrap();
+    // the base model edited: the same keys, another model. Refused before
+    // anything is written, naming the base file
+    write_copied_model_batch(dir.path(), "4.0");
+    for extra in [&[][..], &["--resume", "--shard", "1/2"][..]] {
+        run(["batch", b, "--out", o].iter().chain(extra))
+            .refused(&[
+                o,
+                "another study",
+                "base model model.toml",
+                "content differs",
+            ])
+            .no_panic();
+    }
+    assert_eq!(case_dirs(&out), before);
+    assert_eq!(std::fs::read(out.join("summary.csv")).unwrap(), summary);
+    assert_eq!(std::fs::read(out.join("plan.json")).unwrap(), plan);
+    // a fresh folder takes it; merging the two folders is refused
+    let fresh = dir.path().join("fresh");
+    let f = fresh.to_str().unwrap();
+    run(["batch", b, "--out", f]).ok();
+    let merged = dir.path().join("merged");
+    let m = merged.to_str().unwrap();
+    run(["batch", "--merge", o, f, "--out", m])
+        .refused(&[o, f, "different studies", "base model model.toml"])
+        .no_panic();
+    assert!(!merged.exists());
+
+    // a plan.json of an earlier dashpot (no base files): taken on its
+    // sweep keys, with a warning, and resumed
+    write_copied_model_batch(dir.path(), "1.0");
+    let mut old: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();
+    old.as_object_mut().unwrap().remove("base_files").unwrap();
+    std::fs::write(out.join("plan.json"), old.to_string()).unwrap();
+    let r = run(["batch", b, "--out", o, "--resume"])
+        .ok()
+        .says(&["plan.json does not record the base files", "unknown"]);
+    assert!(
+        r.stdout.contains("(0 run now, 2 already done)"),
+        "{}",
+        r.stdout
+    );
+    let now: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(now["base_files"][0]["path"], "model.toml");
+    // and the same study resumes without a warning
+    let r = run(["batch", b, "--out", o, "--resume"]).ok();
+    assert!(!r.stderr.contains("WARN"), "{}", r.stderr);
+}
+
+#[test]
+fn a_run_with_another_shard_count_removes_the_old_shard_summaries() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = write_info_batch(
+        dir.path(),
+        "s.toml",
+        "s",
+        "\"chain.masses.0\" = [1.0, 2.0, 3.0, 4.0]",
+    );
+    let b = batch.to_str().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    for i in 0..2 {
+        run(["batch", b, "--out", o, "--shard", &format!("{i}/2")]).ok();
+    }
+    assert!(out.join("summary.shard-1-of-2.json").exists());
+    let r = run(["batch", b, "--out", o, "--shard", "0/3", "--resume"])
+        .ok()
+        .says(&[
+            "removed 4 stale summary file(s)",
+            "summary.shard-0-of-2.csv",
+            "summary.shard-1-of-2.json",
+        ]);
+    assert!(r.stdout.contains("already done"), "{}", r.stdout);
+    for i in 0..2 {
+        for ext in ["csv", "json"] {
+            let stale = out.join(format!("summary.shard-{i}-of-2.{ext}"));
+            assert!(!stale.exists(), "{} left", stale.display());
+        }
+    }
+    assert!(out.join("summary.shard-0-of-3.csv").exists());
+    // the help says so
+    let help = run(["batch", "--help"]).ok();
+    let text = help.stdout.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(
+        text.contains(
+            "A run with n shards removes the summary.shard-*-of-m.* files of any other count m"
+        ),
+        "{}",
+        help.stdout
+    );
+}

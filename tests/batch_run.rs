@@ -413,8 +413,20 @@ fn resume_after_a_killed_run_loses_nothing_and_repeats_nothing() {
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(csv.lines().count(), n + 1);
 
-    // changing the base model changes every fingerprint: resume reruns all
+    // changing the base model makes another study: refused in this folder
     std::fs::write(dir.path().join("m.toml"), "[chain]\nx = 0\ny = 0\nz = 1\n").unwrap();
+    let e = Runner {
+        spec: &spec,
+        analyses: vec![Arc::new(FakeModes::new(dir.path().join("calls3.log")))],
+        sizer: None,
+        options: options(&out, 2, Shard::ALL, true),
+    }
+    .run()
+    .unwrap_err();
+    assert!(e.to_string().contains("base model m.toml"), "{e}");
+    // ... but a plan of an earlier dashpot does not record the base model;
+    // there the fingerprints see the change: resume reruns every case
+    strip_base_files(&out);
     let info = run(
         &spec,
         Arc::new(FakeModes::new(dir.path().join("calls3.log"))),
@@ -656,4 +668,234 @@ fn merge_refuses_folders_of_different_studies() {
     // one study's shards still merge
     let info = summary::merge(std::slice::from_ref(&a), &merged).unwrap();
     assert_eq!(info.merged, 2);
+}
+
+/// `plan.json` of `out` without its `base_files` (as an earlier dashpot
+/// wrote it).
+fn strip_base_files(out: &Path) {
+    let path = out.join("plan.json");
+    let mut plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert!(plan.as_object_mut().unwrap().remove("base_files").is_some());
+    std::fs::write(&path, serde_json::to_vec(&plan).unwrap()).unwrap();
+}
+
+#[test]
+fn an_output_folder_refuses_the_same_keys_over_other_base_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = setup(dir.path(), "[1, 2, 3]", "[0]");
+    let out = dir.path().join("out");
+    let fake = Arc::new(FakeModes::new(dir.path().join("calls.log")));
+    run(&spec, fake.clone(), options(&out, 1, Shard::ALL, false));
+    let before = case_dirs(&out);
+    assert_eq!(before.len(), 3);
+    let plan = std::fs::read(out.join("plan.json")).unwrap();
+    let summary_csv = std::fs::read(out.join("summary.csv")).unwrap();
+    let original = std::fs::read(dir.path().join("m.toml")).unwrap();
+    let old_hash = summary::content_hash(&original);
+    let refused = |spec: &BatchSpec, needles: &[&str]| {
+        for (resume, shard) in [(false, Shard::ALL), (true, Shard::new(1, 2).unwrap())] {
+            let e = Runner {
+                spec,
+                analyses: vec![fake.clone()],
+                sizer: None,
+                options: options(&out, 1, shard, resume),
+            }
+            .run()
+            .unwrap_err();
+            let msg = e.to_string();
+            for needle in needles {
+                assert!(msg.contains(needle), "{needle:?} not in: {msg}");
+            }
+        }
+        // nothing written
+        assert_eq!(case_dirs(&out), before);
+        assert_eq!(std::fs::read(out.join("plan.json")).unwrap(), plan);
+        assert_eq!(std::fs::read(out.join("summary.csv")).unwrap(), summary_csv);
+    };
+
+    // the same spec (same keys) after its base model was edited
+    let edited = "[chain]\nx = 0\ny = 5\n";
+    std::fs::write(dir.path().join("m.toml"), edited).unwrap();
+    let new_hash = summary::content_hash(edited.as_bytes());
+    assert_ne!(old_hash, new_hash);
+    let again = BatchSpec::from_file(&dir.path().join("study.toml")).unwrap();
+    refused(
+        &again,
+        &[
+            out.display().to_string().as_str(),
+            "another study",
+            "base model m.toml",
+            "content differs",
+            &old_hash,
+            &new_hash,
+            "--out",
+        ],
+    );
+
+    // a spec with the same keys over another model file
+    std::fs::write(dir.path().join("m.toml"), &original).unwrap();
+    std::fs::write(dir.path().join("other_m.toml"), edited).unwrap();
+    std::fs::write(
+        dir.path().join("other.toml"),
+        "name = \"other\"\nmodel = \"other_m.toml\"\nanalyses = [\"info\", \"modes\"]\n[sweep.model]\nchain.x = [1, 2]\nchain.y = [0]\n",
+    )
+    .unwrap();
+    let other = BatchSpec::from_file(&dir.path().join("other.toml")).unwrap();
+    refused(
+        &other,
+        &[
+            "another study",
+            "`other`",
+            "base model",
+            &format!("m.toml ({old_hash})"),
+            &format!("other_m.toml ({new_hash})"),
+        ],
+    );
+
+    // the same study again, its base model as it was: resumed
+    let info = run(&spec, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!((info.ran, info.resumed), (0, 3));
+    // the same content under another name is the same base model
+    std::fs::write(dir.path().join("renamed.toml"), &original).unwrap();
+    std::fs::write(
+        dir.path().join("renamed_study.toml"),
+        "model = \"./renamed.toml\"\nanalyses = [\"info\", \"modes\"]\n[sweep.model]\nchain.x = [1, 2, 3]\nchain.y = [0]\n",
+    )
+    .unwrap();
+    let renamed = BatchSpec::from_file(&dir.path().join("renamed_study.toml")).unwrap();
+    let info = run(&renamed, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!((info.ran, info.resumed), (0, 3));
+    let plan_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(
+        plan_json["base_files"],
+        json!([{"role": "model", "path": "renamed.toml", "hash": old_hash}])
+    );
+
+    // a plan of an earlier dashpot (no base files) is taken on its keys,
+    // and the run records its base files
+    strip_base_files(&out);
+    std::fs::write(dir.path().join("m.toml"), edited).unwrap();
+    let info = run(&again, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!(info.ok, 3);
+    let plan = summary::Plan::read(&out.join("plan.json"))
+        .unwrap()
+        .unwrap();
+    let files = plan.base_files.expect("the run records its base files");
+    assert_eq!(files.len(), 1);
+    assert_eq!(
+        (files[0].path.as_str(), files[0].hash.as_deref()),
+        ("m.toml", Some(new_hash.as_str()))
+    );
+}
+
+#[test]
+fn merge_refuses_folders_of_the_same_keys_over_other_base_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let fake = Arc::new(FakeModes::new(dir.path().join("calls.log")));
+    let (a_spec, b_spec) = (dir.path().join("a_spec"), dir.path().join("b_spec"));
+    std::fs::create_dir(&a_spec).unwrap();
+    std::fs::create_dir(&b_spec).unwrap();
+    // shard 0 of a study, and shard 1 of the same spec over another model
+    let spec_a = setup(&a_spec, "[1, 2, 3]", "[0]");
+    let spec_b = setup(&b_spec, "[1, 2, 3]", "[0]");
+    let edited = "[chain]\nx = 0\ny = 0\nz = 1\n";
+    std::fs::write(b_spec.join("m.toml"), edited).unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run(
+        &spec_a,
+        fake.clone(),
+        options(&a, 1, Shard::new(0, 2).unwrap(), false),
+    );
+    run(
+        &spec_b,
+        fake.clone(),
+        options(&b, 1, Shard::new(1, 2).unwrap(), false),
+    );
+    let merged = dir.path().join("merged");
+    let msg = summary::merge(&[a.clone(), b.clone()], &merged)
+        .unwrap_err()
+        .to_string();
+    let old_hash = summary::content_hash(b"[chain]\nx = 0\ny = 0\n");
+    let new_hash = summary::content_hash(edited.as_bytes());
+    for needle in [
+        a.display().to_string().as_str(),
+        b.display().to_string().as_str(),
+        "different studies",
+        "base model m.toml",
+        &old_hash,
+        &new_hash,
+    ] {
+        assert!(msg.contains(needle), "{needle:?} not in: {msg}");
+    }
+    assert!(!merged.exists(), "a refused merge writes nothing");
+
+    // a plan of an earlier dashpot (no base files) merges on its keys
+    strip_base_files(&b);
+    let info = summary::merge(&[a.clone(), b.clone()], &merged).unwrap();
+    assert_eq!((info.merged, info.missing.len()), (3, 0));
+}
+
+/// The `summary.shard-*` files in `out`, sorted.
+fn shard_summaries(out: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("summary.shard-"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_run_removes_the_shard_summaries_of_other_shard_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = setup(dir.path(), "[1, 2, 3, 4, 5, 6]", "[0]");
+    let out = dir.path().join("out");
+    let fake = Arc::new(FakeModes::new(dir.path().join("calls.log")));
+    for i in 0..3 {
+        run(
+            &spec,
+            fake.clone(),
+            options(&out, 1, Shard::new(i, 3).unwrap(), false),
+        );
+    }
+    assert_eq!(shard_summaries(&out).len(), 6);
+    // files that only look alike are not touched
+    for other in ["summary.shard-notes.txt", "summary.shard-3-of-3.csv"] {
+        std::fs::write(out.join(other), "mine").unwrap();
+    }
+    // the same study with 2 shards: the first one removes the 3-shard files
+    run(
+        &spec,
+        fake.clone(),
+        options(&out, 1, Shard::new(0, 2).unwrap(), true),
+    );
+    assert_eq!(
+        shard_summaries(&out),
+        [
+            "summary.shard-0-of-2.csv",
+            "summary.shard-0-of-2.json",
+            "summary.shard-3-of-3.csv",
+            "summary.shard-notes.txt"
+        ]
+    );
+    // the other shard of the same count keeps the first one's summary
+    run(
+        &spec,
+        fake.clone(),
+        options(&out, 1, Shard::new(1, 2).unwrap(), true),
+    );
+    assert_eq!(shard_summaries(&out).len(), 6);
+    assert!(out.join("summary.shard-0-of-2.csv").exists());
+    // an unsharded run removes every shard summary
+    run(&spec, fake.clone(), options(&out, 1, Shard::ALL, true));
+    assert_eq!(
+        shard_summaries(&out),
+        ["summary.shard-3-of-3.csv", "summary.shard-notes.txt"]
+    );
+    assert!(out.join("summary.csv").exists());
+    let m = summary::merge(std::slice::from_ref(&out), &dir.path().join("merged")).unwrap();
+    assert_eq!((m.merged, m.missing.len()), (6, 0));
 }

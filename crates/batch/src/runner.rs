@@ -4,7 +4,8 @@
 //! Output layout under `out/`:
 //!
 //! ```text
-//! plan.json                    every case of the batch (all shards): id, index, shard, params
+//! plan.json                    every case of the batch (all shards): id, index, shard, params;
+//!                              the base files (path and content hash)
 //! cases/<id>/model.toml        the generated documents of the case
 //! cases/<id>/controller.toml
 //! cases/<id>/<analysis>.json   analysis outputs (written by the analysis)
@@ -12,6 +13,11 @@
 //! cases/<id>/result.json       written last, atomically: the case is finished
 //! summary.csv, summary.json    this run's cases (summary.shard-I-of-N.* when sharded)
 //! ```
+//!
+//! A run with N shards (N = 1 unsharded) removes the shard summaries of
+//! other shard counts that an earlier run of the study left in the folder
+//! ([`remove_stale_shard_summaries`]); `summary.csv` and `summary.json`
+//! are kept (a merge may have written them).
 //!
 //! A case is finished exactly when its `result.json` exists, and that file
 //! is written by rename, so a killed run leaves every case either finished
@@ -282,6 +288,65 @@ pub fn summary_paths(out: &Path, shard: Shard) -> (PathBuf, PathBuf) {
     }
 }
 
+/// The shard count of a shard summary's file name
+/// (`summary.shard-I-of-N.csv` or `.json`, I < N), else `None`.
+pub fn shard_summary_count(file_name: &str) -> Option<usize> {
+    let stem = file_name
+        .strip_prefix("summary.shard-")?
+        .strip_suffix(".csv")
+        .or_else(|| {
+            file_name
+                .strip_prefix("summary.shard-")?
+                .strip_suffix(".json")
+        })?;
+    let (i, n) = stem.split_once("-of-")?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !digits(i) || !digits(n) {
+        return None;
+    }
+    let (i, n): (usize, usize) = (i.parse().ok()?, n.parse().ok()?);
+    (i < n).then_some(n)
+}
+
+/// Removes the shard summaries (`summary.shard-I-of-N.*`) in `out` whose
+/// shard count N is not `count` (1: an unsharded run): an earlier run of
+/// the study with another shard count left them, and they no longer
+/// describe the folder (the study's cases are now run in other shards).
+/// The folder holds one study ([`summary::check_output_folder`]), so they
+/// are this study's. Returns the files removed, sorted; a file that
+/// cannot be removed is a warning, not an error (the run goes on).
+pub fn remove_stale_shard_summaries(out: &Path, count: usize) -> Result<Vec<PathBuf>> {
+    let entries = match std::fs::read_dir(out) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(BatchError::io(out, e)),
+    };
+    let mut removed = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| BatchError::io(out, e))?;
+        let name = entry.file_name();
+        let Some(n) = name.to_str().and_then(shard_summary_count) else {
+            continue;
+        };
+        if n == count || !entry.file_type().is_ok_and(|t| t.is_file()) {
+            continue;
+        }
+        let path = entry.path();
+        match std::fs::remove_file(&path) {
+            Ok(()) => removed.push(path),
+            // another shard of this run removed it first
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => tracing::warn!(
+                "cannot remove {}, a summary of an earlier run with {n} shards: {e}; it is \
+                 stale, do not use it",
+                path.display()
+            ),
+        }
+    }
+    removed.sort();
+    Ok(removed)
+}
+
 fn status_word(s: CaseStatus) -> &'static str {
     match s {
         CaseStatus::Ok => "ok",
@@ -356,6 +421,27 @@ impl Runner<'_> {
         summary::check_output_folder(&o.out, spec)?;
         std::fs::create_dir_all(o.out.join("cases")).map_err(|e| BatchError::io(&o.out, e))?;
         summary::write_plan(&o.out.join("plan.json"), spec, &cases)?;
+        let stale = remove_stale_shard_summaries(&o.out, o.shard.count)?;
+        if !stale.is_empty() {
+            let names: Vec<String> = stale
+                .iter()
+                .filter_map(|p| p.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .collect();
+            let this = if o.shard.count == 1 {
+                "this run is not sharded".to_string()
+            } else {
+                format!("this run has {} shards", o.shard.count)
+            };
+            tracing::warn!(
+                "removed {} stale summary file(s) of an earlier run of this study with another \
+                 shard count from {}: {} ({this}; `dashpot batch --merge` reads the case \
+                 results, not these files)",
+                names.len(),
+                o.out.display(),
+                names.join(", "),
+            );
+        }
 
         let param_names: Vec<String> = spec.dimensions.iter().map(|d| d.name()).collect();
         let analysis_names: Vec<String> =

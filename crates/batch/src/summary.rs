@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use crate::error::{BatchError, Result};
-use crate::expand::Case;
+use crate::expand::{fnv1a64, Case};
 use crate::runner::{write_file, CaseResult, CaseStatus};
-use crate::spec::BatchSpec;
+use crate::spec::{BatchSpec, Target};
 
 /// The headline figures of a case, read from its analysis outputs.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -108,6 +108,147 @@ pub struct Plan {
     pub keys: Vec<String>,
     /// The ids of every case of the plan.
     pub ids: Vec<String>,
+    /// The study's base files (`base_files`); `None` for a plan written
+    /// before plans recorded them: then whose base files its results are
+    /// of is unknown.
+    pub base_files: Option<Vec<BaseFile>>,
+}
+
+/// A base file of a study (a model, controller or scenario document the
+/// sweeps override): part of what makes two runs one study, with the
+/// sweep keys. Two studies whose base files differ in content are two
+/// studies, even with the same sweep keys.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BaseFile {
+    /// The document: `model`, `controller` or `scenario`.
+    pub role: String,
+    /// The path as the batch spec gives it, relative to the spec's folder
+    /// (absolute when the spec gives an absolute path), without `./`.
+    pub path: String,
+    /// `fnv1a64:` and 16 hex digits of 64-bit FNV-1a over the file's bytes
+    /// ([`fnv1a64`], the hash of case ids and fingerprints); `None` when
+    /// the file could not be read (its cases then fail at setup).
+    pub hash: Option<String>,
+}
+
+impl BaseFile {
+    /// `m.toml (fnv1a64:…)` for messages.
+    fn text(&self) -> String {
+        format!(
+            "{} ({})",
+            self.path,
+            self.hash.as_deref().unwrap_or("unreadable")
+        )
+    }
+
+    fn to_json(&self) -> Value {
+        json!({"role": self.role, "path": self.path, "hash": self.hash})
+    }
+
+    fn from_json(v: &Value) -> Option<BaseFile> {
+        let hash = match v.get("hash")? {
+            Value::Null => None,
+            Value::String(s) => Some(s.clone()),
+            _ => return None,
+        };
+        Some(BaseFile {
+            role: v.get("role")?.as_str()?.to_string(),
+            path: v.get("path")?.as_str()?.to_string(),
+            hash,
+        })
+    }
+}
+
+/// The content hash recorded for a base file (see [`BaseFile::hash`]).
+pub fn content_hash(bytes: &[u8]) -> String {
+    format!("fnv1a64:{:016x}", fnv1a64(bytes))
+}
+
+/// `path` relative to the folder of the spec `file` (the path as the spec
+/// gives it, since the spec's paths are resolved against that folder),
+/// without `.` components.
+fn relative_to_spec(path: &Path, file: &Path) -> String {
+    let base = file.parent().unwrap_or(Path::new(""));
+    let rel = path.strip_prefix(base).unwrap_or(path);
+    let clean: PathBuf = rel
+        .components()
+        .filter(|c| !matches!(c, std::path::Component::CurDir))
+        .collect();
+    clean.display().to_string()
+}
+
+/// The base files of a spec, in the order model(s), controller(s),
+/// scenario(s), each with its content hash (read now).
+pub fn base_files(spec: &BatchSpec) -> Vec<BaseFile> {
+    let mut out = Vec::new();
+    for (target, files) in [
+        (Target::Model, &spec.models),
+        (Target::Controller, &spec.controllers),
+        (Target::Scenario, &spec.scenarios),
+    ] {
+        for f in files {
+            out.push(BaseFile {
+                role: target.as_str().to_string(),
+                path: relative_to_spec(f, &spec.file),
+                hash: std::fs::read(f).ok().map(|b| content_hash(&b)),
+            });
+        }
+    }
+    out
+}
+
+/// What differs between the base files `a` (of `a_name`) and `b` (of
+/// `b_name`), one clause per difference; empty when they are the same
+/// inputs. Files are compared role by role and in order; two files are
+/// the same input when their contents hash the same (whatever their
+/// paths), or, when either could not be read, when their paths are equal.
+pub fn base_difference(a_name: &str, a: &[BaseFile], b_name: &str, b: &[BaseFile]) -> Vec<String> {
+    let mut out = Vec::new();
+    for role in ["model", "controller", "scenario"] {
+        let of = |x: &[BaseFile]| -> Vec<BaseFile> {
+            x.iter().filter(|f| f.role == role).cloned().collect()
+        };
+        let (fa, fb) = (of(a), of(b));
+        let list = |x: &[BaseFile]| -> String {
+            if x.is_empty() {
+                "none".to_string()
+            } else {
+                x.iter().map(BaseFile::text).collect::<Vec<_>>().join(", ")
+            }
+        };
+        if fa.len() != fb.len() {
+            out.push(format!(
+                "base {role} files: {a_name} has {}, {b_name} has {}",
+                list(&fa),
+                list(&fb)
+            ));
+            continue;
+        }
+        for (x, y) in fa.iter().zip(&fb) {
+            let same = match (&x.hash, &y.hash) {
+                (Some(hx), Some(hy)) => hx == hy,
+                _ => x.path == y.path,
+            };
+            if same {
+                continue;
+            }
+            if x.path == y.path {
+                out.push(format!(
+                    "base {role} {}: its content differs: {} in {a_name}, {} in {b_name}",
+                    x.path,
+                    x.hash.as_deref().unwrap_or("unreadable"),
+                    y.hash.as_deref().unwrap_or("unreadable"),
+                ));
+            } else {
+                out.push(format!(
+                    "base {role}: {a_name} has {}, {b_name} has {}",
+                    x.text(),
+                    y.text()
+                ));
+            }
+        }
+    }
+    out
 }
 
 impl Plan {
@@ -144,6 +285,23 @@ impl Plan {
             .flatten()
             .filter_map(|c| c.get("id").and_then(Value::as_str).map(str::to_string))
             .collect();
+        let base_files = match plan.get("base_files") {
+            None => None,
+            Some(v) => {
+                let list = v
+                    .as_array()
+                    .ok_or_else(|| bad("`base_files` is not a list".into()))?;
+                let mut files = Vec::with_capacity(list.len());
+                for f in list {
+                    files.push(BaseFile::from_json(f).ok_or_else(|| {
+                        bad(format!(
+                            "a `base_files` entry without `role`, `path` and `hash`: {f}"
+                        ))
+                    })?);
+                }
+                Some(files)
+            }
+        };
         Ok(Some(Plan {
             name: plan
                 .get("name")
@@ -153,6 +311,7 @@ impl Plan {
             params,
             keys,
             ids,
+            base_files,
         }))
     }
 }
@@ -194,11 +353,14 @@ fn key_difference(a_name: &str, a: &[String], b_name: &str, b: &[String]) -> Str
 
 /// Checks that the output folder `out` may take the results of `spec`:
 /// it is new, or empty, or holds the results of the same study (the same
-/// sweep keys; the values may differ: the case ids of the values they
-/// share are the same, so `--resume` keeps those cases). A folder that
-/// holds another study's results, or case folders without a plan, is
-/// refused, naming the folder, both studies and what to do; nothing is
-/// written then.
+/// sweep keys and the same base files, see [`base_difference`]; the
+/// values may differ: the case ids of the values they share are the same,
+/// so `--resume` keeps those cases). A folder that holds another study's
+/// results, or case folders without a plan, is refused, naming the
+/// folder, both studies and what differs (the keys, or which base file,
+/// the folder's and this one's); nothing is written then. A plan written
+/// before plans recorded the base files is taken as this study's when its
+/// keys are the same, with a warning.
 pub fn check_output_folder(out: &Path, spec: &BatchSpec) -> Result<()> {
     let plan_path = out.join("plan.json");
     let d = out.display();
@@ -214,6 +376,30 @@ pub fn check_output_folder(out: &Path, spec: &BatchSpec) -> Result<()> {
                     study_text(Some(&spec.name), &keys),
                     key_difference("the folder's study", &plan.keys, "this one", &keys),
                 )));
+            }
+            match &plan.base_files {
+                Some(old) => {
+                    let diff =
+                        base_difference("the folder's study", old, "this one", &base_files(spec));
+                    if !diff.is_empty() {
+                        return Err(BatchError::Study(format!(
+                            "output folder {d} holds the results of another study, {}, not \
+                             `{}` with the same sweep keys over other base files ({}): its case \
+                             folders would mix with this study's. Give a fresh folder with \
+                             --out, or delete {d} if its results are no longer needed",
+                            study_text(Some(&plan.name), &plan.keys),
+                            spec.name,
+                            diff.join("; "),
+                        )));
+                    }
+                }
+                None => tracing::warn!(
+                    "{} does not record the base files of its study (an earlier dashpot \
+                     wrote it), so whether its results are of the same model, controller \
+                     and scenario as this run's is unknown: taking them as this study's \
+                     (the same sweep keys); this run records its base files",
+                    plan_path.display()
+                ),
             }
         }
         None => {
@@ -243,6 +429,7 @@ pub fn write_plan(path: &Path, spec: &BatchSpec, cases: &[Case]) -> Result<()> {
     let plan = json!({
         "name": spec.name,
         "batch_file": spec.file.display().to_string(),
+        "base_files": base_files(spec).iter().map(BaseFile::to_json).collect::<Vec<_>>(),
         "total_cases": cases.len(),
         "analyses": spec.analyses.iter().map(|a| a.kind.name()).collect::<Vec<_>>(),
         "dimensions": spec.dimensions.iter().map(|d| json!({
@@ -433,13 +620,53 @@ impl Reference {
     }
 }
 
+/// The base files of a merge input whose plan records them, for the
+/// check that all inputs are of the same base files.
+struct BaseReference {
+    /// The folder whose plan lists them.
+    source: PathBuf,
+    name: String,
+    keys: Vec<String>,
+    files: Vec<BaseFile>,
+}
+
+impl BaseReference {
+    /// Refuses `other` when its base files differ (keys already checked).
+    fn check(&self, other: &BaseReference) -> Result<()> {
+        let (a, b) = (self.source.display(), other.source.display());
+        let (an, bn) = (a.to_string(), b.to_string());
+        let diff = base_difference(&an, &self.files, &bn, &other.files);
+        if diff.is_empty() {
+            return Ok(());
+        }
+        let names = if self.name == other.name {
+            format!("both `{}`", self.name)
+        } else {
+            format!("`{}` and `{}`", self.name, other.name)
+        };
+        Err(BatchError::Study(format!(
+            "cannot merge {a} and {b}: they hold different studies: {names}, {} but over \
+             other base files ({}). Merge only the output folders of one batch spec",
+            if self.keys.is_empty() {
+                "with no sweep keys".to_string()
+            } else {
+                format!("with the same sweep keys {}", self.keys.join(", "))
+            },
+            diff.join("; "),
+        )))
+    }
+}
+
 /// Merges the results of several output folders (shards of one batch, or
 /// runs of one batch on different machines) into one `summary.csv` and
 /// `summary.json` in `out`. Reads every `cases/*/result.json`, so it works
 /// for shards that were killed before writing their summary; reports the
 /// cases of the plan that have no result. A folder with a `plan.json`
 /// contributes only the cases its plan lists. Folders of different
-/// studies (other sweep keys) are refused before anything is written.
+/// studies (other sweep keys, or plans whose base files differ, see
+/// [`base_difference`]) are refused before anything is written; a plan
+/// that does not record its base files (an earlier dashpot's) is merged
+/// on its keys alone, with a warning.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
     let mut by_id: BTreeMap<String, CaseResult> = BTreeMap::new();
     let mut info = MergeInfo::default();
@@ -449,6 +676,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
     let mut analyses: Vec<String> = Vec::new();
     let mut name = String::from("merged");
     let mut reference: Option<Reference> = None;
+    let mut base_reference: Option<BaseReference> = None;
     let mut check = |r: Reference| -> Result<()> {
         match &reference {
             Some(first) => first.check(&r),
@@ -467,6 +695,27 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
                 name: Some(p.name.clone()),
                 keys: p.keys.clone(),
             })?;
+            match &p.base_files {
+                Some(files) => {
+                    let here = BaseReference {
+                        source: dir.clone(),
+                        name: p.name.clone(),
+                        keys: p.keys.clone(),
+                        files: files.clone(),
+                    };
+                    match &base_reference {
+                        Some(first) => first.check(&here)?,
+                        None => base_reference = Some(here),
+                    }
+                }
+                None => tracing::warn!(
+                    "{} does not record the base files of its study (an earlier dashpot \
+                     wrote it), so whether its results are of the same model, controller and \
+                     scenario as the other folders' is unknown: merging them as one study \
+                     (the same sweep keys)",
+                    plan_path.display()
+                ),
+            }
             name = p.name.clone();
             if params.is_empty() {
                 params = p.params.clone();

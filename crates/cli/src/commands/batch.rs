@@ -26,18 +26,33 @@ pub struct BatchArgs {
     pub jobs: usize,
     /// Run shard i of n (0-based), e.g. 3/16. Default: from
     /// SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT, else the whole batch.
+    ///
+    /// Shard i of n writes its summary to OUT/summary.shard-i-of-n.csv and
+    /// .json (the whole batch: OUT/summary.csv and .json). A run with n
+    /// shards removes the summary.shard-*-of-m.* files of any other count m
+    /// (a run of the whole batch: all of them) that an earlier run of the
+    /// study left in OUT, since they no longer describe the folder, and
+    /// names them in a note on stderr. --merge reads each case's
+    /// result.json, never these files.
     #[arg(long, value_name = "i/n")]
     pub shard: Option<String>,
     /// Output folder (default: BATCH's stem + "-results"; with --merge: "merged").
     ///
-    /// A folder holds one study. The same study (the same sweep keys; its
-    /// values may have been added or removed) may run into it again, one
-    /// shard or all: its case folders are kept and --resume skips the
-    /// finished ones; cases that are no longer in the study stay on disk but
-    /// are left out of the summaries and of --merge. A folder that holds
-    /// another study's results is refused, and nothing is written: give a
-    /// fresh folder, or delete the old one if its results are no longer
-    /// needed.
+    /// A folder holds one study: its sweep keys and its base files (the
+    /// model, controller and scenario files the spec names; OUT/plan.json
+    /// records each one's path, relative to the spec, and a hash of its
+    /// content). The same study (the same sweep keys and base files of the
+    /// same content; the sweep's values may have been added or removed) may
+    /// run into it again, one shard or all: its case folders are kept and
+    /// --resume skips the finished ones; cases that are no longer in the
+    /// study stay on disk but are left out of the summaries and of --merge.
+    /// A folder that holds another study's results (other sweep keys, or a
+    /// base file of other content: another file, or the same one edited
+    /// since) is refused, naming what differs, and nothing is written:
+    /// give a fresh folder, or delete the old one if its results are no
+    /// longer needed. A plan.json of an earlier dashpot, which does not
+    /// record the base files, is taken on its sweep keys alone, with a
+    /// warning.
     #[arg(short, long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Skip cases already finished in OUT (same inputs).
@@ -57,8 +72,10 @@ pub struct BatchArgs {
     #[arg(long)]
     pub list: bool,
     /// Merge the results of these output folders into OUT's summary. The
-    /// folders must hold one study (the same sweep keys): folders of
-    /// different studies are refused.
+    /// folders must hold one study (the same sweep keys and, where their
+    /// plan.json records them, the same base files): folders of different
+    /// studies are refused, naming what differs. The merge reads each
+    /// case's cases/ID/result.json, not the folders' summary files.
     #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["batch", "resume", "list", "shard"])]
     pub merge: Vec<PathBuf>,
 }
