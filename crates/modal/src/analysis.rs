@@ -141,22 +141,16 @@ pub fn rigid_body_check(
         let mut a = Mat::<f64>::zeros(nq, nq);
         kernels::inner(view(&q, n, nq), view(&kq, n, nq), a.as_mut(), par);
         let (mu, u) = sym_eig(&a);
-        // rounding level of the rigid combinations: rigid_tol·ε‖|K||q|‖ (q M-unit)
-        let mut ak = vec![0.0; n];
-        let mut level: f64 = 0.0;
-        for c in 0..nq {
-            let qc = &q[c * n..(c + 1) * n];
-            let cp = K.symbolic().col_ptr();
-            let ri = K.symbolic().row_idx();
-            let v = K.val();
-            for (j, a) in ak.iter_mut().enumerate() {
-                *a = (cp[j]..cp[j + 1])
-                    .map(|p| v[p].abs() * qc[ri[p]].abs())
-                    .sum();
-            }
-            let mq_norm = kernels::norm2(&mq[c * n..(c + 1) * n]);
-            level = level.max(rigid_tol * f64::EPSILON * kernels::norm2(&ak) / mq_norm);
-        }
+        // rounding level of the rigid combinations: rigid_tol·ε‖|K||q|‖ (q
+        // M-unit), |K||Q| in the same pass over K for all of them
+        let mut ak = vec![0.0; n * nq];
+        kernels::abs_matmat(K, &q, &mut ak, nq, &mut scratch);
+        let level = (0..nq)
+            .map(|c| {
+                let col = c * n..(c + 1) * n;
+                kernels::zero_level(rigid_tol, &ak[col.clone()], &mq[col])
+            })
+            .fold(0.0, f64::max);
         let zero: Vec<usize> = (0..nq).filter(|&i| mu[i].abs() <= level).collect();
         if !zero.is_empty() {
             let s = Mat::from_fn(nq, zero.len(), |k, c| u[(k, zero[c])]);

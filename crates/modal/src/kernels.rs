@@ -18,9 +18,15 @@ const PAR_MIN_ROWS: usize = 4096;
 /// contiguous values (one cache line for `b ≤ 8`) instead of `b` values
 /// `n` apart. `scratch` is resized to `n b` values (the row-major staging
 /// of `X`); each row of the result goes straight into the columns of `Y`.
-pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
+pub fn sym_matmat(
+    a: &(impl Operand + ?Sized),
+    x: &[f64],
+    y: &mut [f64],
+    b: usize,
+    scratch: &mut Vec<f64>,
+) {
     if b == 1 {
-        dashpot_core::sparse::sym_matvec(a.as_ref(), x, y);
+        dashpot_core::sparse::sym_matvec(a.matrix().as_ref(), x, y);
         return;
     }
     block_product::<false, false, false>(a, x, (y, &mut []), b, scratch);
@@ -31,8 +37,13 @@ pub fn sym_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &m
 /// (no second pass over `X` and `Y`). Blocks wider than the widest
 /// kernel, and `b = 1`, form `G` with one more pass. `b` is
 /// `x.len() / n`.
-pub fn sym_matmat_gram(a: &SparseMat, x: &[f64], y: &mut [f64], scratch: &mut Vec<f64>) -> Gram {
-    let n = a.ncols();
+pub fn sym_matmat_gram(
+    a: &(impl Operand + ?Sized),
+    x: &[f64],
+    y: &mut [f64],
+    scratch: &mut Vec<f64>,
+) -> Gram {
+    let n = a.matrix().ncols();
     let b = x.len() / n.max(1);
     if b == 1 || b > MAX_WIDTH {
         sym_matmat(a, x, y, b, scratch);
@@ -46,7 +57,7 @@ pub fn sym_matmat_gram(a: &SparseMat, x: &[f64], y: &mut [f64], scratch: &mut Ve
 /// `Y = A X` and `Y_abs = |A| |X|` in one pass over `A` (the residual and
 /// its rounding level); layout as [`sym_matmat`].
 pub fn sym_and_abs_matmat(
-    a: &SparseMat,
+    a: &(impl Operand + ?Sized),
     x: &[f64],
     (y, y_abs): (&mut [f64], &mut [f64]),
     b: usize,
@@ -93,7 +104,13 @@ pub type Gram = faer::Mat<f64>;
 
 /// `Y = |A| |X|` (entrywise absolute values), the block form of the
 /// rounding-level estimate `ε ‖|A||x|‖`; layout as [`sym_matmat`].
-pub fn abs_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &mut Vec<f64>) {
+pub fn abs_matmat(
+    a: &(impl Operand + ?Sized),
+    x: &[f64],
+    y: &mut [f64],
+    b: usize,
+    scratch: &mut Vec<f64>,
+) {
     block_product::<true, false, false>(a, x, (y, &mut []), b, scratch);
 }
 
@@ -102,13 +119,13 @@ pub fn abs_matmat(a: &SparseMat, x: &[f64], y: &mut [f64], b: usize, scratch: &m
 /// empty matrix). With `PAIR`, also `Y_abs = |A| |X|` in the same pass
 /// over `A` (`y_abs`: `n × b`; empty otherwise).
 fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
-    a: &SparseMat,
+    a: &(impl Operand + ?Sized),
     x: &[f64],
     (y, y_abs): (&mut [f64], &mut [f64]),
     b: usize,
     scratch: &mut Vec<f64>,
 ) -> faer::Mat<f64> {
-    let n = a.ncols();
+    let n = a.matrix().ncols();
     assert_eq!(x.len(), n * b);
     assert_eq!(y.len(), n * b);
     assert_eq!(y_abs.len(), if PAIR { n * b } else { 0 });
@@ -138,11 +155,14 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
     }
     scratch.resize(n * b, 0.0);
     let xr = &mut scratch[..n * b];
+    let m = a.matrix();
     let csc = Csc {
-        cp: a.symbolic().col_ptr(),
-        ri: a.symbolic().row_idx(),
-        val: a.val(),
+        cp: m.symbolic().col_ptr(),
+        ri: m.symbolic().row_idx(),
+        val: m.val(),
+        starts: a.run_starts(),
     };
+    let run = a.run_length();
     let rows = |(r0, r): (usize, &mut [f64])| {
         let i0 = r0 * STAGE_ROWS;
         for (i, row) in r.chunks_mut(b).enumerate() {
@@ -173,14 +193,18 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
         let (out, out_abs) = (&mut out[..], &mut out_abs[..]);
         let j0 = r0 * STAGE_ROWS;
         macro_rules! widths {
-            ($($w:literal)*) => {
+            ($r:literal: $($w:literal)*) => {
                 match b {
-                    $($w => product_rows::<$w, ABS, GRAM, PAIR>(csc, xr, out, out_abs, j0),)*
+                    $($w => product_rows::<$w, $r, ABS, GRAM, PAIR>(csc, xr, out, out_abs, j0),)*
                     _ => unreachable!("b ≤ MAX_WIDTH"),
                 }
             };
         }
-        widths!(1 2 3 4 5 6 7 8)
+        match run {
+            6 => widths!(6: 1 2 3 4 5 6 7 8),
+            3 => widths!(3: 1 2 3 4 5 6 7 8),
+            _ => widths!(0: 1 2 3 4 5 6 7 8),
+        }
     };
     let add = |mut p: [f64; MAX_WIDTH * MAX_WIDTH], q: [f64; MAX_WIDTH * MAX_WIDTH]| {
         for (u, v) in p.iter_mut().zip(q) {
@@ -236,29 +260,31 @@ const MAX_WIDTH: usize = 8;
 const STAGE_ROWS: usize = 16384;
 
 /// The compressed columns of a symmetric matrix (both triangles: column
-/// `j` is also row `j`).
+/// `j` is also row `j`), and the first row of each run of its entries
+/// when they come in runs ([`NodeRuns`]; empty otherwise).
 #[derive(Clone, Copy)]
 struct Csc<'a> {
     cp: &'a [usize],
     ri: &'a [usize],
     val: &'a [f64],
-}
-
-impl Csc<'_> {
-    /// Entry `k`: its row and value (`|value|` with `ABS`).
-    #[inline]
-    fn entry<const ABS: bool>(&self, k: usize) -> (usize, f64) {
-        let v = self.val[k];
-        (self.ri[k], if ABS { v.abs() } else { v })
-    }
+    starts: &'a [u32],
 }
 
 /// Rows `j0..` of `A X` (row-major `xr`, `B` columns) into the `B` column
 /// pieces `out` (and, with `PAIR`, of `|A||X|` into `out_abs`); with
 /// `GRAM`, returns `Σ_j x_jᵀ (A X)_j` over those rows (`B × B` row-major in
-/// the first `B²` values), else zeros.
+/// the first `B²` values), else zeros. With `R > 0` the entries of each
+/// column come in runs of `R` consecutive rows, the `r`-th run (entries
+/// `rR..rR + R`) starting at row `starts[r]`; with `R = 0` each entry's row
+/// is read from `ri`.
 #[inline]
-fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: bool>(
+fn product_rows<
+    const B: usize,
+    const R: usize,
+    const ABS: bool,
+    const GRAM: bool,
+    const PAIR: bool,
+>(
     a: Csc<'_>,
     xr: &[f64],
     out: &mut [&mut [f64]],
@@ -272,15 +298,34 @@ fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: b
         let j = j0 + jj;
         let mut acc = [0.0f64; B];
         let mut acc_abs = [0.0f64; B];
-        for k in a.cp[j]..a.cp[j + 1] {
-            let (i, v) = a.entry::<ABS>(k);
-            let xi: &[f64; B] = xr[i * B..(i + 1) * B].try_into().expect("B values");
+        let mut add = |v: f64, xi: &[f64; B]| {
+            let v = if ABS { v.abs() } else { v };
             for c in 0..B {
                 acc[c] += v * xi[c];
             }
             if PAIR {
                 for c in 0..B {
                     acc_abs[c] += v.abs() * xi[c].abs();
+                }
+            }
+        };
+        if R == 0 {
+            for k in a.cp[j]..a.cp[j + 1] {
+                let i = a.ri[k];
+                add(
+                    a.val[k],
+                    xr[i * B..(i + 1) * B].try_into().expect("B values"),
+                );
+            }
+        } else {
+            // (R ≥ 1 here: the max only keeps the division visibly safe)
+            let run = R.max(1);
+            for r in a.cp[j] / run..a.cp[j + 1] / run {
+                let i = a.starts[r] as usize;
+                let vals: &[f64; R] = a.val[r * R..(r + 1) * R].try_into().expect("R values");
+                let xs = &xr[i * B..(i + R) * B];
+                for (t, &v) in vals.iter().enumerate() {
+                    add(v, xs[t * B..(t + 1) * B].try_into().expect("B values"));
                 }
             }
         }
@@ -306,6 +351,89 @@ fn product_rows<const B: usize, const ABS: bool, const GRAM: bool, const PAIR: b
         flat[r * B..(r + 1) * B].copy_from_slice(gr);
     }
     flat
+}
+
+/// A symmetric sparse matrix (both triangles stored) as the block
+/// products read it: a plain [`SparseMat`], or one prepared with
+/// [`NodeRuns`].
+pub trait Operand: Sync {
+    /// The matrix.
+    fn matrix(&self) -> &SparseMat;
+    /// `R` when the entries of every column come in runs of `R`
+    /// consecutive rows, else 0.
+    fn run_length(&self) -> usize {
+        0
+    }
+    /// The first row of each run (empty when [`run_length`](Self::run_length) is 0).
+    fn run_starts(&self) -> &[u32] {
+        &[]
+    }
+}
+
+impl Operand for SparseMat {
+    fn matrix(&self) -> &SparseMat {
+        self
+    }
+}
+
+/// A matrix whose entries come in runs of consecutive rows, the DOFs of a
+/// node (6 for a frame, 3 for a truss, in the assembled DOF order): the
+/// block products then read one `u32` row per run instead of a `usize`
+/// per entry (8 + 4/R bytes per entry instead of 16: the products are
+/// bound by memory bandwidth). Built once per solve; where the structure
+/// is absent (a lumped mass, a constrained DOF in the middle of a node)
+/// it is the plain matrix.
+pub struct NodeRuns<'a> {
+    a: &'a SparseMat,
+    run: usize,
+    starts: Vec<u32>,
+}
+
+/// The run lengths [`NodeRuns`] looks for, longest first (those with a
+/// compiled kernel).
+const RUN_LENGTHS: [usize; 2] = [6, 3];
+
+impl<'a> NodeRuns<'a> {
+    /// Finds the longest run length of [`RUN_LENGTHS`] the whole matrix
+    /// has (one pass over its row indices per length tried, on all
+    /// threads), or none. A run need not start at a multiple of its
+    /// length: it is `R` consecutive rows of one column.
+    pub fn new(a: &'a SparseMat) -> Self {
+        let n = a.ncols();
+        let (cp, ri) = (a.symbolic().col_ptr(), a.symbolic().row_idx());
+        for r in RUN_LENGTHS {
+            // runs within columns: every column's entries a multiple of r
+            if u32::try_from(n).is_err() || cp.iter().any(|&p| p % r != 0) {
+                continue;
+            }
+            let nnz = cp[n];
+            let runs = &ri[..nnz];
+            let ok = runs
+                .par_chunks(r)
+                .all(|run| run.iter().enumerate().all(|(t, &i)| i == run[0] + t));
+            if ok {
+                let starts = runs.par_chunks(r).map(|run| run[0] as u32).collect();
+                return NodeRuns { a, run: r, starts };
+            }
+        }
+        NodeRuns {
+            a,
+            run: 0,
+            starts: Vec::new(),
+        }
+    }
+}
+
+impl Operand for NodeRuns<'_> {
+    fn matrix(&self) -> &SparseMat {
+        self.a
+    }
+    fn run_length(&self) -> usize {
+        self.run
+    }
+    fn run_starts(&self) -> &[u32] {
+        &self.starts
+    }
 }
 
 /// Column-major view of the first `cols` columns of an `n`-row buffer.
@@ -608,6 +736,150 @@ mod tests {
                 // the same products summed in the same order
                 assert_eq!(y, y1, "n={n} b={b}");
                 assert_eq!(ya, ya1, "n={n} b={b}");
+            }
+        }
+    }
+
+    /// A symmetric matrix of `nodes` nodes with `r` DOFs each, node `i`
+    /// coupled to `i + d` for `d` in 1, 3, 40 (full `r × r` blocks, the
+    /// pattern an element assembly gives), random values.
+    fn node_blocked(nodes: usize, r: usize) -> SparseMat {
+        let n = nodes * r;
+        let dofs = |i: usize| (i * r..(i + 1) * r).collect::<Vec<_>>();
+        let mut blocks = Vec::new();
+        for i in 0..nodes {
+            for d in [1usize, 3, 40] {
+                if i + d < nodes {
+                    blocks.push([dofs(i), dofs(i + d)].concat());
+                }
+            }
+        }
+        let pattern = Pattern::from_blocks(n, blocks.iter().map(|b| &b[..]));
+        let mut rng = SplitMix64::new(nodes as u64 + r as u64);
+        let mut t = Vec::new();
+        let probe = pattern.assemble(std::iter::empty());
+        for j in 0..n {
+            for &i in probe.symbolic().row_idx_of_col_raw(j) {
+                if i <= j {
+                    let v = rng.next_f64() - 0.5 + if i == j { 4.0 } else { 0.0 };
+                    t.push((i, j, v));
+                    if i != j {
+                        t.push((j, i, v));
+                    }
+                }
+            }
+        }
+        pattern.assemble(t)
+    }
+
+    #[test]
+    fn node_runs_are_found_where_every_column_has_them() {
+        // frames (6 DOFs a node) and trusses (3)
+        assert_eq!(NodeRuns::new(&node_blocked(50, 6)).run_length(), 6);
+        assert_eq!(NodeRuns::new(&node_blocked(50, 3)).run_length(), 3);
+        // 2-DOF nodes: runs of 2 only (no kernel; the columns' entry
+        // counts are not multiples of 3 or 6)
+        assert_eq!(NodeRuns::new(&node_blocked(51, 2)).run_length(), 0);
+        // a node of 6 DOFs with a DOF removed (a support): not aligned
+        let a = node_blocked(50, 6);
+        let n = a.nrows();
+        let keep: Vec<usize> = (0..n).filter(|&i| i != 13).collect();
+        let mut t = Vec::new();
+        for (jn, &j) in keep.iter().enumerate() {
+            for (&i, &v) in a
+                .symbolic()
+                .row_idx_of_col_raw(j)
+                .iter()
+                .zip(a.val_of_col(j))
+            {
+                if let Ok(inew) = keep.binary_search(&i) {
+                    t.push((inew, jn, v));
+                }
+            }
+        }
+        let cols: Vec<Vec<usize>> = (0..keep.len())
+            .map(|jn| {
+                let mut rows: Vec<usize> = t.iter().filter(|e| e.1 == jn).map(|e| e.0).collect();
+                rows.sort_unstable();
+                rows
+            })
+            .collect();
+        let reduced = Pattern::from_columns(cols).assemble(t);
+        assert_eq!(NodeRuns::new(&reduced).run_length(), 0);
+        // 6-DOF nodes numbered from DOF 3 on (a cyclic shift by 3): the
+        // node of DOFs n-3..n and 0..3 breaks the runs of 6 in its
+        // columns, runs of 3 remain
+        let shift = |i: usize| (i + 3) % n;
+        let mut t = Vec::new();
+        let mut cols = vec![Vec::new(); n];
+        for j in 0..n {
+            for (&i, &v) in a
+                .symbolic()
+                .row_idx_of_col_raw(j)
+                .iter()
+                .zip(a.val_of_col(j))
+            {
+                t.push((shift(i), shift(j), v));
+                cols[shift(j)].push(shift(i));
+            }
+        }
+        let shifted = Pattern::from_columns(cols).assemble(t);
+        let runs = NodeRuns::new(&shifted);
+        assert_eq!(runs.run_length(), 3);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let (mut y0, mut y1) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        let x2 = [x.clone(), x.iter().map(|v| v * v).collect()].concat();
+        let mut scratch = Vec::new();
+        sym_matmat(&shifted, &x2, &mut y0, 2, &mut scratch);
+        sym_matmat(&runs, &x2, &mut y1, 2, &mut scratch);
+        assert_eq!(y0, y1);
+        // a lumped (diagonal) mass
+        let diag = Pattern::from_blocks(12, std::iter::empty())
+            .assemble((0..12).map(|i| (i, i, 1.0 + i as f64)));
+        assert_eq!(NodeRuns::new(&diag).run_length(), 0);
+    }
+
+    #[test]
+    fn products_read_by_node_runs_equal_the_entry_by_entry_products() {
+        // below and above the parallel threshold, both run lengths
+        for (nodes, r) in [(60usize, 6usize), (50, 3), (3 * STAGE_ROWS / 6 + 5, 6)] {
+            let a = node_blocked(nodes, r);
+            let runs = NodeRuns::new(&a);
+            assert_eq!(runs.run_length(), r);
+            let n = a.nrows();
+            let mut rng = SplitMix64::new(nodes as u64);
+            let mut scratch = Vec::new();
+            for b in [1usize, 2, 3, 5, 6, 8, 11] {
+                let mut x = vec![0.0; n * b];
+                rng.fill(&mut x);
+                let zeros = || vec![0.0; n * b];
+                let (mut y0, mut y1) = (zeros(), zeros());
+                sym_matmat(&a, &x, &mut y0, b, &mut scratch);
+                sym_matmat(&runs, &x, &mut y1, b, &mut scratch);
+                // the same terms summed in the same order
+                assert_eq!(y0, y1, "A X, n={n} r={r} b={b}");
+                let (mut a0, mut a1) = (zeros(), zeros());
+                abs_matmat(&a, &x, &mut a0, b, &mut scratch);
+                abs_matmat(&runs, &x, &mut a1, b, &mut scratch);
+                assert_eq!(a0, a1, "|A||X|, n={n} r={r} b={b}");
+                let (mut p0, mut p1) = (zeros(), zeros());
+                sym_and_abs_matmat(&a, &x, (&mut y0, &mut p0), b, &mut scratch);
+                sym_and_abs_matmat(&runs, &x, (&mut y1, &mut p1), b, &mut scratch);
+                assert_eq!((&y0, &p0), (&y1, &p1), "pair, n={n} r={r} b={b}");
+                let g0 = sym_matmat_gram(&a, &x, &mut y0, &mut scratch);
+                let g1 = sym_matmat_gram(&runs, &x, &mut y1, &mut scratch);
+                assert_eq!(y0, y1, "gram product, n={n} r={r} b={b}");
+                // G is summed over the rows' tasks in a parallel reduction
+                // whose order may change from call to call
+                let scale: f64 = x.iter().zip(&y0).map(|(p, q)| (p * q).abs()).sum();
+                for i in 0..b {
+                    for j in 0..b {
+                        assert!(
+                            (g0[(i, j)] - g1[(i, j)]).abs() <= 1e-14 * scale,
+                            "G, n={n} r={r} b={b}"
+                        );
+                    }
+                }
             }
         }
     }

@@ -38,12 +38,11 @@
 //! inner product (for `K ⪰ 0` with no common null vector of `K` and `M`).
 use std::time::Instant;
 
-use dashpot_core::SparseMat;
 use faer::{Mat, MatRef};
 
 use crate::dense::sym_eig;
 use crate::error::{ModalError, Result};
-use crate::kernels::{self, par_for, view, view_mut, SplitMix64};
+use crate::kernels::{self, par_for, view, view_mut, Operand, SplitMix64};
 use crate::operator::ShiftInvert;
 use crate::progress::{ModalEvent, Sink};
 
@@ -182,7 +181,7 @@ pub(crate) struct SliceOutcome {
 struct Work<'a> {
     n: usize,
     b: usize,
-    M: &'a SparseMat,
+    M: &'a dyn Operand,
     /// The basis `V` (`n × cap`, column-major, `Vᵀ M V = I`).
     v: &'a mut [f64],
     /// `M V`, kept beside `V`: the `M` inner products with the basis are
@@ -566,7 +565,7 @@ pub(crate) struct Buffers {
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run(
     op: &mut ShiftInvert,
-    M: &SparseMat,
+    M: &dyn Operand,
     locked: &mut Locked,
     want: usize,
     cfg: &LanczosConfig,
@@ -575,7 +574,7 @@ pub(crate) fn run(
     sink: &Sink,
     bufs: &mut Buffers,
 ) -> Result<SliceOutcome> {
-    let n = M.nrows();
+    let n = M.matrix().nrows();
     let b = cfg.block.max(1);
     let m = cfg.basis.max(want + 2 * b).max(3 * b);
     let cap = m + 2 * b;
@@ -822,7 +821,7 @@ pub(crate) fn run(
 #[allow(clippy::too_many_arguments)]
 fn explicit_residuals(
     op: &mut ShiftInvert,
-    M: &SparseMat,
+    M: &dyn Operand,
     v: &[f64],
     nt: usize,
     u: &Mat<f64>,
@@ -830,7 +829,7 @@ fn explicit_residuals(
     theta: &[f64],
     stats: &mut Stats,
 ) -> Vec<f64> {
-    let n = M.nrows();
+    let n = M.matrix().nrows();
     let k = idx.len();
     let par = par_for(n);
     let s = Mat::from_fn(nt, k, |r, c| u[(r, idx[c])]);

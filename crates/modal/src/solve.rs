@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use crate::dense::sym_gen_eig;
 use crate::error::{ModalError, Result};
 use crate::full;
-use crate::kernels::{self, par_for, view, view_mut, SplitMix64};
+use crate::kernels::{self, par_for, view, view_mut, NodeRuns, Operand, SplitMix64};
 use crate::lanczos::{self, LanczosConfig, Locked, Stats};
 use crate::operator::{ShiftInvert, ShiftedPencil};
 use crate::params::{
@@ -90,6 +90,13 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     check_params(params)?;
     let sink = Sink::new(params.progress.clone());
     let n = K.nrows();
+    // K and M with their node runs found once, for every block product
+    let (k_ops, m_ops) = (NodeRuns::new(K), NodeRuns::new(M));
+    tracing::debug!(
+        "modal: block products read K in runs of {}, M in runs of {} (0: entry by entry)",
+        k_ops.run_length(),
+        m_ops.run_length()
+    );
     // a Lanczos block holds at most one vector per DOF (the default of 6
     // on a 2-DOF model, or `--block 100000`, which would otherwise
     // allocate n × block buffers)
@@ -485,7 +492,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                 let old = locked.len();
                 let out = lanczos::run(
                     &mut op,
-                    M,
+                    &m_ops,
                     &mut locked,
                     want,
                     &cfg,
@@ -530,8 +537,8 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     info.breakdowns += 1;
                     purify(
                         &mut op,
-                        K,
-                        M,
+                        &k_ops,
+                        &m_ops,
                         &mut locked,
                         old,
                         params.rigid_tol,
@@ -592,7 +599,15 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
                     || {
                         let t = Instant::now();
                         let (op, locked) = (&mut op, &mut locked);
-                        purify(op, K, M, locked, old, params.rigid_tol, &mut stats);
+                        purify(
+                            op,
+                            &k_ops,
+                            &m_ops,
+                            locked,
+                            old,
+                            params.rigid_tol,
+                            &mut stats,
+                        );
                         t.elapsed().as_secs_f64()
                     },
                     || tentative.map(|s| pencil.factor(s)),
@@ -786,11 +801,11 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         if !stored {
             sized(kp);
             sized(ak);
-            pair(K, kp, ak, &mut scratch);
+            pair(&k_ops, kp, ak, &mut scratch);
         }
         sized(mp);
         sized(am);
-        pair(M, mp, am, &mut scratch);
+        pair(&m_ops, mp, am, &mut scratch);
         let (kp, mp, ak, am) = (&*kp, &*mp, &*ak, &*am);
         // the modes of the chunk on all threads (a few passes over n each)
         let done: Vec<(Mode, Option<f64>)> = chunk
@@ -1205,14 +1220,14 @@ fn sigma_matches(c: &ShiftInvert, above: &[f64], sigma_c: f64) -> bool {
 /// pencil `(ΦᵀKΦ, ΦᵀMΦ)` gives M-orthonormal vectors and the final λ.
 fn purify(
     op: &mut ShiftInvert,
-    K: &SparseMat,
-    M: &SparseMat,
+    K: &dyn Operand,
+    M: &dyn Operand,
     locked: &mut Locked,
     from: usize,
     rigid_tol: f64,
     stats: &mut Stats,
 ) {
-    let n = M.nrows();
+    let n = M.matrix().nrows();
     let k = locked.len() - from;
     if k == 0 {
         return;
