@@ -61,13 +61,14 @@ fn inner_gemm(v: MatRef<'_, f64>, w: MatRef<'_, f64>, mut h: MatMut<'_, f64>, pa
             );
             part
         })
-        .reduce(
-            || faer::Mat::<f64>::zeros(k, b),
-            |mut a, p| {
-                a += &p;
-                a
-            },
-        );
+        // summed in chunk order: the same rounding on every run (a
+        // parallel reduce associates the parts as the threads split them)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold(faer::Mat::<f64>::zeros(k, b), |mut a, p| {
+            a += &p;
+            a
+        });
     h.copy_from(&sum);
 }
 
@@ -222,13 +223,13 @@ mod fast {
             (0..n.div_ceil(ROW_CHUNK))
                 .into_par_iter()
                 .map(|c| part(c * ROW_CHUNK, ((c + 1) * ROW_CHUNK).min(n)))
-                .reduce(
-                    || vec![0.0; k * b],
-                    |mut a, p| {
-                        a.iter_mut().zip(&p).for_each(|(x, y)| *x += y);
-                        a
-                    },
-                )
+                // in chunk order (reproducible, as in inner_gemm)
+                .collect::<Vec<_>>()
+                .into_iter()
+                .fold(vec![0.0; k * b], |mut a, p| {
+                    a.iter_mut().zip(&p).for_each(|(x, y)| *x += y);
+                    a
+                })
         };
         for i in 0..k {
             for c in 0..b {

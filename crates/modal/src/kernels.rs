@@ -221,12 +221,17 @@ fn block_product<const ABS: bool, const GRAM: bool, const PAIR: bool>(
             .map(prod)
             .fold(zero, add)
     } else {
+        // the tasks' parts summed in task order, as above: the same
+        // rounding on every run (a parallel reduce associates them as the
+        // threads happen to split the work)
         out_parts
             .into_par_iter()
             .zip(abs_parts)
             .enumerate()
             .map(prod)
-            .reduce(|| zero, add)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold(zero, add)
     };
     if GRAM {
         faer::Mat::from_fn(b, b, |i, j| gram[i * b + j])
@@ -501,10 +506,13 @@ pub fn transformed_gram(
     if matches!(par, Par::Seq) || n < 2 * ROW_CHUNK {
         (0..chunks).map(at).fold(faer::Mat::zeros(b, b), add)
     } else {
+        // summed in chunk order (reproducible, as in block_product)
         (0..chunks)
             .into_par_iter()
             .map(at)
-            .reduce(|| faer::Mat::zeros(b, b), add)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold(faer::Mat::zeros(b, b), add)
     }
 }
 
@@ -523,9 +531,12 @@ const PAR_MIN_LEVEL1: usize = 1 << 19;
 #[inline]
 pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     if x.len() >= PAR_MIN_LEVEL1 {
+        // the chunks' sums added in chunk order (reproducible)
         x.par_chunks(1 << 14)
             .zip(y.par_chunks(1 << 14))
             .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
+            .collect::<Vec<f64>>()
+            .iter()
             .sum()
     } else {
         x.iter().zip(y).map(|(p, q)| p * q).sum()
@@ -881,6 +892,56 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn parallel_sums_do_not_depend_on_the_thread_count() {
+        // every parallel sum of the Lanczos kernels (the Gram matrix of
+        // the block product, the transformed Gram matrix, the tall inner
+        // products, dot) adds its parts in a fixed order: the same bits
+        // on 1 to 4 threads, so a solve repeats bit for bit
+        let nodes = 12 * STAGE_ROWS / 6 + 7;
+        let a = node_blocked(nodes, 6);
+        let n = a.nrows();
+        let b = 6;
+        let mut rng = SplitMix64::new(42);
+        let mut x = vec![0.0; n * b];
+        rng.fill(&mut x);
+        let long: Vec<f64> = (0..PAR_MIN_LEVEL1 + 12_345)
+            .map(|i| ((i % 977) as f64).sin())
+            .collect();
+        let r = faer::Mat::<f64>::from_fn(b, b, |i, j| {
+            if i <= j {
+                1.0 + (i * b + j) as f64 * 0.1
+            } else {
+                0.0
+            }
+        });
+        let sums = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut y = vec![0.0; n * b];
+                let g = sym_matmat_gram(&NodeRuns::new(&a), &x, &mut y, &mut Vec::new());
+                let par = par_for(n);
+                let t = transformed_gram(view(&x, n, b), view(&y, n, b), r.as_ref(), par);
+                let mut h = faer::Mat::<f64>::zeros(b, b);
+                inner(view(&x, n, b), view(&y, n, b), h.as_mut(), par);
+                let bits = |m: &faer::Mat<f64>| -> Vec<u64> {
+                    (0..b)
+                        .flat_map(|i| (0..b).map(move |j| (i, j)))
+                        .map(|(i, j)| m[(i, j)].to_bits())
+                        .collect()
+                };
+                (bits(&g), bits(&t), bits(&h), dot(&long, &long).to_bits())
+            })
+        };
+        let one = sums(1);
+        for threads in 2..=4 {
+            assert_eq!(sums(threads), one, "{threads} threads");
         }
     }
 
