@@ -142,3 +142,146 @@ fn verbose_adds_the_solvers_debug_lines() {
         assert!(r.stderr.contains("ordered in"), "{}", r.stderr);
     }
 }
+
+/// A negative number given to an option is refused by that option's own
+/// check, which names it: `--count -3` is not a `usize`, `--min-freq -1`
+/// is below 0 Hz, `--mass -0.05` is not a positive mass. Before, clap
+/// took `-3` for an unknown flag: `unexpected argument '-3' found`, with a
+/// tip (`use '-- -3'`) that does not work for an option.
+#[test]
+fn a_negative_number_is_refused_by_its_options_own_check() {
+    let small = workspace("models/station_small.toml");
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let cases: Vec<(Vec<&str>, &[&str])> = vec![
+        (
+            vec!["modes", &small, "--count", "-3"],
+            &["invalid value '-3' for '--count <N>'"],
+        ),
+        (
+            vec!["modes", &small, "--min-freq", "-1"],
+            &["min-freq", "≥ 0 Hz", "-1"],
+        ),
+        (
+            vec![
+                "frf", &ex1, "--input", "1:ux", "--output", "1:ux", "--from", "-1",
+            ],
+            &["--from -1"],
+        ),
+        (
+            vec![
+                "tune",
+                &ex1,
+                "--at",
+                "1:ux",
+                "--mass",
+                "-0.05",
+                "--band",
+                "0.08:0.24",
+                "-o",
+                "never.toml",
+            ],
+            &["--mass -0.05", "must be positive"],
+        ),
+        (
+            vec![
+                "certify",
+                &ex1,
+                "--controller",
+                &ctrl1,
+                "--zero-frequency",
+                "-1",
+            ],
+            &["--zero-frequency -1", "positive"],
+        ),
+        (
+            vec!["--threads", "-2", "info", &ex1],
+            &["invalid value '-2' for '--threads <N>'"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(needles)
+            .no_panic();
+        assert!(
+            !r.stderr.contains("unexpected argument"),
+            "{args:?}: {}",
+            r.stderr
+        );
+        assert!(r.stdout.is_empty(), "{args:?} ran: {}", r.stdout);
+    }
+    assert!(!std::path::Path::new("never.toml").exists());
+}
+
+/// `generate -o missing/x.inp` (or `.vtu`): refused before the model is
+/// generated, with the folder named, and nothing created. Before, the
+/// model was built and assembled first and the write failed with
+/// `export failed: …: No such file or directory`.
+#[test]
+fn generate_refuses_a_deck_or_grid_in_a_missing_folder_before_building() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing");
+    let small = workspace("models/station_small.toml");
+    for name in ["x.inp", "x.vtu"] {
+        let out = missing.join(name).to_string_lossy().into_owned();
+        let r = run(["-q", "generate", &small, "-o", &out])
+            .refused(&["-o", "the folder", "does not exist"])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{}", r.stdout);
+    }
+    assert!(!missing.exists());
+}
+
+/// `export -o FILE` where FILE is an existing file: refused before the
+/// model is loaded with a message that says so (PETSc said only `Not a
+/// directory (os error 20)`), the file left as it was; and a Matrix Market
+/// export of a closed loop lists every file it wrote, the H matrices and
+/// the CSV files included (before: only K, M, D, B).
+#[test]
+fn export_refuses_a_file_as_its_folder_and_lists_every_file_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let file = dir.path().join("taken");
+    std::fs::write(&file, "keep").unwrap();
+    let f = file.to_string_lossy().into_owned();
+    for format in ["petsc", "mtx"] {
+        let r = run(["-q", "export", &ex1, "--format", format, "-o", &f])
+            .refused(&["-o", "is a file"])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{}", r.stdout);
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep");
+    }
+    let out = dir.path().join("closed");
+    let o = out.to_string_lossy().into_owned();
+    let r = run([
+        "-q",
+        "export",
+        &ex1,
+        "--controller",
+        &ctrl1,
+        "--format",
+        "mtx",
+        "-o",
+        &o,
+    ])
+    .ok();
+    for name in [
+        "K.mtx",
+        "M.mtx",
+        "D.mtx",
+        "B.mtx",
+        "Ha.mtx",
+        "Hv.mtx",
+        "Hd.mtx",
+        "dofs.csv",
+        "channels.csv",
+    ] {
+        assert!(out.join(name).is_file(), "{name} not written");
+        assert!(
+            r.stdout.contains(&out.join(name).display().to_string()),
+            "{name} not listed: {}",
+            r.stdout
+        );
+    }
+}

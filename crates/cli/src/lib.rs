@@ -1,6 +1,6 @@
 //! The `dashpot` command line. Parses text into typed options once, at the
 //! edge, and dispatches to the library crates; no physics lives here.
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 
 pub mod commands;
 pub mod model;
@@ -8,7 +8,8 @@ pub mod output;
 
 /// Parses the command line, sets up logging and runs the chosen command.
 pub fn run() -> anyhow::Result<()> {
-    let cli = commands::Cli::parse();
+    let matches = command().get_matches();
+    let cli = commands::Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     init_logging(cli.global.verbose, cli.global.quiet);
     if let Some(threads) = cli.global.threads {
         rayon::ThreadPoolBuilder::new()
@@ -17,6 +18,26 @@ pub fn run() -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("cannot set up {threads} threads: {e}"))?;
     }
     commands::dispatch(cli.command)
+}
+
+/// The command line of [`commands::Cli`], with every option that takes a
+/// value accepting one that starts with a minus sign: `--count -3` is then
+/// refused by the option's own parser (`invalid value '-3' for '--count
+/// <N>'`, or the command's range check for a float such as `--min-freq
+/// -1`) instead of clap's `unexpected argument '-3' found`, whose tip
+/// (`use '-- -3'`) does not work for an option.
+pub fn command() -> clap::Command {
+    fn allow_negative(cmd: clap::Command) -> clap::Command {
+        cmd.mut_args(|a| {
+            if a.get_action().takes_values() && !a.is_positional() {
+                a.allow_negative_numbers(true)
+            } else {
+                a
+            }
+        })
+        .mut_subcommands(allow_negative)
+    }
+    allow_negative(commands::Cli::command())
 }
 
 fn init_logging(verbose: u8, quiet: bool) {

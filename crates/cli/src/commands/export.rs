@@ -13,6 +13,7 @@
 //! ```
 use std::path::PathBuf;
 
+use anyhow::bail;
 use clap::{Args, ValueEnum};
 use dashpot_io::petsc::{IndexWidth, PetscOptions};
 
@@ -23,7 +24,8 @@ use super::generate::MassArg;
 pub enum ExportFormat {
     /// PETSc binary matrices K.petsc, M.petsc, D.petsc (and B.petsc).
     Petsc,
-    /// Matrix Market K.mtx, M.mtx, D.mtx, B.mtx with dofs.csv.
+    /// Matrix Market K.mtx, M.mtx, D.mtx, B.mtx (and Ha.mtx, Hv.mtx, Hd.mtx
+    /// with a controller's sensors), dofs.csv and channels.csv.
     Mtx,
 }
 
@@ -51,6 +53,12 @@ pub struct ExportArgs {
 
 /// Runs `dashpot export`.
 pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
+    if args.output.exists() && !args.output.is_dir() {
+        bail!(
+            "-o {}: is a file; give the directory to write the matrices into",
+            args.output.display()
+        );
+    }
     let (mesh, plant) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     let sys = match &args.controller {
         None => plant,
@@ -70,9 +78,12 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
         }
         ExportFormat::Mtx => {
             dashpot_io::mtx::write_system_dir(&sys, &args.output)?;
-            ["K", "M", "D", "B"]
+            // the H matrices only with sensors (a controller)
+            ["K", "M", "D", "B", "Ha", "Hv", "Hd"]
                 .iter()
-                .map(|m| args.output.join(format!("{m}.mtx")))
+                .map(|m| format!("{m}.mtx"))
+                .chain(["dofs.csv".to_string(), "channels.csv".to_string()])
+                .map(|f| args.output.join(f))
                 .filter(|p| p.exists())
                 .collect()
         }

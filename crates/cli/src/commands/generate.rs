@@ -39,7 +39,8 @@ pub struct GenerateArgs {
     /// The model: a generator spec (.toml) or an input deck (.inp).
     pub model: PathBuf,
     /// Output: FILE.inp (deck), FILE.vtu (VTK), or a directory (no
-    /// extension or trailing '/') for K.mtx, M.mtx, D.mtx, B.mtx, dofs.csv.
+    /// extension or trailing '/') for K.mtx, M.mtx, D.mtx, B.mtx, dofs.csv,
+    /// channels.csv.
     #[arg(short, long, value_name = "OUT")]
     pub output: PathBuf,
     /// Override the model's mass formulation.
@@ -122,6 +123,11 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             "{}: --flavour applies to an .inp deck only",
             args.output.display()
         );
+    }
+    if format != Format::MtxDir {
+        // a deck or grid in a missing folder fails here, not after the
+        // model is generated and assembled
+        crate::output::check_file("-o", &args.output)?;
     }
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     let out = &args.output;
