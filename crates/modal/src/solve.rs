@@ -116,7 +116,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     // M ⪰ 0: a zero diagonal entry is a zero row, so n minus their number
     // bounds rank(M), the number of finite eigenvalues
     let rank_bound = n - dm.iter().filter(|&&d| d == 0.0).count();
-    let bracket = bracket_budget(n, &dk, &dm);
+    let bracket = bracket_budget(n, &dk, &dm, K, M);
     sink.emit(&ModalEvent::Ordering { dof: n });
     let pencil = ShiftedPencil::new(K, M)?;
     let mut info = ModalInfo {
@@ -1030,10 +1030,21 @@ const MAX_BRACKET: usize = 4;
 /// can sit twelve decades below the spectrum.
 const SMALL_MODEL: usize = 2_000;
 
-/// The bracketing budget: counts, and the largest τ worth a count (for
+/// The bracketing budget: counts, the largest τ worth a count (for
 /// small models `10³ Σ K_ii/M_ii`, which is `10³ tr(M⁻¹K)` ≥ `10³ λ_max`
-/// for a diagonal M).
-fn bracket_budget(n: usize, dk: &[f64], dm: &[f64]) -> (usize, f64) {
+/// for a diagonal M), and the smallest τ a descent counts at (small
+/// models: the rounding noise of zero eigenvalues, [`ZERO_EDGE`] times
+/// [`zero_level_estimate`]; below it a free-floating model's counts are
+/// its rigid-body modes split at random, and a `want` inside their cluster
+/// kept the descent going ×10⁻³ to underflow: `--count 2` on the small
+/// station took 303 factorizations instead of about 10).
+fn bracket_budget(
+    n: usize,
+    dk: &[f64],
+    dm: &[f64],
+    K: &SparseMat,
+    M: &SparseMat,
+) -> (usize, f64, f64) {
     if n <= SMALL_MODEL {
         let top: f64 = dk
             .iter()
@@ -1041,9 +1052,13 @@ fn bracket_budget(n: usize, dk: &[f64], dm: &[f64]) -> (usize, f64) {
             .filter(|(_, &m)| m > 0.0)
             .map(|(&k, &m)| k.abs() / m)
             .sum();
-        (60, 1e3 * top.max(f64::MIN_POSITIVE))
+        (
+            60,
+            1e3 * top.max(f64::MIN_POSITIVE),
+            ZERO_EDGE * zero_level_estimate(K, M),
+        )
     } else {
-        (MAX_BRACKET, f64::INFINITY)
+        (MAX_BRACKET, f64::INFINITY, 0.0)
     }
 }
 
@@ -1060,7 +1075,7 @@ fn sturm_upper_bound(
     est: f64,
     want: usize,
     base: usize,
-    (budget, tau_max): (usize, f64),
+    (budget, tau_max, tau_min): (usize, f64, f64),
     mut count: impl FnMut(f64) -> Result<usize>,
 ) -> Result<Option<f64>> {
     // a budget above MAX_BRACKET (small models, where a count costs
@@ -1121,6 +1136,8 @@ fn sturm_upper_bound(
                     }
                 }
             }
+            // a proven bound, and below it only rounding: keep it
+            (None, Some(_)) if thorough && tau * 1e-3 < tau_min => break,
             (None, Some(_)) if thorough => tau * 1e-3,
             (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
             (Some((tl, 0)), None) if thorough => tl * 1e3,
@@ -1316,7 +1333,7 @@ mod tests {
         // from far above, far below, on the bound and from a loose guess
         for (est, want) in [(1e6, 21), (3.0, 21), (441.5, 21), (50.0, 5), (1e3, 1)] {
             let mut calls = 0;
-            let tau = sturm_upper_bound(est, want, 0, (MAX_BRACKET, f64::INFINITY), |t| {
+            let tau = sturm_upper_bound(est, want, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
                 calls += 1;
                 Ok(squares_below(t))
             })
@@ -1334,7 +1351,7 @@ mod tests {
         // plateau reaches one
         let rigid = |t: f64| 6 + squares_below(t);
         let mut calls = 0;
-        let tau = sturm_upper_bound(4e-3, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| {
+        let tau = sturm_upper_bound(4e-3, 21, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
             calls += 1;
             Ok(rigid(t))
         })
@@ -1343,7 +1360,7 @@ mod tests {
         assert!(rigid(tau) >= 21 && tau > 15.0 * 15.0, "τ = {tau}");
         assert!(calls <= MAX_BRACKET);
         // counts above a base (eigenvalues below σ₀) are what count
-        let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY), |t| {
+        let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
             Ok(squares_below(t))
         })
         .unwrap()
@@ -1352,7 +1369,7 @@ mod tests {
         // a guess twenty decades off is not bracketed within the budget:
         // no bound is claimed
         assert_eq!(
-            sturm_upper_bound(1e-20, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| Ok(
+            sturm_upper_bound(1e-20, 21, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| Ok(
                 squares_below(t)
             ))
             .unwrap(),
@@ -1362,10 +1379,30 @@ mod tests {
         // within 4× of λ_want (a spectrum with a gap: 1, 4, …, 441, then 10⁶)
         let gapped = |t: f64| squares_below(t.min(450.0)) + usize::from(t > 1e6);
         for est in [1e-20, 1e-3, 1e8] {
-            let tau = sturm_upper_bound(est, 21, 0, (60, 1e9), |t| Ok(gapped(t)))
+            let tau = sturm_upper_bound(est, 21, 0, (60, 1e9, 0.0), |t| Ok(gapped(t)))
                 .unwrap()
                 .unwrap_or_else(|| panic!("no bound from {est}"));
             assert!(tau > 441.0 && tau <= 4.0 * 441.0, "{est}: τ = {tau}");
         }
+    }
+
+    /// A free-floating model asked for fewer modes than its six zero
+    /// modes: every count above the rounding of zero eigenvalues is at
+    /// least `want`, and below it rounding still counts five or six. The
+    /// descent ×10⁻³ stops at the floor with its proven bound; before, it
+    /// went on to the budget's end (60 counts, τ ≈ 10⁻¹⁸⁰), three times per
+    /// solve.
+    #[test]
+    fn a_descent_stops_at_the_rounding_floor_of_zero_modes() {
+        let free = |t: f64| if t > 1e-9 { 6 } else { 5 } + squares_below(t);
+        let mut calls = 0;
+        let tau = sturm_upper_bound(1e-3, 3, 0, (60, 1e9, 1e-7), |t| {
+            calls += 1;
+            Ok(free(t))
+        })
+        .unwrap()
+        .expect("a proven bound");
+        assert!(free(tau) >= 3 && tau >= 1e-7, "τ = {tau}");
+        assert!(calls <= 3, "{calls} counts");
     }
 }
