@@ -30,8 +30,9 @@ use dashpot_report::{
 const DEFAULT_MODEL: &str = include_str!("../../../../models/station_medium.toml");
 const DEFAULT_MODEL_NAME: &str = "models/station_medium.toml (embedded)";
 const DEFAULT_CONTROLLER: &str = include_str!("../../../../models/controllers/station.toml");
-/// Below this frequency a closed-loop mode is a rigid-body motion (same
-/// threshold as the certificate's default).
+/// Below this frequency a closed-loop mode is a rigid-body motion (the
+/// threshold of `dashpot modes --damped`; the certificate's
+/// `--zero-frequency` default is 0.01 Hz).
 const RIGID_HZ: f64 = 1e-3;
 const DEFAULT_CONTROLLER_NAME: &str = "models/controllers/station.toml (embedded)";
 
