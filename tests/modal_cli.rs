@@ -269,25 +269,21 @@ fn an_unwritable_vtu_path_is_refused_before_the_solve() {
 }
 
 /// `--count` below the six rigid-body modes of the free-floating station:
-/// the run takes a few factorizations and its conditioning line names the
-/// true first flexible eigenvalue (that of `--count 7`). Before, the Sturm
-/// bracketing descended ×10⁻³ into the rounding of the zero modes down to
-/// underflow (303 factorizations for `--count 2`), and the shift it left
-/// gave a spurious guard above the zero cluster that was printed as the
-/// first flexible eigenvalue (1.98e-7 for `--count 2`, 1.28e-2 for
-/// `--count 1`, against 7.198e-2).
+/// the run takes a few factorizations and returns the whole zero cluster,
+/// proven. Before, the Sturm bracketing descended ×10⁻³ into the rounding
+/// of the zero modes down to underflow: 303 factorizations for
+/// `--count 2` (0.6 s, against 0.07 s for `--count 20`).
 #[test]
-fn fewer_modes_than_the_rigid_body_ones_are_cheap_and_name_the_true_first_flexible_mode() {
+fn fewer_modes_than_the_rigid_body_ones_take_a_few_factorizations() {
     let model = model();
-    let run = |count: &str| -> (f64, usize) {
+    for count in ["1", "2", "3"] {
         let r = cli_common::run(["-q", "modes", &model, "--count", count]).ok();
-        let first = r
-            .stdout
-            .split("first flexible eigenvalue ")
-            .nth(1)
-            .and_then(|s| s.split(':').next())
-            .and_then(|s| s.trim().parse::<f64>().ok())
-            .unwrap_or_else(|| panic!("no first flexible eigenvalue: {}", r.stdout));
+        assert!(
+            r.stdout
+                .contains("rigid-body modes: 6; completeness: found 6 of 6 eigenvalues below"),
+            "--count {count}: {}",
+            r.stdout
+        );
         let factorizations = r
             .stdout
             .split(" factorizations")
@@ -295,15 +291,6 @@ fn fewer_modes_than_the_rigid_body_ones_are_cheap_and_name_the_true_first_flexib
             .and_then(|s| s.rsplit(' ').next())
             .and_then(|s| s.parse::<usize>().ok())
             .unwrap_or_else(|| panic!("no factorization count: {}", r.stdout));
-        (first, factorizations)
-    };
-    let (reference, _) = run("7");
-    for count in ["1", "2", "3"] {
-        let (first, factorizations) = run(count);
-        assert!(
-            (first - reference).abs() <= 1e-6 * reference,
-            "--count {count}: first flexible eigenvalue {first:e}, --count 7 finds {reference:e}"
-        );
         assert!(
             factorizations <= 20,
             "--count {count}: {factorizations} factorizations"

@@ -1037,7 +1037,9 @@ const SMALL_MODEL: usize = 2_000;
 /// [`zero_level_estimate`]; below it a free-floating model's counts are
 /// its rigid-body modes split at random, and a `want` inside their cluster
 /// kept the descent going ×10⁻³ to underflow: `--count 2` on the small
-/// station took 303 factorizations instead of about 10).
+/// station took 303 factorizations instead of 3). The estimate is global
+/// (a stiff part raises it above a soft part's genuine eigenvalues), so a
+/// descent stops there only where its count stayed flat.
 fn bracket_budget(
     n: usize,
     dk: &[f64],
@@ -1093,6 +1095,8 @@ fn sturm_upper_bound(
     // one): modes below every τ tried
     let mut zero_floor: Option<usize> = None;
     let mut hi: Option<(f64, usize)> = None;
+    // the count of the bound before `hi` (a descent's plateau)
+    let mut prev_hi: Option<usize> = None;
     let mut tau = est;
     for _ in 0..budget {
         // beyond the top of the finite spectrum the counts of a singular
@@ -1110,6 +1114,7 @@ fn sturm_upper_bound(
         };
         tracing::debug!("modal: Sturm count {c} below τ = {tau:.4e} (want {want})");
         if c >= want {
+            prev_hi = hi.map(|(_, c)| c);
             hi = Some((tau, c));
             let tight = !thorough || lo.is_some_and(|(tl, _)| tau <= 4.0 * tl);
             if c <= 2 * want && tight {
@@ -1136,8 +1141,12 @@ fn sturm_upper_bound(
                     }
                 }
             }
-            // a proven bound, and below it only rounding: keep it
-            (None, Some(_)) if thorough && tau * 1e-3 < tau_min => break,
+            // a count unchanged over three decades, and below them only
+            // the rounding of zero eigenvalues: the wanted one is in the
+            // zero cluster; keep the proven bound
+            (None, Some((_, ch))) if thorough && tau * 1e-3 < tau_min && prev_hi == Some(ch) => {
+                break
+            }
             (None, Some(_)) if thorough => tau * 1e-3,
             (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
             (Some((tl, 0)), None) if thorough => tl * 1e3,
@@ -1389,9 +1398,11 @@ mod tests {
     /// A free-floating model asked for fewer modes than its six zero
     /// modes: every count above the rounding of zero eigenvalues is at
     /// least `want`, and below it rounding still counts five or six. The
-    /// descent ×10⁻³ stops at the floor with its proven bound; before, it
-    /// went on to the budget's end (60 counts, τ ≈ 10⁻¹⁸⁰), three times per
-    /// solve.
+    /// descent ×10⁻³, flat into the floor, stops with its proven bound;
+    /// before, it went on to the budget's end (60 counts, τ ≈ 10⁻¹⁸⁰),
+    /// three times per solve. Counts that still fall below the floor (a
+    /// soft part under a stiff one, whose rounding level the global
+    /// estimate is) are followed down as before.
     #[test]
     fn a_descent_stops_at_the_rounding_floor_of_zero_modes() {
         let free = |t: f64| if t > 1e-9 { 6 } else { 5 } + squares_below(t);
@@ -1404,5 +1415,11 @@ mod tests {
         .expect("a proven bound");
         assert!(free(tau) >= 3 && tau >= 1e-7, "τ = {tau}");
         assert!(calls <= 3, "{calls} counts");
+        // λ_j = 10⁻⁴ j², all of the wanted ones below the floor 1
+        let soft = |t: f64| squares_below(t * 1e4);
+        let tau = sturm_upper_bound(1e3, 11, 0, (60, 1e9, 1.0), |t| Ok(soft(t)))
+            .unwrap()
+            .expect("a proven bound");
+        assert!(tau > 121e-4 && soft(tau) <= 22, "τ = {tau}");
     }
 }
