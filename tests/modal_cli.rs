@@ -267,3 +267,33 @@ fn an_unwritable_vtu_path_is_refused_before_the_solve() {
     assert!(dir.path().join("new/sub/mode-001.vtu").is_file());
     assert!(dir.path().join("new/sub/mode.pvd").is_file());
 }
+
+/// `--count` below the six rigid-body modes of the free-floating station:
+/// the run takes a few factorizations and returns the whole zero cluster,
+/// proven. Before, the Sturm bracketing descended ×10⁻³ into the rounding
+/// of the zero modes down to underflow: 303 factorizations for
+/// `--count 2` (0.6 s, against 0.07 s for `--count 20`).
+#[test]
+fn fewer_modes_than_the_rigid_body_ones_take_a_few_factorizations() {
+    let model = model();
+    for count in ["1", "2", "3"] {
+        let r = cli_common::run(["-q", "modes", &model, "--count", count]).ok();
+        assert!(
+            r.stdout
+                .contains("rigid-body modes: 6; completeness: found 6 of 6 eigenvalues below"),
+            "--count {count}: {}",
+            r.stdout
+        );
+        let factorizations = r
+            .stdout
+            .split(" factorizations")
+            .next()
+            .and_then(|s| s.rsplit(' ').next())
+            .and_then(|s| s.parse::<usize>().ok())
+            .unwrap_or_else(|| panic!("no factorization count: {}", r.stdout));
+        assert!(
+            factorizations <= 20,
+            "--count {count}: {factorizations} factorizations"
+        );
+    }
+}

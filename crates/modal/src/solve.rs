@@ -123,7 +123,7 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
     // M ⪰ 0: a zero diagonal entry is a zero row, so n minus their number
     // bounds rank(M), the number of finite eigenvalues
     let rank_bound = n - dm.iter().filter(|&&d| d == 0.0).count();
-    let bracket = bracket_budget(n, &dk, &dm);
+    let bracket = bracket_budget(n, &dk, &dm, K, M);
     sink.emit(&ModalEvent::Ordering { dof: n });
     let pencil = ShiftedPencil::new(K, M)?;
     let mut info = ModalInfo {
@@ -1045,10 +1045,23 @@ const MAX_BRACKET: usize = 4;
 /// can sit twelve decades below the spectrum.
 const SMALL_MODEL: usize = 2_000;
 
-/// The bracketing budget: counts, and the largest τ worth a count (for
+/// The bracketing budget: counts, the largest τ worth a count (for
 /// small models `10³ Σ K_ii/M_ii`, which is `10³ tr(M⁻¹K)` ≥ `10³ λ_max`
-/// for a diagonal M).
-fn bracket_budget(n: usize, dk: &[f64], dm: &[f64]) -> (usize, f64) {
+/// for a diagonal M), and the smallest τ a descent counts at (small
+/// models: the rounding noise of zero eigenvalues, [`ZERO_EDGE`] times
+/// [`zero_level_estimate`]; below it a free-floating model's counts are
+/// its rigid-body modes split at random, and a `want` inside their cluster
+/// kept the descent going ×10⁻³ to underflow: `--count 2` on the small
+/// station took 303 factorizations instead of 3). The estimate is global
+/// (a stiff part raises it above a soft part's genuine eigenvalues), so a
+/// descent stops there only where its count stayed flat.
+fn bracket_budget(
+    n: usize,
+    dk: &[f64],
+    dm: &[f64],
+    K: &SparseMat,
+    M: &SparseMat,
+) -> (usize, f64, f64) {
     if n <= SMALL_MODEL {
         let top: f64 = dk
             .iter()
@@ -1056,9 +1069,13 @@ fn bracket_budget(n: usize, dk: &[f64], dm: &[f64]) -> (usize, f64) {
             .filter(|(_, &m)| m > 0.0)
             .map(|(&k, &m)| k.abs() / m)
             .sum();
-        (60, 1e3 * top.max(f64::MIN_POSITIVE))
+        (
+            60,
+            1e3 * top.max(f64::MIN_POSITIVE),
+            ZERO_EDGE * zero_level_estimate(K, M),
+        )
     } else {
-        (MAX_BRACKET, f64::INFINITY)
+        (MAX_BRACKET, f64::INFINITY, 0.0)
     }
 }
 
@@ -1075,7 +1092,7 @@ fn sturm_upper_bound(
     est: f64,
     want: usize,
     base: usize,
-    (budget, tau_max): (usize, f64),
+    (budget, tau_max, tau_min): (usize, f64, f64),
     mut count: impl FnMut(f64) -> Result<usize>,
 ) -> Result<Option<f64>> {
     // a budget above MAX_BRACKET (small models, where a count costs
@@ -1093,6 +1110,8 @@ fn sturm_upper_bound(
     // one): modes below every τ tried
     let mut zero_floor: Option<usize> = None;
     let mut hi: Option<(f64, usize)> = None;
+    // the count of the bound before `hi` (a descent's plateau)
+    let mut prev_hi: Option<usize> = None;
     let mut tau = est;
     for _ in 0..budget {
         // beyond the top of the finite spectrum the counts of a singular
@@ -1110,6 +1129,7 @@ fn sturm_upper_bound(
         };
         tracing::debug!("modal: Sturm count {c} below τ = {tau:.4e} (want {want})");
         if c >= want {
+            prev_hi = hi.map(|(_, c)| c);
             hi = Some((tau, c));
             let tight = !thorough || lo.is_some_and(|(tl, _)| tau <= 4.0 * tl);
             if c <= 2 * want && tight {
@@ -1135,6 +1155,12 @@ fn sturm_upper_bound(
                         mid
                     }
                 }
+            }
+            // a count unchanged over three decades, and below them only
+            // the rounding of zero eigenvalues: the wanted one is in the
+            // zero cluster; keep the proven bound
+            (None, Some((_, ch))) if thorough && tau * 1e-3 < tau_min && prev_hi == Some(ch) => {
+                break
             }
             (None, Some(_)) if thorough => tau * 1e-3,
             (None, Some((th, ch))) => th * (target / ch as f64).powi(2),
@@ -1331,7 +1357,7 @@ mod tests {
         // from far above, far below, on the bound and from a loose guess
         for (est, want) in [(1e6, 21), (3.0, 21), (441.5, 21), (50.0, 5), (1e3, 1)] {
             let mut calls = 0;
-            let tau = sturm_upper_bound(est, want, 0, (MAX_BRACKET, f64::INFINITY), |t| {
+            let tau = sturm_upper_bound(est, want, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
                 calls += 1;
                 Ok(squares_below(t))
             })
@@ -1349,7 +1375,7 @@ mod tests {
         // plateau reaches one
         let rigid = |t: f64| 6 + squares_below(t);
         let mut calls = 0;
-        let tau = sturm_upper_bound(4e-3, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| {
+        let tau = sturm_upper_bound(4e-3, 21, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
             calls += 1;
             Ok(rigid(t))
         })
@@ -1358,7 +1384,7 @@ mod tests {
         assert!(rigid(tau) >= 21 && tau > 15.0 * 15.0, "τ = {tau}");
         assert!(calls <= MAX_BRACKET);
         // counts above a base (eigenvalues below σ₀) are what count
-        let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY), |t| {
+        let tau = sturm_upper_bound(1e4, 10, 3, (MAX_BRACKET, f64::INFINITY, 0.0), |t| {
             Ok(squares_below(t))
         })
         .unwrap()
@@ -1367,7 +1393,7 @@ mod tests {
         // a guess twenty decades off is not bracketed within the budget:
         // no bound is claimed
         assert_eq!(
-            sturm_upper_bound(1e-20, 21, 0, (MAX_BRACKET, f64::INFINITY), |t| Ok(
+            sturm_upper_bound(1e-20, 21, 0, (MAX_BRACKET, f64::INFINITY, 0.0), |t| Ok(
                 squares_below(t)
             ))
             .unwrap(),
@@ -1377,10 +1403,38 @@ mod tests {
         // within 4× of λ_want (a spectrum with a gap: 1, 4, …, 441, then 10⁶)
         let gapped = |t: f64| squares_below(t.min(450.0)) + usize::from(t > 1e6);
         for est in [1e-20, 1e-3, 1e8] {
-            let tau = sturm_upper_bound(est, 21, 0, (60, 1e9), |t| Ok(gapped(t)))
+            let tau = sturm_upper_bound(est, 21, 0, (60, 1e9, 0.0), |t| Ok(gapped(t)))
                 .unwrap()
                 .unwrap_or_else(|| panic!("no bound from {est}"));
             assert!(tau > 441.0 && tau <= 4.0 * 441.0, "{est}: τ = {tau}");
         }
+    }
+
+    /// A free-floating model asked for fewer modes than its six zero
+    /// modes: every count above the rounding of zero eigenvalues is at
+    /// least `want`, and below it rounding still counts five or six. The
+    /// descent ×10⁻³, flat into the floor, stops with its proven bound;
+    /// before, it went on to the budget's end (60 counts, τ ≈ 10⁻¹⁸⁰),
+    /// three times per solve. Counts that still fall below the floor (a
+    /// soft part under a stiff one, whose rounding level the global
+    /// estimate is) are followed down as before.
+    #[test]
+    fn a_descent_stops_at_the_rounding_floor_of_zero_modes() {
+        let free = |t: f64| if t > 1e-9 { 6 } else { 5 } + squares_below(t);
+        let mut calls = 0;
+        let tau = sturm_upper_bound(1e-3, 3, 0, (60, 1e9, 1e-7), |t| {
+            calls += 1;
+            Ok(free(t))
+        })
+        .unwrap()
+        .expect("a proven bound");
+        assert!(free(tau) >= 3 && tau >= 1e-7, "τ = {tau}");
+        assert!(calls <= 3, "{calls} counts");
+        // λ_j = 10⁻⁴ j², all of the wanted ones below the floor 1
+        let soft = |t: f64| squares_below(t * 1e4);
+        let tau = sturm_upper_bound(1e3, 11, 0, (60, 1e9, 1.0), |t| Ok(soft(t)))
+            .unwrap()
+            .expect("a proven bound");
+        assert!(tau > 121e-4 && soft(tau) <= 22, "τ = {tau}");
     }
 }
