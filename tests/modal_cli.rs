@@ -297,3 +297,39 @@ fn fewer_modes_than_the_rigid_body_ones_take_a_few_factorizations() {
         );
     }
 }
+
+/// The conditioning line's "first flexible eigenvalue" is a proven
+/// eigenvalue or absent. With fewer modes asked for than the six
+/// rigid-body ones, a pair locked above the zero modes was printed as the
+/// first flexible eigenvalue although it was a mixture of zero modes (the
+/// small station's `--count 2` printed 1.2e-4, `--count 1` 3.4e-5; the
+/// Sturm counts put no eigenvalue between the zero modes and 3.6e-2).
+#[test]
+fn the_first_flexible_eigenvalue_printed_is_a_true_one_or_none() {
+    let model = model();
+    let first = |count: &str| -> Option<f64> {
+        let r = cli_common::run(["-q", "modes", &model, "--count", count]).ok();
+        r.stdout
+            .split("first flexible eigenvalue ")
+            .nth(1)
+            .map(|s| {
+                s.split(':')
+                    .next()
+                    .unwrap()
+                    .trim()
+                    .parse::<f64>()
+                    .unwrap_or_else(|_| panic!("{}", r.stdout))
+            })
+    };
+    // --count 20 returns the flexible modes themselves
+    let truth = first("20").expect("--count 20 prints the conditioning line");
+    assert!((truth - 7.198314e-2).abs() < 1e-6, "{truth}");
+    for count in ["1", "2", "3", "6", "7"] {
+        if let Some(f) = first(count) {
+            assert!(
+                (f - truth).abs() <= 1e-8 * truth,
+                "--count {count}: first flexible eigenvalue {f}, the true one is {truth}"
+            );
+        }
+    }
+}

@@ -900,17 +900,34 @@ pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<Modal
         total: t_total.elapsed().as_secs_f64(),
     };
     let rigid_body_modes = modes.iter().filter(|m| m.rigid_body).count();
-    // the first flexible eigenvalue: returned, or the guard found above
+    // the first flexible eigenvalue: returned, or the lowest locked one
+    // above the returned modes that is a proven eigenpair: not at its
+    // rounding level, and with a passing residual (with fewer modes asked
+    // for than a free body has, σ sits at the zero modes' rounding level
+    // and a pair locked above them can be a mixture of zero modes, its λ
+    // no eigenvalue: the small station's --count 2 locked 1.2e-4 where
+    // the Sturm counts show none below 3.6e-2)
+    let proven = |i: usize| {
+        let (l, col) = (locked.lambda[i], i * n..(i + 1) * n);
+        if l < upper
+            || l.abs() <= locked.zero_level[i]
+            || !locked.has_k.get(i).copied().unwrap_or(false)
+        {
+            return false;
+        }
+        let kphi = &locked.kvecs[col.clone()];
+        let mphi = &locked.mvecs[col];
+        let denom = kernels::norm2(kphi) + l.abs() * kernels::norm2(mphi);
+        kernels::residual_norm(kphi, mphi, l) <= params.residual_tol * denom
+    };
     let first_flexible = modes
         .iter()
         .find(|m| !m.rigid_body)
         .map(|m| m.eigenvalue)
         .or_else(|| {
-            locked
-                .lambda
-                .iter()
-                .copied()
-                .filter(|&l| l >= upper)
+            (0..locked.len())
+                .filter(|&i| proven(i))
+                .map(|i| locked.lambda[i])
                 .min_by(f64::total_cmp)
         });
     if let (Some((floor, largest)), Some(first)) = (zero_floor, first_flexible) {
