@@ -277,13 +277,21 @@ pub fn entries(a: &SparseMat) -> impl Iterator<Item = (usize, usize, f64)> + '_ 
 
 /// The diagonal of a square matrix.
 pub fn diagonal(a: &SparseMat) -> Vec<f64> {
-    let mut d = vec![0.0; a.nrows().min(a.ncols())];
-    for (i, j, v) in entries(a) {
-        if i == j {
-            d[i] += v;
-        }
-    }
-    d
+    // column j holds the diagonal entry (j, j): summed column by column
+    // (duplicates in stored order), on all threads
+    let sym = a.symbolic();
+    (0..a.nrows().min(a.ncols()))
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|j| {
+            sym.row_idx_of_col_raw(j)
+                .iter()
+                .zip(a.val_of_col(j))
+                .filter(|(&i, _)| i == j)
+                .map(|(_, &v)| v)
+                .sum()
+        })
+        .collect()
 }
 
 /// Largest `|A_ij - A_ji|` with its position, or `None` when exactly
@@ -296,7 +304,11 @@ pub fn max_asymmetry(a: &SparseMat) -> Option<(usize, usize, f64, f64)> {
     let sym = a.symbolic();
     let n = a.ncols();
     let rows_of = |j: usize| sym.row_idx_of_col_raw(j);
-    let sorted = a.nrows() == n && (0..n).all(|j| rows_of(j).windows(2).all(|w| w[0] < w[1]));
+    let sorted = a.nrows() == n
+        && (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .all(|j| rows_of(j).windows(2).all(|w| w[0] < w[1]));
     let get = |r: usize, c: usize| a.as_ref().get(r, c).copied().unwrap_or(0.0);
     if !sorted {
         return max_asymmetry_by_transpose(a);
@@ -314,6 +326,40 @@ pub fn max_asymmetry(a: &SparseMat) -> Option<(usize, usize, f64, f64)> {
             }
         }
     };
+    // the usual case first: every lower entry (i > j) has its mirror and
+    // the two triangles hold as many entries, so no upper entry lacks
+    // one, and each pair is seen once, from its lower entry: half the
+    // searches of the general pass below
+    type Lower = (Worst, bool, usize, usize);
+    let lower = |j: usize| -> Lower {
+        let (mut worst, mut mirrored, mut below, mut above): Lower = (None, true, 0, 0);
+        for (&i, &v) in rows_of(j).iter().zip(a.val_of_col(j)) {
+            if i < j {
+                above += 1;
+            } else if i > j {
+                below += 1;
+                let mirror = match rows_of(i).binary_search(&j) {
+                    Ok(p) => a.val_of_col(i)[p],
+                    Err(_) => {
+                        mirrored = false;
+                        0.0
+                    }
+                };
+                let d = (v - mirror).abs();
+                if d != 0.0 {
+                    worst = better(worst, Some((d, j, i)));
+                }
+            }
+        }
+        (worst, mirrored, below, above)
+    };
+    let (worst, mirrored, below, above) = (0..n).into_par_iter().map(lower).reduce(
+        || (None, true, 0, 0),
+        |x, y| (better(x.0, y.0), x.1 && y.1, x.2 + y.2, x.3 + y.3),
+    );
+    if mirrored && below == above {
+        return worst.map(|(_, j, i)| (i, j, get(i, j), get(j, i)));
+    }
     let column = |j: usize| -> Worst {
         let mut worst: Worst = None;
         for (&i, &v) in rows_of(j).iter().zip(a.val_of_col(j)) {
@@ -405,7 +451,8 @@ mod tests {
 
     /// The mirror-search asymmetry check against `A − Aᵀ`, on random
     /// patterns with mirror-less entries on both sides of the diagonal,
-    /// exact ties between pairs, and exactly symmetric matrices.
+    /// symmetric patterns with asymmetric values, exact ties between
+    /// pairs, and exactly symmetric matrices.
     #[test]
     fn max_asymmetry_equals_the_transpose_route() {
         let mut z: u64 = 0x2545_F491_4F6C_DD1D;
@@ -415,7 +462,7 @@ mod tests {
             z ^= z << 17;
             z % m
         };
-        for case in 0..60 {
+        for case in 0..80 {
             let n = 1 + next(40) as usize;
             let mut t = Vec::new();
             for _ in 0..next(4 * n as u64) {
@@ -423,10 +470,13 @@ mod tests {
                 // a few distinct magnitudes, so ties occur
                 let v = (1 + next(3)) as f64;
                 t.push((i, j, v));
-                match case % 3 {
+                match case % 4 {
                     0 => t.push((j, i, v)),                 // symmetric
                     1 if next(2) == 0 => t.push((j, i, v)), // some mirrors
-                    _ => {}                                 // none
+                    // a symmetric pattern, values off by 0 or 1 (the
+                    // first pass of max_asymmetry alone decides these)
+                    3 => t.push((j, i, v + next(2) as f64)),
+                    _ => {} // none
                 }
             }
             let a = from_triplets(n, n, &t);
@@ -435,7 +485,7 @@ mod tests {
                 max_asymmetry_by_transpose(&a),
                 "case {case}, n {n}"
             );
-            if case % 3 == 0 {
+            if case % 4 == 0 {
                 assert_eq!(max_asymmetry(&a), None, "case {case} is symmetric");
             }
         }

@@ -1,5 +1,6 @@
 //! The second-order system `M x'' + D x' + K x = B u`,
 //! `y = Ha x'' + Hv x' + Hd x` (Eq. 1–2), plant or closed loop alike.
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dof::DofMap;
@@ -137,7 +138,13 @@ impl SecondOrderSystem {
         let actuator_label = |j: usize| self.actuators[j].label.clone();
         let dof_label = |i: usize| self.dofs.label(i);
         for (name, a) in [("M", &self.M), ("D", &self.D), ("K", &self.K)] {
-            for (i, j, v) in sparse::entries(a) {
+            // one parallel pass; the entry is looked up only for the message
+            let finite = a
+                .val()
+                .par_iter()
+                .with_min_len(1 << 14)
+                .all(|v| v.is_finite());
+            for (i, j, v) in sparse::entries(a).filter(|_| !finite) {
                 if !v.is_finite() {
                     return Err(CoreError::NonFinite {
                         matrix: name.into(),
@@ -147,7 +154,12 @@ impl SecondOrderSystem {
                     });
                 }
             }
-            let scale = a.val().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let scale = a
+                .val()
+                .par_iter()
+                .with_min_len(1 << 14)
+                .map(|v| v.abs())
+                .reduce(|| 0.0, f64::max);
             if let Some((i, j, aij, aji)) = sparse::max_asymmetry(a) {
                 if (aij - aji).abs() > SYMMETRY_TOL * scale {
                     return Err(CoreError::Asymmetric {
