@@ -698,3 +698,27 @@ fn a_run_with_another_shard_count_removes_the_old_shard_summaries() {
         help.stdout
     );
 }
+
+/// `--merge` of a folder that does not exist, or of a file, names it and
+/// says what --merge takes, before reading any folder and without writing
+/// the merged output (it said `nodir/cases: No such file or directory`).
+#[test]
+fn merge_names_a_missing_or_non_folder_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "not a batch folder").unwrap();
+    let missing = dir.path().join("nodir");
+    let merged = dir.path().join("merged");
+    for (input, says) in [(&missing, "no such folder"), (&file, "not a folder")] {
+        run([
+            "batch",
+            "--merge",
+            input.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+        ])
+        .refused(&[input.to_str().unwrap(), says, "plan.json and cases/"])
+        .no_panic();
+        assert!(!merged.exists(), "{}", input.display());
+    }
+}

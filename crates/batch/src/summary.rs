@@ -686,6 +686,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
             }
         }
     };
+    // every folder first: a typo in the last one fails before any reading
+    for dir in dirs {
+        if !dir.is_dir() {
+            return Err(BatchError::Results {
+                path: dir.clone(),
+                message: if dir.exists() {
+                    "not a folder: --merge takes the output folders of batch runs (each holds \
+                     plan.json and cases/)"
+                        .into()
+                } else {
+                    "no such folder: --merge takes the output folders of batch runs (each \
+                     holds plan.json and cases/)"
+                        .into()
+                },
+            });
+        }
+    }
     for dir in dirs {
         let plan_path = dir.join("plan.json");
         let plan = Plan::read(&plan_path)?;
