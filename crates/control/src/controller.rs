@@ -170,7 +170,7 @@ impl Controller {
             ("Hdc", &self.Hdc),
             ("G", &self.G),
         ] {
-            if let Some((i, j, v)) = sparse::entries(a).find(|e| !e.2.is_finite()) {
+            if let Some((i, j, v)) = sparse::first_non_finite(a) {
                 return Err(ControlError::Design(format!(
                     "controller matrix {name} has a non-finite entry {v} at ({i}, {j})"
                 )));

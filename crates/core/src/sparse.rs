@@ -275,6 +275,21 @@ pub fn entries(a: &SparseMat) -> impl Iterator<Item = (usize, usize, f64)> + '_ 
     })
 }
 
+/// The first stored entry (column-major) that is not finite, if any: one
+/// parallel pass over the values, and the entry is looked up only when
+/// there is one.
+pub fn first_non_finite(a: &SparseMat) -> Option<(usize, usize, f64)> {
+    let finite = a
+        .val()
+        .par_iter()
+        .with_min_len(1 << 14)
+        .all(|v| v.is_finite());
+    if finite {
+        return None;
+    }
+    entries(a).find(|&(_, _, v)| !v.is_finite())
+}
+
 /// The diagonal of a square matrix.
 pub fn diagonal(a: &SparseMat) -> Vec<f64> {
     // column j holds the diagonal entry (j, j): summed column by column
@@ -448,6 +463,20 @@ pub fn matmul(a: &SparseMat, b: &SparseMat) -> SparseMat {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_first_non_finite_entry_is_found_in_column_major_order() {
+        // long enough for the parallel pass, short ones too
+        for n in [5usize, 70_000] {
+            let mut t: Vec<(usize, usize, f64)> = (0..n).map(|i| (i, i, 1.0)).collect();
+            assert_eq!(first_non_finite(&from_triplets(n, n, &t)), None);
+            t.push((n - 1, 2, f64::INFINITY));
+            t.push((1, 3, f64::NAN));
+            let (i, j, v) = first_non_finite(&from_triplets(n, n, &t)).unwrap();
+            assert_eq!((i, j), (n - 1, 2), "n {n}");
+            assert_eq!(v, f64::INFINITY);
+        }
+    }
 
     /// The mirror-search asymmetry check against `A − Aᵀ`, on random
     /// patterns with mirror-less entries on both sides of the diagonal,

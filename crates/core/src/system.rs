@@ -138,21 +138,13 @@ impl SecondOrderSystem {
         let actuator_label = |j: usize| self.actuators[j].label.clone();
         let dof_label = |i: usize| self.dofs.label(i);
         for (name, a) in [("M", &self.M), ("D", &self.D), ("K", &self.K)] {
-            // one parallel pass; the entry is looked up only for the message
-            let finite = a
-                .val()
-                .par_iter()
-                .with_min_len(1 << 14)
-                .all(|v| v.is_finite());
-            for (i, j, v) in sparse::entries(a).filter(|_| !finite) {
-                if !v.is_finite() {
-                    return Err(CoreError::NonFinite {
-                        matrix: name.into(),
-                        row: dof_label(i),
-                        col: dof_label(j),
-                        value: v,
-                    });
-                }
+            if let Some((i, j, v)) = sparse::first_non_finite(a) {
+                return Err(CoreError::NonFinite {
+                    matrix: name.into(),
+                    row: dof_label(i),
+                    col: dof_label(j),
+                    value: v,
+                });
             }
             let scale = a
                 .val()
@@ -172,26 +164,22 @@ impl SecondOrderSystem {
                 }
             }
         }
-        for (i, j, v) in sparse::entries(&self.B) {
-            if !v.is_finite() {
-                return Err(CoreError::NonFinite {
-                    matrix: "B".into(),
-                    row: dof_label(i),
-                    col: actuator_label(j),
-                    value: v,
-                });
-            }
+        if let Some((i, j, v)) = sparse::first_non_finite(&self.B) {
+            return Err(CoreError::NonFinite {
+                matrix: "B".into(),
+                row: dof_label(i),
+                col: actuator_label(j),
+                value: v,
+            });
         }
         for (name, h) in [("Ha", &self.Ha), ("Hv", &self.Hv), ("Hd", &self.Hd)] {
-            for (i, j, v) in sparse::entries(h) {
-                if !v.is_finite() {
-                    return Err(CoreError::NonFinite {
-                        matrix: name.into(),
-                        row: sensor_label(i),
-                        col: dof_label(j),
-                        value: v,
-                    });
-                }
+            if let Some((i, j, v)) = sparse::first_non_finite(h) {
+                return Err(CoreError::NonFinite {
+                    matrix: name.into(),
+                    row: sensor_label(i),
+                    col: dof_label(j),
+                    value: v,
+                });
             }
         }
         for (i, d) in sparse::diagonal(&self.M).into_iter().enumerate() {
