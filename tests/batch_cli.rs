@@ -9,7 +9,7 @@ mod cli_common;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use cli_common::{dashpot, root, run};
+use cli_common::{case_dirs, dashpot, root, run};
 
 /// A batch over Example 1 written into `dir`: plant mass × controller dashpot.
 fn write_batch(dir: &Path, masses: &str, dashpots: &str) -> PathBuf {
@@ -308,17 +308,6 @@ fn write_info_batch(dir: &Path, file: &str, name: &str, sweep: &str) -> PathBuf 
     let p = dir.join(file);
     std::fs::write(&p, text).unwrap();
     p
-}
-
-fn case_dirs(out: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(out.join("cases"))
-        .map(|rd| {
-            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
 }
 
 #[test]

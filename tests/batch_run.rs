@@ -3,12 +3,15 @@
 //! not stop the batch, a run killed midway resumes losing nothing and
 //! repeating nothing, the memory budget is never exceeded, and the summary
 //! holds the figures read from the analyses' outputs.
+mod cli_common;
+
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 
+use cli_common::{case_dirs, file_names};
 use dashpot_batch::expand::{expand, Shard};
 use dashpot_batch::memory::MemoryModel;
 use dashpot_batch::runner::{
@@ -523,17 +526,6 @@ fn memory_budget_is_never_exceeded() {
 }
 
 /// The case folders under `out/cases`, sorted.
-fn case_dirs(out: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(out.join("cases"))
-        .map(|rd| {
-            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
-}
-
 #[test]
 fn an_output_folder_takes_only_the_same_study() {
     let dir = tempfile::tempdir().unwrap();
@@ -839,13 +831,10 @@ fn merge_refuses_folders_of_the_same_keys_over_other_base_files() {
 
 /// The `summary.shard-*` files in `out`, sorted.
 fn shard_summaries(out: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+    file_names(out)
+        .into_iter()
         .filter(|n| n.starts_with("summary.shard-"))
-        .collect();
-    v.sort();
-    v
+        .collect()
 }
 
 #[test]

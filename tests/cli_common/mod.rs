@@ -40,6 +40,23 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The names of the entries of `dir`, sorted; none when it does not exist.
+pub fn file_names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// The case folders of a batch output folder `out`, sorted.
+pub fn case_dirs(out: &Path) -> Vec<String> {
+    file_names(&out.join("cases"))
+}
+
 /// The keys of a JSON object (for exact-schema checks).
 pub fn keys(v: &serde_json::Value) -> BTreeSet<&str> {
     v.as_object()
