@@ -232,11 +232,19 @@ fn an_unwritable_vtu_path_is_refused_before_the_solve() {
     let model = workspace("models/paper_example1.toml");
     std::fs::write(dir.path().join("afile"), "x").unwrap();
     std::fs::create_dir(dir.path().join("shape.pvd")).unwrap();
+    std::fs::create_dir(dir.path().join("shapes")).unwrap();
     let before = tree(dir.path());
     for (vtu, says) in [
         ("afile/shape", "afile is not a folder"),
         ("afile/deeper/shape", "afile is not a folder"),
         ("shape", "shape.pvd is a folder"),
+        // a folder is not a prefix (before: shapes-001.vtu, … and
+        // shapes.pvd were written beside it)
+        (
+            "shapes",
+            "is a folder; give a file name in it, e.g. --vtu shapes/mode",
+        ),
+        ("missing/", "is a folder; give a file name in it"),
     ] {
         let out = dashpot()
             .current_dir(dir.path())

@@ -59,7 +59,8 @@ pub struct ModesArgs {
     /// Write the modes as JSON.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// Write mode shapes: FILE-001.vtu, FILE-002.vtu, … and FILE.pvd. A
+    /// Write mode shapes: FILE-001.vtu, FILE-002.vtu, … and FILE.pvd
+    /// (FILE is a name prefix: for a folder `out`, give `out/mode`). A
     /// missing folder of FILE is made (after the solve); a path that
     /// cannot be written is refused before the solve.
     #[arg(long, value_name = "FILE")]
@@ -351,11 +352,28 @@ struct ShapeOutput {
 
 impl ShapeOutput {
     /// Refuses, before anything is computed or created, a path whose
-    /// files cannot be written: no file name, a folder (or one of its
+    /// files cannot be written: a folder (the prefix goes inside one), no
+    /// file name, a folder (or one of its
     /// ancestors) that is a file, a `.pvd` that is a folder, a folder in
     /// which no file can be created.
     fn check(path: &Path) -> anyhow::Result<ShapeOutput> {
         let flag = format!("--vtu {}", path.display());
+        // a folder (existing, or written with a trailing separator) would
+        // otherwise be taken as a name prefix: `--vtu out` writing
+        // out-001.vtu, … and out.pvd beside the folder, not in it
+        let trailing = path
+            .as_os_str()
+            .to_string_lossy()
+            .ends_with(std::path::is_separator);
+        if path.is_dir() || trailing {
+            let inside = path.join("mode");
+            bail!(
+                "{flag}: is a folder; give a file name in it, e.g. --vtu {} (writes {}-001.vtu, … and {}.pvd)",
+                inside.display(),
+                inside.display(),
+                inside.display()
+            );
+        }
         let Some(stem) = path
             .file_stem()
             .filter(|_| path.file_name().is_some())
