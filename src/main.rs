@@ -1,6 +1,7 @@
 //! The `dashpot` binary: everything lives in the library crates; this only
 //! reports an error the way a command-line tool should (one message with
-//! its causes on stderr, exit code 1 — no backtrace, no panic).
+//! its causes on stderr, exit code 1 — no backtrace, no panic; a run
+//! interrupted by a signal ends by that signal).
 use std::process::ExitCode;
 
 /// mimalloc, not the system allocator: the solvers allocate and free
@@ -19,6 +20,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", dashpot_cli::error_message(&e));
+            // a run stopped by Ctrl-C (after removing its partial output)
+            // ends by that signal, as the shell expects
+            dashpot_cli::signals::reraise();
             ExitCode::FAILURE
         }
     }

@@ -101,7 +101,7 @@ fn mcap_file_reads_back_with_schemas_counts_and_times() {
         steps,
         every,
         &mut [&mut mcap_rec, &mut csv_rec],
-        &mut |_, _| {},
+        &mut |_, _| std::ops::ControlFlow::Continue(()),
     )
     .unwrap();
     assert_eq!(info.records, steps / every + 1);

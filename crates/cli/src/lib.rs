@@ -5,9 +5,11 @@ use clap::{CommandFactory, FromArgMatches};
 pub mod commands;
 pub mod model;
 pub mod output;
+pub mod signals;
 
 /// Parses the command line, sets up logging and runs the chosen command.
 pub fn run() -> anyhow::Result<()> {
+    signals::default_sigpipe();
     let matches = command().get_matches();
     let cli = commands::Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     init_logging(cli.global.verbose, cli.global.quiet);

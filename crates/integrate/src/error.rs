@@ -12,6 +12,10 @@ pub enum IntegrateError {
     /// The system failed validation or a factorization failed.
     #[error(transparent)]
     Core(#[from] dashpot_core::CoreError),
+    /// The run was stopped by its progress callback (Ctrl-C) after
+    /// `step` of `steps` steps; recorders were not finished.
+    #[error("interrupted after step {step} of {steps}")]
+    Interrupted { step: usize, steps: usize },
     /// A step size, duration or scheme parameter is out of range.
     #[error("invalid parameter {name} = {value}: {reason}")]
     Parameter {

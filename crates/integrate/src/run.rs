@@ -1,10 +1,11 @@
 //! The run driver: steps, records every `every` steps, reports progress,
 //! and returns what it measured (Params in, Info out).
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::error::Result;
+use crate::error::{IntegrateError, Result};
 use crate::integrator::{Integrator, State};
 use crate::output::Recorder;
 
@@ -41,13 +42,16 @@ pub struct RunInfo {
 
 /// Runs `steps` steps, recording at t = 0 and every `every` steps (and at
 /// the last step); `progress(done, total)` is called after every step (it
-/// should be cheap: a progress bar position, a throttled log line).
+/// should be cheap: a progress bar position, a throttled log line). When
+/// it returns `Break` (an interrupt) the run stops with
+/// [`IntegrateError::Interrupted`] and no recorder is finished, so their
+/// temporary files are removed when they are dropped.
 pub fn run(
     s: &mut dyn Stepper,
     steps: usize,
     every: usize,
     recorders: &mut [&mut dyn Recorder],
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut dyn FnMut(usize, usize) -> ControlFlow<()>,
 ) -> Result<RunInfo> {
     let every = every.max(1);
     let mut info = RunInfo::default();
@@ -74,7 +78,9 @@ pub fn run(
         if i.is_multiple_of(every) || i == steps {
             record(&*s, &mut info, recorders)?;
         }
-        progress(i, steps);
+        if progress(i, steps).is_break() {
+            return Err(IntegrateError::Interrupted { step: i, steps });
+        }
     }
     for r in recorders.iter_mut() {
         r.finish()?;

@@ -7,7 +7,7 @@
 //! CSV; prints the run summary and the energy balance.
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
-use std::ops::Range;
+use std::ops::{ControlFlow, Range};
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
@@ -931,6 +931,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             .map(|p| p.display().to_string())
             .unwrap_or_default(),
     );
+    // from here on outputs stream into temporary files: Ctrl-C stops the
+    // run between steps, the recorders remove them, and `main` ends the
+    // process by the signal (crate::signals)
+    let _catch = crate::signals::catch();
     let mut mcap_rec = McapRecorder::create(
         &args.output,
         stepper.as_ref(),
@@ -967,9 +971,12 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let (mut last_tenth, mut last_time) = (0usize, std::time::Instant::now());
     let started = last_time;
     let mut progress = |done: usize, total: usize| {
+        if crate::signals::received().is_some() {
+            return ControlFlow::Break(());
+        }
         if let Some(b) = &bar {
             b.set_position(done as u64);
-            return;
+            return ControlFlow::Continue(());
         }
         let tenth = done * 10 / total.max(1);
         if tenth > last_tenth || (done.is_multiple_of(64) && last_time.elapsed().as_secs() >= 10) {
@@ -982,6 +989,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 100.0 * done as f64 / total.max(1) as f64
             );
         }
+        ControlFlow::Continue(())
     };
     tracing::info!(
         "simulating {} DOF x {} case(s), {} steps of {dt:e} s ({})",
@@ -996,7 +1004,22 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         every,
         &mut recorders,
         &mut progress,
-    )?;
+    );
+    if let Err(e @ IntegrateError::Interrupted { .. }) = &info {
+        if let Some(b) = &bar {
+            b.abandon();
+        }
+        bail!(
+            "{e}: nothing written (the partial {}{} removed)",
+            args.output.display(),
+            if args.csv.is_some() {
+                " and CSV files"
+            } else {
+                ""
+            }
+        );
+    }
+    let info = info?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
