@@ -14,8 +14,9 @@
 //!   (`--modes N`: dashpot-modal's lowest N modes, residual correction)
 //!   converges to the exact path and to the direct check as N grows.
 //! - Bad input: an unknown node, a missing DOF, mass ≤ 0 or above the
-//!   plant's total mass, --check-points outside 3..=100000, a band above the
-//!   modes computed: non-zero exit, a message naming it, no file written.
+//!   plant's total mass, a mass so small that no design's response is a
+//!   number, --check-points outside 3..=100000, a band above the modes
+//!   computed: non-zero exit, a message naming it, no file written.
 mod cli_common;
 
 use cli_common::{dashpot, read_json as json, write};
@@ -242,6 +243,14 @@ fn bad_input_is_refused_and_writes_nothing() {
             &sdof,
             "--at 1:ux --mass 0.1 --band 0.5:1.5 --check-points 2",
             "--check-points 2",
+        ),
+        // so light that every design's receptance is NaN (num-complex
+        // division of |den|² ~ 1e-400): was "after -inf m/N", converged,
+        // and a controller written
+        (
+            &sdof,
+            "--at 1:ux --mass 1e-200 --band 0.5:1.5",
+            "is not finite",
         ),
         // three modes computed (0, 0.340, 0.668 Hz), band reaching 0.9 Hz
         (

@@ -606,8 +606,19 @@ pub struct TuneResult {
 }
 
 /// `max_{ω∈band} f(ω)` and its location: log grid, then golden-section
-/// search in the bracket of every grid local maximum.
+/// search in the bracket of every grid local maximum. A NaN value counts
+/// as `+∞`: a response that is not a number (the absorber's products
+/// under- or overflowing) is the worst case, never skipped, so a
+/// minimiser of the peak cannot mistake an undefined design for a good one.
 pub fn band_peak(f: &dyn Fn(f64) -> f64, band: (f64, f64), grid: usize) -> (f64, f64) {
+    let f = &|w: f64| {
+        let v = f(w);
+        if v.is_nan() {
+            f64::INFINITY
+        } else {
+            v
+        }
+    };
     let (lo, hi) = band;
     let g = grid.max(3);
     let w: Vec<f64> = (0..g)
@@ -729,6 +740,17 @@ pub fn tune(plant: &dyn Receptance, params: &TuneParams) -> Result<TuneResult> {
         nelder_mead(&mut objective, x0, 0.1, params.tol, params.max_evaluations);
     let absorber = make(&xbest);
     let (peak, peak_omega) = peak_of(&absorber);
+    if !peak.is_finite() {
+        return Err(FrequencyError::Parameter {
+            name: "mass".into(),
+            reason: format!(
+                "mc = {:e} kg: the closed-loop receptance of every design tried is not finite \
+                 (best kc = {:e} N/m, dc = {:e} N s/m; the absorber's products under- or \
+                 overflow in double precision); give a mass nearer the structure's",
+                absorber.mc, absorber.kc, absorber.dc
+            ),
+        });
+    }
     let initial = make(&x0);
     let (initial_peak, _) = peak_of(&initial);
     let untreated = band_peak(
@@ -815,5 +837,25 @@ fn nelder_mead(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::band_peak;
+
+    #[test]
+    fn a_nan_in_the_band_is_the_worst_peak_not_a_skipped_one() {
+        // a resonance-like bump of height 2 at ω = 1, and NaN above ω = 3
+        let bump = |w: f64| 2.0 / (1.0 + 10.0 * (w - 1.0).powi(2));
+        let (peak, at) = band_peak(&bump, (0.1, 2.0), 200);
+        assert!(
+            (peak - 2.0).abs() < 1e-12 && (at - 1.0).abs() < 1e-6,
+            "{peak} at {at}"
+        );
+        let nan_above = |w: f64| if w > 3.0 { f64::NAN } else { bump(w) };
+        assert_eq!(band_peak(&nan_above, (0.1, 10.0), 200).0, f64::INFINITY);
+        // all NaN: was -inf, the "best" value a minimiser could find
+        assert_eq!(band_peak(&|_| f64::NAN, (0.1, 10.0), 200).0, f64::INFINITY);
     }
 }
