@@ -296,3 +296,38 @@ fn compare_with_the_direct_method_is_refused() {
     assert!(out.stdout.contains("fast vs direct"), "{}", out.stdout);
     assert!(read_json(&dir.path().join("h.json"))["fast_vs_direct"].is_object());
 }
+
+/// The direct method reports its progress on stderr (a log line at each
+/// tenth of the grid when stderr is not a terminal); before, a grid of
+/// 10⁵ frequencies, an hour on the medium station, printed nothing
+/// between "one LDLᵀ of P(jω) per frequency" and its result.
+#[test]
+fn the_direct_method_reports_its_progress() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example2.toml");
+    let run = dashpot(
+        dir.path(),
+        &[
+            "frf", &model, "--input", "1:ux", "--output", "2:ux", "--points", "50",
+        ],
+    )
+    .ok()
+    .no_panic();
+    // one line per tenth (the count in it is whichever thread got there)
+    let lines = run.stderr.matches(" frequencies (").count();
+    assert!(lines >= 5, "{lines} progress lines in:\n{}", run.stderr);
+    assert!(
+        run.stderr.contains("frf: direct 50/50 frequencies (100 %)"),
+        "{}",
+        run.stderr
+    );
+    // -q: errors only
+    let quiet = dashpot(
+        dir.path(),
+        &[
+            "-q", "frf", &model, "--input", "1:ux", "--output", "2:ux", "--points", "50",
+        ],
+    )
+    .ok();
+    assert!(quiet.stderr.is_empty(), "{}", quiet.stderr);
+}

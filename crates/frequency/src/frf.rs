@@ -569,6 +569,21 @@ pub fn direct_with(
     params: &FrfParams,
     solver: DirectSolver,
 ) -> Result<Frf> {
+    direct_with_progress(sys, params, solver, &|_, _| {})
+}
+
+/// [`direct_with`], calling `progress(done, total)` as each frequency is
+/// finished (from the worker threads, in no particular order; `done`
+/// counts up to `total`): for a progress bar on long grids.
+///
+/// # Errors
+/// As [`direct_with`].
+pub fn direct_with_progress(
+    sys: &SecondOrderSystem,
+    params: &FrfParams,
+    solver: DirectSolver,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Frf> {
     sys.validate_structure()?;
     check_omegas(&params.omegas)?;
     let t0 = Instant::now();
@@ -585,6 +600,15 @@ pub fn direct_with(
         lu_path.get_or_init(|| LuPath::new(&pencil, ni));
     }
     let fallbacks = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let total = params.omegas.len();
+    // counts a frequency as done when its closure returns, by any path
+    struct Tick<'a>(&'a AtomicUsize, &'a (dyn Fn(usize, usize) + Sync), usize);
+    impl Drop for Tick<'_> {
+        fn drop(&mut self) {
+            (self.1)(self.0.fetch_add(1, Ordering::Relaxed) + 1, self.2);
+        }
+    }
     // the error estimate is H_out δ with δ = P̂⁻¹(B − P X), one refinement
     // step. With Y = P̂⁻¹ H_outᵀ (P̂ = LDLᵀ is symmetric) it is also
     // Yᵀ(B − P X): solving for [B, H_outᵀ] in one block pass reads L once
@@ -609,6 +633,7 @@ pub fn direct_with(
                 )
             },
             |(ldlt, lu, buf, vals, rhs, xb, res, norms, xi), &w| {
+                let _tick = Tick(&finished, progress, total);
                 let s = c64::new(0.0, w);
                 let (s2, s1) = (s * s, s);
                 let coef = |c: &[f64; 3]| s2 * c[0] + s1 * c[1] + c64::new(c[2], 0.0);

@@ -6,7 +6,9 @@
 //! physical channels, on a log grid (`dashpot_frequency::frf`,
 //! `dashpot_frequency::krylov`, `dashpot_frequency::projected`).
 use std::fmt::Write as _;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -421,7 +423,13 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             "frf: direct, one LDLᵀ of P(jω) per frequency on {} threads…",
             rayon::current_num_threads()
         );
-        let h = frf::direct(&sys, &params).context("direct frequency response")?;
+        let h = frf::direct_with_progress(
+            &sys,
+            &params,
+            frf::DirectSolver::Ldlt,
+            &direct_progress(params.omegas.len()),
+        )
+        .context("direct frequency response")?;
         tracing::info!(
             "frf: direct done in {:.2} s (nnz(L) = {}, {} frequencies redone by LU)",
             h.info.seconds,
@@ -585,6 +593,46 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot write", path.display()))?;
     }
     Ok(())
+}
+
+/// The progress of the direct method's `total` frequencies on stderr: a
+/// bar on a terminal, otherwise a log line at every 10 % and at least
+/// every 10 s (as `simulate` does for its steps).
+fn direct_progress(total: usize) -> impl Fn(usize, usize) + Sync {
+    let bar =
+        (std::io::stderr().is_terminal() && tracing::enabled!(tracing::Level::WARN)).then(|| {
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} frequencies  {elapsed} < {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+    let started = Instant::now();
+    // (last tenth logged, when)
+    let last = Mutex::new((0usize, started));
+    move |done: usize, total: usize| {
+        if let Some(b) = &bar {
+            b.set_position(done as u64);
+            if done == total {
+                b.finish_and_clear();
+            }
+            return;
+        }
+        let tenth = done * 10 / total.max(1);
+        let mut last = last.lock().unwrap_or_else(|e| e.into_inner());
+        if tenth > last.0 || last.1.elapsed().as_secs() >= 10 {
+            *last = (tenth, Instant::now());
+            let el = started.elapsed().as_secs_f64();
+            let eta = el / done.max(1) as f64 * total.saturating_sub(done) as f64;
+            tracing::info!(
+                "frf: direct {done}/{total} frequencies ({:.0} %), {el:.1} s elapsed, ~{eta:.0} s to go",
+                100.0 * done as f64 / total.max(1) as f64
+            );
+        }
+    }
 }
 
 /// Peak `|H|` and where, per channel pair.
