@@ -129,6 +129,10 @@ struct MatExtra {
     alpha: f64,
     beta: f64,
     damping_line: Option<usize>,
+    /// Lines of the material's `*ELASTIC` and `*DENSITY` cards: a second
+    /// one would silently replace the first.
+    elastic_line: Option<usize>,
+    density_line: Option<usize>,
     /// Made from a general section's `E, G` line: inherits the model's
     /// Rayleigh pair.
     implicit: bool,
@@ -926,8 +930,25 @@ impl<'a> Reader<'a> {
         Ok(())
     }
 
+    /// A material option card (`*ELASTIC`, `*DENSITY`, `*DAMPING`) given
+    /// a second time in material `m`: an error naming the first, since the
+    /// second would silently replace it.
+    fn once(&self, card: &Card, m: usize, first: Option<usize>) -> Result<(), IoError> {
+        match first {
+            Some(line) => Err(self.err(
+                card.line,
+                format!(
+                    "material '{}': *{} is given twice (first on line {line})",
+                    self.materials[m].name, card.keyword
+                ),
+            )),
+            None => Ok(()),
+        }
+    }
+
     fn damping_card(&mut self, card: &Card, material: Option<usize>) -> Result<(), IoError> {
         let m = material.ok_or_else(|| self.err(card.line, "*DAMPING outside a *MATERIAL"))?;
+        self.once(card, m, self.material_extra[m].damping_line)?;
         if card.param("STRUCTURAL").is_some() || card.param("COMPOSITE").is_some() {
             return Err(self.unsupported(card, "only Rayleigh ALPHA= and BETA="));
         }
@@ -947,12 +968,8 @@ impl<'a> Reader<'a> {
                 ));
             }
         }
-        self.material_extra[m] = MatExtra {
-            alpha,
-            beta,
-            damping_line: Some(card.line),
-            implicit: false,
-        };
+        let x = &mut self.material_extra[m];
+        (x.alpha, x.beta, x.damping_line) = (alpha, beta, Some(card.line));
         Ok(())
     }
 
@@ -1416,6 +1433,7 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
             "MATERIAL" => material = Some(r.material_card(card)?),
             "ELASTIC" => {
                 let m = material.ok_or_else(|| r.err(card.line, "*ELASTIC outside a *MATERIAL"))?;
+                r.once(card, m, r.material_extra[m].elastic_line)?;
                 if card
                     .param("TYPE")
                     .is_some_and(|t| !t.eq_ignore_ascii_case("ISOTROPIC"))
@@ -1439,9 +1457,11 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                 }
                 r.materials[m].youngs_modulus = e;
                 r.materials[m].poisson_ratio = nu;
+                r.material_extra[m].elastic_line = Some(card.line);
             }
             "DENSITY" => {
                 let m = material.ok_or_else(|| r.err(card.line, "*DENSITY outside a *MATERIAL"))?;
+                r.once(card, m, r.material_extra[m].density_line)?;
                 if card.data.len() > 1 {
                     return Err(r.unsupported(
                         card,
@@ -1450,6 +1470,7 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                 }
                 let d = r.first_data(card, "ρ")?;
                 r.materials[m].density = r.non_negative(d, 0, "density")?;
+                r.material_extra[m].density_line = Some(card.line);
             }
             "DAMPING" => r.damping_card(card, material)?,
             "PLASTIC" => {

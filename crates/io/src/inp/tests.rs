@@ -935,3 +935,35 @@ fn absurd_moduli_are_refused_at_the_data_line() {
     );
     parse_inp(&beam_deck("1", "1e30"), "ok.inp").unwrap();
 }
+
+/// A second `*ELASTIC`, `*DENSITY` or `*DAMPING` in one material is an
+/// error at its line naming the first (it used to replace the first
+/// silently: a pasted `*ELASTIC` of 1e9 Pa turned 70 GPa aluminium soft).
+#[test]
+fn a_material_option_given_twice_is_refused() {
+    let truss =
+        "*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n";
+    // HEAD: *ELASTIC on line 5, *DENSITY on line 7; the new card is line 9
+    bad(
+        &format!("{HEAD}*ELASTIC\n1e6, 0.3\n{truss}"),
+        9,
+        "material 'M': *ELASTIC is given twice (first on line 5)",
+    );
+    bad(
+        &format!("{HEAD}*DENSITY\n1\n{truss}"),
+        9,
+        "material 'M': *DENSITY is given twice (first on line 7)",
+    );
+    bad(
+        &format!("{HEAD}*DAMPING, ALPHA=0.1\n*DAMPING, BETA=1e-4\n{truss}"),
+        10,
+        "material 'M': *DAMPING is given twice (first on line 9)",
+    );
+    // one of each in each of two materials is fine
+    let deck = format!(
+        "{HEAD}*DAMPING, BETA=1e-4\n*MATERIAL, NAME=N\n*ELASTIC\n2e9, 0.3\n*DENSITY\n2000\n*DAMPING, BETA=1e-4\n{truss}"
+    );
+    let mesh = parse_inp(&deck, "ok.inp").unwrap().0;
+    assert_eq!(mesh.materials[0].youngs_modulus, 1e9);
+    assert_eq!(mesh.materials[1].density, 2000.0);
+}
