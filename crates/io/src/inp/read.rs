@@ -1425,7 +1425,15 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
         let kw = card.keyword.as_str();
         r.check_params(card)?;
         match kw {
-            "" => return Err(r.err(card.line, "data line before the first keyword")),
+            // the scanner's card for data before any keyword starts at
+            // that data line; a `*` line with no name has its data below
+            "" if card.data.first().is_some_and(|d| d.line == card.line) => {
+                return Err(r.err(card.line, "data line before the first keyword"))
+            }
+            "" => return Err(r.err(
+                card.line,
+                "a keyword line without a keyword name ('*' must be followed by one, e.g. *NODE)",
+            )),
             "NODE" => r.node_card(card)?,
             "ELEMENT" => r.element_card(card)?,
             "NSET" => r.set_card(card, true)?,
@@ -1488,6 +1496,15 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
             _ if HARMLESS.contains(&kw) => {
                 material = None;
                 r.warn(card.line, format!("*{kw} ignored (no effect on M, D, K)"));
+            }
+            "INCLUDE" => {
+                return Err(r.unsupported(
+                    card,
+                    format!(
+                        "dashpot reads one flat deck; paste the contents of {} here",
+                        card.param("INPUT").unwrap_or("the included file")
+                    ),
+                ));
             }
             _ => {
                 return Err(r.unsupported(

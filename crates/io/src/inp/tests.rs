@@ -967,3 +967,32 @@ fn a_material_option_given_twice_is_refused() {
     assert_eq!(mesh.materials[0].youngs_modulus, 1e9);
     assert_eq!(mesh.materials[1].density, 2000.0);
 }
+
+/// A `*` line without a keyword name is named as such (it was reported as
+/// "data line before the first keyword", at a line after many keywords).
+#[test]
+fn a_keyword_line_without_a_name_is_named() {
+    bad(
+        &format!("{HEAD}*\n1, 2\n"),
+        9,
+        "a keyword line without a keyword name",
+    );
+    bad(&format!("{HEAD}*, NSET=A\n"), 9, "without a keyword name");
+    bad("*\n", 1, "without a keyword name");
+    bad(
+        "1, 0, 0, 0\n*NODE\n",
+        1,
+        "data line before the first keyword",
+    );
+}
+
+/// `*INCLUDE` says what to do about it (it said "it would change the
+/// model's physics", which an include does not).
+#[test]
+fn an_include_is_refused_with_what_to_do() {
+    bad(
+        &format!("{HEAD}*INCLUDE, INPUT=mesh.inp\n"),
+        9,
+        "*INCLUDE: dashpot reads one flat deck; paste the contents of mesh.inp here",
+    );
+}
