@@ -121,12 +121,33 @@ pub fn parse_inp(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), IoErr
 /// Reads a deck file. Warnings (skipped harmless keywords) are logged with
 /// `tracing::warn!`; use [`parse_inp`] to get them as values.
 pub fn read_inp_file(path: &Path) -> Result<Mesh, IoError> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let text = deck_text(bytes, &path.display().to_string())?;
     let (mesh, warnings) = parse_inp(&text, &path.display().to_string())?;
     for w in &warnings {
         tracing::warn!("{w}");
     }
     Ok(mesh)
+}
+
+/// A deck's bytes as text; bytes that are not UTF-8 (a Latin-1 `é` or `Ø`
+/// in a comment) are an error at their line and column.
+fn deck_text(bytes: Vec<u8>, origin: &str) -> Result<String, IoError> {
+    String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let bytes = e.as_bytes();
+        let before = &bytes[..at];
+        let line = 1 + before.iter().filter(|&&b| b == b'\n').count();
+        let column = 1 + before.iter().rev().take_while(|&&b| b != b'\n').count();
+        IoError::Parse {
+            file: origin.to_string(),
+            line,
+            message: format!(
+                "byte 0x{:02X} at column {column} is not UTF-8 text (save the deck as ASCII or UTF-8)",
+                bytes[at]
+            ),
+        }
+    })
 }
 
 /// Writes `mesh` as a deck with default options, atomically.

@@ -986,6 +986,30 @@ fn a_keyword_line_without_a_name_is_named() {
     );
 }
 
+/// A deck that is not UTF-8 (a Latin-1 `Ø` in a comment) is an error at
+/// its line and column; before, the whole read failed with "stream did not
+/// contain valid UTF-8" and no line.
+#[test]
+fn bytes_that_are_not_utf8_are_named_by_line_and_column() {
+    let mut deck = b"*NODE\n1, 0, 0, 0\n** pipe \xD8 50 mm\n".to_vec();
+    let err = deck_text(deck.clone(), "latin.inp")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("latin.inp:3: byte 0xD8 at column 9 is not UTF-8"),
+        "{err}"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("latin.inp");
+    std::fs::write(&path, &deck).unwrap();
+    let err = read_inp_file(&path).unwrap_err();
+    assert_eq!(err.line(), Some(3), "{err}");
+    // the same deck in UTF-8 reads
+    deck.splice(25..26, "Ø".bytes());
+    std::fs::write(&path, &deck).unwrap();
+    assert_eq!(read_inp_file(&path).unwrap().nodes.len(), 1);
+}
+
 /// `*INCLUDE` says what to do about it (it said "it would change the
 /// model's physics", which an include does not).
 #[test]
