@@ -66,29 +66,13 @@ impl DofNumbering {
     /// Numbers the DOFs of `mesh` (validating node references).
     pub fn of(mesh: &Mesh) -> Result<DofNumbering> {
         check_references(mesh)?;
-        let nn = mesh.nodes.len();
-        let mut mask = vec![0u8; nn];
-        for e in &mesh.elements {
-            let m = match e.kind {
-                ElementKind::Truss3d2 => 0b000111,
-                ElementKind::Frame3d2 => 0b111111,
-            };
-            mask[e.nodes[0]] |= m;
-            mask[e.nodes[1]] |= m;
-        }
-        for d in &mesh.discretes {
-            let bit = 1u8 << d.dir.component();
-            mask[d.a] |= bit;
-            if let Some(b) = d.b {
-                mask[b] |= bit;
-            }
-        }
+        let mut mask = acting_directions(mesh);
         for s in &mesh.supports {
             for dir in &s.dirs {
                 mask[s.node] &= !(1u8 << dir.component());
             }
         }
-        let mut first = Vec::with_capacity(nn);
+        let mut first = Vec::with_capacity(mesh.nodes.len());
         let mut n = 0usize;
         for m in &mask {
             first.push(n);
@@ -112,6 +96,30 @@ impl DofNumbering {
         }
         DofMap::from_dofs(dofs)
     }
+}
+
+/// Per node, bit `c` set ⇔ an element, spring or dashpot acts on direction
+/// component `c` (0..6): the node's DOFs before its supports remove some.
+/// A support on any other direction removes nothing. The node indices of
+/// `mesh` must be valid (as [`DofNumbering::of`] checks).
+pub fn acting_directions(mesh: &Mesh) -> Vec<u8> {
+    let mut mask = vec![0u8; mesh.nodes.len()];
+    for e in &mesh.elements {
+        let m = match e.kind {
+            ElementKind::Truss3d2 => 0b000111,
+            ElementKind::Frame3d2 => 0b111111,
+        };
+        mask[e.nodes[0]] |= m;
+        mask[e.nodes[1]] |= m;
+    }
+    for d in &mesh.discretes {
+        let bit = 1u8 << d.dir.component();
+        mask[d.a] |= bit;
+        if let Some(b) = d.b {
+            mask[b] |= bit;
+        }
+    }
+    mask
 }
 
 /// Checks that every node index in elements, point masses, discretes and

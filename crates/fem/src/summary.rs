@@ -29,7 +29,8 @@ pub struct ModelSummary {
     /// `T_aᵀ M T_a` (equals `total_mass` for a free structure; smaller
     /// when supports remove DOFs carrying mass).
     pub assembled_mass: [f64; 3],
-    /// Supported nodes and constrained DOF count.
+    /// Nodes and DOFs the supports remove (a support on a direction no
+    /// element acts on removes none).
     pub supported_nodes: usize,
     pub constrained_dofs: usize,
     /// Named node sets and their sizes.
@@ -48,16 +49,20 @@ impl ModelSummary {
             assembled_mass[a] = r[a].iter().zip(&mr).map(|(x, y)| x * y).sum();
         }
         let count = |k| mesh.elements.iter().filter(|e| e.kind == k).count();
-        let mut supported: Vec<usize> = mesh.supports.iter().map(|s| s.node).collect();
-        supported.sort_unstable();
-        supported.dedup();
+        // a support counts where it removes a DOF: one on a direction no
+        // element acts on (a truss node's rotation, the directions a deck
+        // fixes beside a one-direction spring) removes nothing
+        let acting = crate::assembly::acting_directions(mesh);
         let mut fixed: Vec<(usize, usize)> = mesh
             .supports
             .iter()
             .flat_map(|s| s.dirs.iter().map(move |d| (s.node, d.component())))
+            .filter(|&(node, c)| acting[node] & (1 << c) != 0)
             .collect();
         fixed.sort_unstable();
         fixed.dedup();
+        let mut supported: Vec<usize> = fixed.iter().map(|&(node, _)| node).collect();
+        supported.dedup();
         ModelSummary {
             nodes: mesh.nodes.len(),
             truss_elements: count(ElementKind::Truss3d2),
