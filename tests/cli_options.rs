@@ -285,3 +285,75 @@ fn export_refuses_a_file_as_its_folder_and_lists_every_file_written() {
         );
     }
 }
+
+/// Two output flags naming one file are refused before the run. Before,
+/// `report -o same --json same --md same` wrote all three to one
+/// temporary name, renamed it (leaving the Markdown at `same`), then
+/// failed on the second rename with "No such file or directory (no report
+/// file was written)".
+#[test]
+fn two_outputs_naming_one_file_are_refused_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let p = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let (same, also) = (p("same.out"), p("./same.out"));
+    let cases: Vec<(Vec<&str>, [&str; 2])> = vec![
+        (
+            vec![
+                "report",
+                &ex1,
+                "--controller",
+                &ctrl1,
+                "-o",
+                &same,
+                "--json",
+                &also,
+            ],
+            ["-o", "--json"],
+        ),
+        (
+            vec![
+                "report",
+                &ex1,
+                "--controller",
+                &ctrl1,
+                "-o",
+                &same,
+                "--md",
+                &same,
+            ],
+            ["-o", "--md"],
+        ),
+        (
+            vec![
+                "tune",
+                &ex1,
+                "--at",
+                "1:ux",
+                "--mass",
+                "0.05",
+                "--band",
+                "0.08:0.24",
+                "-o",
+                &same,
+                "--json",
+                &same,
+            ],
+            ["-o", "--json"],
+        ),
+        (
+            vec![
+                "frf", &ex1, "--input", "1:ux", "--output", "1:ux", "--csv", &same, "--json", &also,
+            ],
+            ["--csv", "--json"],
+        ),
+    ];
+    for (args, flags) in cases {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(&[flags[0], flags[1], "the same file"])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{args:?} ran: {}", r.stdout);
+    }
+    assert!(cli_common::file_names(dir.path()).is_empty());
+}

@@ -1,6 +1,6 @@
 //! Output paths, checked before a run: a solve of minutes must not end in
 //! "cannot write" because a folder was mistyped.
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 
@@ -31,11 +31,42 @@ pub fn check_file_opt(flag: &str, path: Option<&Path>) -> anyhow::Result<()> {
     path.map_or(Ok(()), |p| check_file(flag, p))
 }
 
-/// [`check_file`] for each given `(flag, path)`.
+/// [`check_file`] for each given `(flag, path)`; two flags naming the
+/// same file are refused too (the outputs would overwrite each other).
 pub fn check_files<'a>(
     files: impl IntoIterator<Item = (&'a str, Option<&'a Path>)>,
 ) -> anyhow::Result<()> {
-    files
+    let given: Vec<(&str, &Path)> = files
         .into_iter()
-        .try_for_each(|(flag, path)| check_file_opt(flag, path))
+        .filter_map(|(flag, path)| path.map(|p| (flag, p)))
+        .collect();
+    let mut seen: Vec<(&str, &Path, PathBuf)> = Vec::with_capacity(given.len());
+    for (flag, path) in given {
+        check_file(flag, path)?;
+        let key = identity(path);
+        if let Some((first, p, _)) = seen.iter().find(|(_, _, k)| *k == key) {
+            bail!(
+                "{first} {} and {flag} {}: the same file; give each output its own path",
+                p.display(),
+                path.display()
+            );
+        }
+        seen.push((flag, path, key));
+    }
+    Ok(())
+}
+
+/// The file `path` names, for comparing two outputs (`r.md` and `./r.md`
+/// are one file): its folder resolved (it exists, [`check_file`] saw to
+/// that), then its name.
+fn identity(path: &Path) -> PathBuf {
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let parent = std::fs::canonicalize(parent).unwrap_or_else(|_| parent.to_path_buf());
+    match path.file_name() {
+        Some(name) => parent.join(name),
+        None => path.to_path_buf(),
+    }
 }
