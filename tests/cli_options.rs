@@ -357,3 +357,54 @@ fn two_outputs_naming_one_file_are_refused_before_the_run() {
     }
     assert!(cli_common::file_names(dir.path()).is_empty());
 }
+
+/// An output below an existing file says that file is not a folder (it
+/// said "the folder … does not exist", or, for a matrix folder, only
+/// `File exists (os error 17)` after the model was built); `generate -o
+/// FILE` (matrices into an existing file) is refused before the model is
+/// built, the file kept; `--index64` with Matrix Market (which has no index
+/// width) is refused instead of ignored.
+#[test]
+fn outputs_below_a_file_and_matrices_into_a_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let file = cli_common::write(dir.path(), "taken", "keep");
+    let f = file.to_string_lossy().into_owned();
+    let below = |name: &str| file.join(name).to_string_lossy().into_owned();
+    let (json, sub) = (below("x.json"), below("sub"));
+    let not_a_folder = format!("{f} is a file, not a folder");
+    for args in [
+        vec!["info", &ex1, "--json", &json],
+        vec!["certify", &ex1, "--controller", &ctrl1, "--json", &json],
+        vec!["generate", &ex1, "-o", &sub],
+        vec!["export", &ex1, "-o", &sub],
+        vec!["export", &ex1, "--format", "mtx", "-o", &sub],
+    ] {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(&[&not_a_folder])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{args:?} ran: {}", r.stdout);
+    }
+    run(["-q", "generate", &ex1, "-o", &f])
+        .refused(&["-o", "is a file"])
+        .no_panic();
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep");
+    let out = dir.path().join("m").to_string_lossy().into_owned();
+    run([
+        "-q",
+        "export",
+        &ex1,
+        "--format",
+        "mtx",
+        "--index64",
+        "-o",
+        &out,
+    ])
+    .refused(&["--index64", "petsc"])
+    .no_panic();
+    assert_eq!(
+        cli_common::file_names(dir.path()),
+        vec!["taken".to_string()]
+    );
+}

@@ -15,6 +15,13 @@ pub fn check_file(flag: &str, path: &Path) -> anyhow::Result<()> {
         );
     }
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if parent.exists() && !parent.is_dir() {
+            bail!(
+                "{flag} {}: {} is a file, not a folder",
+                path.display(),
+                parent.display()
+            );
+        }
         if !parent.is_dir() {
             bail!(
                 "{flag} {}: the folder {} does not exist",
@@ -22,6 +29,33 @@ pub fn check_file(flag: &str, path: &Path) -> anyhow::Result<()> {
                 parent.display()
             );
         }
+    }
+    Ok(())
+}
+
+/// Refuses, before anything is computed, a directory output (a set of
+/// matrices) that can only fail: an existing file, or a path below one.
+/// Missing folders are fine (they are created).
+pub fn check_dir(flag: &str, path: &Path) -> anyhow::Result<()> {
+    if path.exists() && !path.is_dir() {
+        bail!(
+            "{flag} {}: is a file; give the directory to write the matrices into",
+            path.display()
+        );
+    }
+    // the nearest existing ancestor must be a folder
+    if let Some(file) = path
+        .ancestors()
+        .skip(1)
+        .take_while(|a| !a.as_os_str().is_empty())
+        .find(|a| a.exists())
+        .filter(|a| !a.is_dir())
+    {
+        bail!(
+            "{flag} {}: {} is a file, not a folder",
+            path.display(),
+            file.display()
+        );
     }
     Ok(())
 }

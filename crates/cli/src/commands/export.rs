@@ -46,17 +46,18 @@ pub struct ExportArgs {
     /// Override the model's mass formulation.
     #[arg(long, value_enum)]
     pub mass: Option<MassArg>,
-    /// PETSc files with 64-bit indices (a PETSc built --with-64-bit-indices).
+    /// PETSc files with 64-bit indices (a PETSc built --with-64-bit-indices);
+    /// with --format petsc only.
     #[arg(long)]
     pub index64: bool,
 }
 
 /// Runs `dashpot export`.
 pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
-    if args.output.exists() && !args.output.is_dir() {
+    crate::output::check_dir("-o", &args.output)?;
+    if args.index64 && args.format != ExportFormat::Petsc {
         bail!(
-            "-o {}: is a file; give the directory to write the matrices into",
-            args.output.display()
+            "--index64 applies to --format petsc only (Matrix Market files carry no index width)"
         );
     }
     let (mesh, plant) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;

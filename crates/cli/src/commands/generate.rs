@@ -124,9 +124,11 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
             args.output.display()
         );
     }
-    if format != Format::MtxDir {
-        // a deck or grid in a missing folder fails here, not after the
-        // model is generated and assembled
+    // a deck or grid in a missing folder, or matrices into a file, fail
+    // here, not after the model is generated and assembled
+    if format == Format::MtxDir {
+        crate::output::check_dir("-o", &args.output)?;
+    } else {
         crate::output::check_file("-o", &args.output)?;
     }
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
