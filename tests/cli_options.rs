@@ -285,3 +285,126 @@ fn export_refuses_a_file_as_its_folder_and_lists_every_file_written() {
         );
     }
 }
+
+/// Two output flags naming one file are refused before the run. Before,
+/// `report -o same --json same --md same` wrote all three to one
+/// temporary name, renamed it (leaving the Markdown at `same`), then
+/// failed on the second rename with "No such file or directory (no report
+/// file was written)".
+#[test]
+fn two_outputs_naming_one_file_are_refused_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let p = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let (same, also) = (p("same.out"), p("./same.out"));
+    let cases: Vec<(Vec<&str>, [&str; 2])> = vec![
+        (
+            vec![
+                "report",
+                &ex1,
+                "--controller",
+                &ctrl1,
+                "-o",
+                &same,
+                "--json",
+                &also,
+            ],
+            ["-o", "--json"],
+        ),
+        (
+            vec![
+                "report",
+                &ex1,
+                "--controller",
+                &ctrl1,
+                "-o",
+                &same,
+                "--md",
+                &same,
+            ],
+            ["-o", "--md"],
+        ),
+        (
+            vec![
+                "tune",
+                &ex1,
+                "--at",
+                "1:ux",
+                "--mass",
+                "0.05",
+                "--band",
+                "0.08:0.24",
+                "-o",
+                &same,
+                "--json",
+                &same,
+            ],
+            ["-o", "--json"],
+        ),
+        (
+            vec![
+                "frf", &ex1, "--input", "1:ux", "--output", "1:ux", "--csv", &same, "--json", &also,
+            ],
+            ["--csv", "--json"],
+        ),
+    ];
+    for (args, flags) in cases {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(&[flags[0], flags[1], "the same file"])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{args:?} ran: {}", r.stdout);
+    }
+    assert!(cli_common::file_names(dir.path()).is_empty());
+}
+
+/// An output below an existing file says that file is not a folder (it
+/// said "the folder … does not exist", or, for a matrix folder, only
+/// `File exists (os error 17)` after the model was built); `generate -o
+/// FILE` (matrices into an existing file) is refused before the model is
+/// built, the file kept; `--index64` with Matrix Market (which has no index
+/// width) is refused instead of ignored.
+#[test]
+fn outputs_below_a_file_and_matrices_into_a_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl1 = workspace("models/controllers/paper_example1.toml");
+    let file = cli_common::write(dir.path(), "taken", "keep");
+    let f = file.to_string_lossy().into_owned();
+    let below = |name: &str| file.join(name).to_string_lossy().into_owned();
+    let (json, sub) = (below("x.json"), below("sub"));
+    let not_a_folder = format!("{f} is a file, not a folder");
+    for args in [
+        vec!["info", &ex1, "--json", &json],
+        vec!["certify", &ex1, "--controller", &ctrl1, "--json", &json],
+        vec!["generate", &ex1, "-o", &sub],
+        vec!["export", &ex1, "-o", &sub],
+        vec!["export", &ex1, "--format", "mtx", "-o", &sub],
+    ] {
+        let r = run(std::iter::once("-q").chain(args.iter().copied()))
+            .refused(&[&not_a_folder])
+            .no_panic();
+        assert!(r.stdout.is_empty(), "{args:?} ran: {}", r.stdout);
+    }
+    run(["-q", "generate", &ex1, "-o", &f])
+        .refused(&["-o", "is a file"])
+        .no_panic();
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep");
+    let out = dir.path().join("m").to_string_lossy().into_owned();
+    run([
+        "-q",
+        "export",
+        &ex1,
+        "--format",
+        "mtx",
+        "--index64",
+        "-o",
+        &out,
+    ])
+    .refused(&["--index64", "petsc"])
+    .no_panic();
+    assert_eq!(
+        cli_common::file_names(dir.path()),
+        vec!["taken".to_string()]
+    );
+}

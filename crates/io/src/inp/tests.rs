@@ -935,3 +935,88 @@ fn absurd_moduli_are_refused_at_the_data_line() {
     );
     parse_inp(&beam_deck("1", "1e30"), "ok.inp").unwrap();
 }
+
+/// A second `*ELASTIC`, `*DENSITY` or `*DAMPING` in one material is an
+/// error at its line naming the first (it used to replace the first
+/// silently: a pasted `*ELASTIC` of 1e9 Pa turned 70 GPa aluminium soft).
+#[test]
+fn a_material_option_given_twice_is_refused() {
+    let truss =
+        "*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n";
+    // HEAD: *ELASTIC on line 5, *DENSITY on line 7; the new card is line 9
+    bad(
+        &format!("{HEAD}*ELASTIC\n1e6, 0.3\n{truss}"),
+        9,
+        "material 'M': *ELASTIC is given twice (first on line 5)",
+    );
+    bad(
+        &format!("{HEAD}*DENSITY\n1\n{truss}"),
+        9,
+        "material 'M': *DENSITY is given twice (first on line 7)",
+    );
+    bad(
+        &format!("{HEAD}*DAMPING, ALPHA=0.1\n*DAMPING, BETA=1e-4\n{truss}"),
+        10,
+        "material 'M': *DAMPING is given twice (first on line 9)",
+    );
+    // one of each in each of two materials is fine
+    let deck = format!(
+        "{HEAD}*DAMPING, BETA=1e-4\n*MATERIAL, NAME=N\n*ELASTIC\n2e9, 0.3\n*DENSITY\n2000\n*DAMPING, BETA=1e-4\n{truss}"
+    );
+    let mesh = parse_inp(&deck, "ok.inp").unwrap().0;
+    assert_eq!(mesh.materials[0].youngs_modulus, 1e9);
+    assert_eq!(mesh.materials[1].density, 2000.0);
+}
+
+/// A `*` line without a keyword name is named as such (it was reported as
+/// "data line before the first keyword", at a line after many keywords).
+#[test]
+fn a_keyword_line_without_a_name_is_named() {
+    bad(
+        &format!("{HEAD}*\n1, 2\n"),
+        9,
+        "a keyword line without a keyword name",
+    );
+    bad(&format!("{HEAD}*, NSET=A\n"), 9, "without a keyword name");
+    bad("*\n", 1, "without a keyword name");
+    bad(
+        "1, 0, 0, 0\n*NODE\n",
+        1,
+        "data line before the first keyword",
+    );
+}
+
+/// A deck that is not UTF-8 (a Latin-1 `Ø` in a comment) is an error at
+/// its line and column; before, the whole read failed with "stream did not
+/// contain valid UTF-8" and no line.
+#[test]
+fn bytes_that_are_not_utf8_are_named_by_line_and_column() {
+    let mut deck = b"*NODE\n1, 0, 0, 0\n** pipe \xD8 50 mm\n".to_vec();
+    let err = deck_text(deck.clone(), "latin.inp")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("latin.inp:3: byte 0xD8 at column 9 is not UTF-8"),
+        "{err}"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("latin.inp");
+    std::fs::write(&path, &deck).unwrap();
+    let err = read_inp_file(&path).unwrap_err();
+    assert_eq!(err.line(), Some(3), "{err}");
+    // the same deck in UTF-8 reads
+    deck.splice(25..26, "Ø".bytes());
+    std::fs::write(&path, &deck).unwrap();
+    assert_eq!(read_inp_file(&path).unwrap().nodes.len(), 1);
+}
+
+/// `*INCLUDE` says what to do about it (it said "it would change the
+/// model's physics", which an include does not).
+#[test]
+fn an_include_is_refused_with_what_to_do() {
+    bad(
+        &format!("{HEAD}*INCLUDE, INPUT=mesh.inp\n"),
+        9,
+        "*INCLUDE: dashpot reads one flat deck; paste the contents of mesh.inp here",
+    );
+}
