@@ -5,6 +5,7 @@ use clap::{CommandFactory, FromArgMatches};
 pub mod commands;
 pub mod model;
 pub mod output;
+pub mod progress;
 pub mod signals;
 
 /// Parses the command line, sets up logging and runs the chosen command.

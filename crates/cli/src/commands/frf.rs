@@ -6,7 +6,6 @@
 //! physical channels, on a log grid (`dashpot_frequency::frf`,
 //! `dashpot_frequency::krylov`, `dashpot_frequency::projected`).
 use std::fmt::Write as _;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -599,17 +598,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
 /// bar on a terminal, otherwise a log line at every 10 % and at least
 /// every 10 s (as `simulate` does for its steps).
 fn direct_progress(total: usize) -> impl Fn(usize, usize) + Sync {
-    let bar =
-        (std::io::stderr().is_terminal() && tracing::enabled!(tracing::Level::WARN)).then(|| {
-            let b = indicatif::ProgressBar::new(total as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:40} {pos}/{len} frequencies  {elapsed} < {eta}",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            b
-        });
+    let bar = crate::progress::bar(total, "frequencies");
     let started = Instant::now();
     // (last tenth logged, when)
     let last = Mutex::new((0usize, started));

@@ -6,7 +6,6 @@
 //! `foxglove.SceneUpdate` drawing) and optionally the same histories as
 //! CSV; prints the run summary and the energy balance.
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::ops::{ControlFlow, Range};
 use std::path::{Path, PathBuf};
 
@@ -956,17 +955,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     if let Some(c) = csv_rec.as_mut() {
         recorders.push(c);
     }
-    let bar =
-        (std::io::stderr().is_terminal() && tracing::enabled!(tracing::Level::WARN)).then(|| {
-            let b = indicatif::ProgressBar::new(steps as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:40} {pos}/{len} steps  {elapsed} < {eta}",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            b
-        });
+    let bar = crate::progress::bar(steps, "steps");
     // not a terminal: a log line at every 10 % and at least every 10 s
     let (mut last_tenth, mut last_time) = (0usize, std::time::Instant::now());
     let started = last_time;
