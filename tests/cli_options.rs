@@ -408,3 +408,83 @@ fn outputs_below_a_file_and_matrices_into_a_file_are_refused() {
         vec!["taken".to_string()]
     );
 }
+
+/// An output naming one of the command's own input files is refused
+/// before the run, and the input is left as it was. Before,
+/// `certify MODEL --controller C --json MODEL` replaced the model with
+/// the certificate's JSON.
+#[test]
+fn an_output_naming_an_input_file_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = |rel: &str, name: &str| {
+        let to = dir.path().join(name);
+        std::fs::copy(workspace(rel), &to).unwrap();
+        to.to_string_lossy().into_owned()
+    };
+    let model = copy("models/paper_example1.toml", "plant.toml");
+    let ctrl = copy("models/controllers/paper_example1.toml", "ctrl.toml");
+    let scen = copy(
+        "models/scenarios/paper_example1_free_decay.toml",
+        "scen.toml",
+    );
+    let before: Vec<Vec<u8>> = [&model, &ctrl, &scen]
+        .iter()
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    // the same file by another spelling counts too
+    let ctrl_dot = dir.path().join(".").join("ctrl.toml");
+    let ctrl_dot = ctrl_dot.to_string_lossy().into_owned();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["certify", &model, "--controller", &ctrl, "--json", &model],
+            "--json",
+        ),
+        (
+            vec![
+                "certify",
+                &model,
+                "--controller",
+                &ctrl,
+                "--json",
+                &ctrl_dot,
+            ],
+            "--json",
+        ),
+        (
+            vec!["modes", &model, "--count", "1", "--json", &model],
+            "--json",
+        ),
+        (vec!["info", &model, "--json", &model], "--json"),
+        (
+            vec!["simulate", &model, "--scenario", &scen, "-o", &scen],
+            "-o",
+        ),
+        (
+            vec!["report", &model, "--controller", &ctrl, "-o", &ctrl],
+            "-o",
+        ),
+    ];
+    for (args, flag) in cases {
+        run(args.clone())
+            .refused(&[flag, "is a file this command reads"])
+            .no_panic();
+        let after: Vec<Vec<u8>> = [&model, &ctrl, &scen]
+            .iter()
+            .map(|p| std::fs::read(p).unwrap())
+            .collect();
+        assert!(after == before, "{args:?} changed an input file");
+    }
+    // another file in the same folder is written as before
+    let out = dir.path().join("cert.json").to_string_lossy().into_owned();
+    run([
+        "-q",
+        "certify",
+        &model,
+        "--controller",
+        &ctrl,
+        "--json",
+        &out,
+    ])
+    .ok();
+    assert!(std::path::Path::new(&out).is_file());
+}

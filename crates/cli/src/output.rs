@@ -1,12 +1,31 @@
 //! Output paths, checked before a run: a solve of minutes must not end in
 //! "cannot write" because a folder was mistyped.
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use anyhow::bail;
 
+/// The files this run reads ([`reads`]), as [`identity`] gives them.
+static INPUTS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Names the files the command reads (its model, controller, scenario), so
+/// that [`check_file`] refuses an output that would overwrite one of them
+/// (`certify MODEL --controller C --json MODEL` replaced the model).
+pub fn reads<'a>(paths: impl IntoIterator<Item = Option<&'a Path>>) {
+    let mut inputs = INPUTS.lock().unwrap_or_else(|e| e.into_inner());
+    inputs.extend(
+        paths
+            .into_iter()
+            .flatten()
+            .filter(|p| p.is_file())
+            .map(identity),
+    );
+}
+
 /// Refuses, before anything is computed, a file path that can only fail
-/// when the result is written: an existing directory, or a parent folder
-/// that does not exist. `flag` names the option in the message.
+/// when the result is written, or that would destroy an input: an
+/// existing directory, a parent folder that does not exist, or a file
+/// named by [`reads`]. `flag` names the option in the message.
 pub fn check_file(flag: &str, path: &Path) -> anyhow::Result<()> {
     if path.is_dir() {
         bail!(
@@ -29,6 +48,13 @@ pub fn check_file(flag: &str, path: &Path) -> anyhow::Result<()> {
                 parent.display()
             );
         }
+    }
+    let inputs = INPUTS.lock().unwrap_or_else(|e| e.into_inner());
+    if path.is_file() && inputs.contains(&identity(path)) {
+        bail!(
+            "{flag} {}: is a file this command reads; writing there would overwrite it, so give the output another path",
+            path.display()
+        );
     }
     Ok(())
 }

@@ -53,6 +53,7 @@ pub struct CertifyArgs {
 
 /// Runs `dashpot certify`.
 pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path()), Some(args.controller.as_path())]);
     crate::output::check_file_opt("--json", args.json.as_deref())?;
     let f0 = args.zero_frequency;
     if !(f0.is_finite() && f0 > 0.0) {

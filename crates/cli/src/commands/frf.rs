@@ -327,6 +327,7 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
 
 /// Runs `dashpot frf`.
 pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
     crate::output::check_files([
         ("--csv", args.csv.as_deref()),
         ("--json", args.json.as_deref()),

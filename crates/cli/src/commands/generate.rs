@@ -114,6 +114,7 @@ fn format_of(out: &Path) -> anyhow::Result<Format> {
 
 /// Runs `dashpot generate`.
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path())]);
     let format = format_of(&args.output)?;
     if args.beam_divisions == 0 {
         bail!("--beam-divisions 0: a frame element needs at least 1 B32R element (default 4)");

@@ -25,6 +25,7 @@ pub struct InfoArgs {
 
 /// Runs `dashpot info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path())]);
     crate::output::check_file_opt("--json", args.json.as_deref())?;
     let t0 = Instant::now();
     let mut mesh = crate::model::load_mesh(&args.model)?;

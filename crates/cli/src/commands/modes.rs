@@ -79,6 +79,7 @@ pub struct ModesArgs {
 
 /// Runs `dashpot modes`.
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
     crate::output::check_file_opt("--json", args.json.as_deref())?;
     if args.damped {
         return super::damped::run(args);

@@ -83,6 +83,7 @@ pub struct ReportArgs {
 
 /// Runs `dashpot report`.
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
+    crate::output::reads([args.model.as_deref(), args.controller.as_deref()]);
     crate::output::check_files([
         ("-o", Some(args.output.as_path())),
         ("--json", args.json.as_deref()),

@@ -607,6 +607,11 @@ fn place(a: &SparseMat, offset: usize, scale: f64) -> Vec<(usize, usize, f64)> {
 
 /// Runs `dashpot simulate`.
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    crate::output::reads([
+        Some(args.model.as_path()),
+        args.controller.as_deref(),
+        Some(args.scenario.as_path()),
+    ]);
     check_outputs(args)?;
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("{}: cannot read", args.scenario.display()))?;

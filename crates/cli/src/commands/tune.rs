@@ -230,6 +230,7 @@ struct Target {
 
 /// Runs `dashpot tune`.
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
+    crate::output::reads([Some(args.model.as_path())]);
     crate::output::check_files([
         ("-o", args.output.as_deref()),
         ("--json", args.json.as_deref()),
