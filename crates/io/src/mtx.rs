@@ -40,8 +40,9 @@ use sprs::TriMat;
 use crate::error::IoError;
 
 /// Writes `K, M, D, B` (and `Ha, Hv, Hd` when there are sensors), the DOF
-/// map and the channel labels of `sys` into `dir` (see the module docs).
-pub fn write_system_dir(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {
+/// map and the channel labels of `sys` into `dir` (see the module docs);
+/// returns the paths of the files written, in that order.
+pub fn write_system_dir(sys: &SecondOrderSystem, dir: &Path) -> Result<Vec<PathBuf>, IoError> {
     if dir.exists() && !dir.is_dir() {
         return Err(IoError::Export {
             path: dir.display().to_string(),
@@ -51,9 +52,12 @@ pub fn write_system_dir(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoErr
     // build the whole export beside the target, then move it into place
     // (into an existing directory too: a failure never leaves a mix of
     // new and old files)
+    let mut written = Vec::new();
     crate::stage::write_dir(dir, &FILES, IoError::io, |staging| {
-        write_files(sys, staging)
-    })
+        written = write_files(sys, staging)?;
+        Ok(())
+    })?;
+    Ok(written.into_iter().map(|f| dir.join(f)).collect())
 }
 
 /// Every file [`write_system_dir`] can write (the `H` matrices only with
@@ -71,14 +75,23 @@ const FILES: [&str; 9] = [
     "channels.csv",
 ];
 
-fn write_files(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {
-    for (name, a) in [("K", &sys.K), ("M", &sys.M), ("D", &sys.D)] {
-        write_mtx(a, &dir.join(format!("{name}.mtx")), true)?;
+/// Writes the files into `dir`; returns their names (of [`FILES`]).
+fn write_files(sys: &SecondOrderSystem, dir: &Path) -> Result<Vec<&'static str>, IoError> {
+    let mut written = Vec::with_capacity(FILES.len());
+    for (name, a) in [("K.mtx", &sys.K), ("M.mtx", &sys.M), ("D.mtx", &sys.D)] {
+        write_mtx(a, &dir.join(name), true)?;
+        written.push(name);
     }
     write_mtx(&sys.B, &dir.join("B.mtx"), false)?;
+    written.push("B.mtx");
     if sys.m() > 0 {
-        for (name, h) in [("Ha", &sys.Ha), ("Hv", &sys.Hv), ("Hd", &sys.Hd)] {
-            write_mtx(h, &dir.join(format!("{name}.mtx")), false)?;
+        for (name, h) in [
+            ("Ha.mtx", &sys.Ha),
+            ("Hv.mtx", &sys.Hv),
+            ("Hd.mtx", &sys.Hd),
+        ] {
+            write_mtx(h, &dir.join(name), false)?;
+            written.push(name);
         }
     }
     let path = dir.join("dofs.csv");
@@ -106,7 +119,9 @@ fn write_files(sys: &SecondOrderSystem, dir: &Path) -> Result<(), IoError> {
         }
         Ok(())
     })
-    .map_err(|e| IoError::io(&path, e))
+    .map_err(|e| IoError::io(&path, e))?;
+    written.extend(["dofs.csv", "channels.csv"]);
+    Ok(written)
 }
 
 fn csv_field(s: &str) -> String {
@@ -224,7 +239,18 @@ mod tests {
         let sys = system();
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("sys");
-        write_system_dir(&sys, &out).unwrap();
+        let written = write_system_dir(&sys, &out).unwrap();
+        // the paths returned are the files in the folder (this system has
+        // sensors, so all of them)
+        let mut listed: Vec<_> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        listed.sort();
+        let mut returned = written.clone();
+        returned.sort();
+        assert_eq!(returned, listed);
+        assert_eq!(written.len(), FILES.len());
         for (name, a) in [
             ("K", &sys.K),
             ("M", &sys.M),

@@ -77,17 +77,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
             };
             dashpot_io::petsc::write_system_dir(&sys, &args.output, opts)?
         }
-        ExportFormat::Mtx => {
-            dashpot_io::mtx::write_system_dir(&sys, &args.output)?;
-            // the H matrices only with sensors (a controller)
-            ["K", "M", "D", "B", "Ha", "Hv", "Hd"]
-                .iter()
-                .map(|m| format!("{m}.mtx"))
-                .chain(["dofs.csv".to_string(), "channels.csv".to_string()])
-                .map(|f| args.output.join(f))
-                .filter(|p| p.exists())
-                .collect()
-        }
+        ExportFormat::Mtx => dashpot_io::mtx::write_system_dir(&sys, &args.output)?,
     };
     println!(
         "{} DOF, nnz(K) = {}: wrote {}",
