@@ -116,10 +116,9 @@ pub fn check_files<'a>(
     Ok(())
 }
 
-/// The file `path` names, for comparing two outputs (`r.md` and `./r.md`
-/// are one file): its folder resolved (it exists, [`check_file`] saw to
-/// that), then its name.
-fn identity(path: &Path) -> PathBuf {
+/// The file `path` names, for comparing two paths (`r.md` and `./r.md`
+/// are one file): its folder resolved (where it exists), then its name.
+pub fn identity(path: &Path) -> PathBuf {
     let parent = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

@@ -600,9 +600,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
 /// every 10 s (as `simulate` does for its steps).
 fn direct_progress(total: usize) -> impl Fn(usize, usize) + Sync {
     let bar = crate::progress::bar(total, "frequencies");
-    let started = Instant::now();
-    // (last tenth logged, when)
-    let last = Mutex::new((0usize, started));
+    let tenths = Mutex::new(crate::progress::Tenths::new());
     move |done: usize, total: usize| {
         if let Some(b) = &bar {
             b.set_position(done as u64);
@@ -611,12 +609,11 @@ fn direct_progress(total: usize) -> impl Fn(usize, usize) + Sync {
             }
             return;
         }
-        let tenth = done * 10 / total.max(1);
-        let mut last = last.lock().unwrap_or_else(|e| e.into_inner());
-        if tenth > last.0 || last.1.elapsed().as_secs() >= 10 {
-            *last = (tenth, Instant::now());
-            let el = started.elapsed().as_secs_f64();
-            let eta = el / done.max(1) as f64 * total.saturating_sub(done) as f64;
+        let due = tenths
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .due(done, total, true);
+        if let Some((el, eta)) = due {
             tracing::info!(
                 "frf: direct {done}/{total} frequencies ({:.0} %), {el:.1} s elapsed, ~{eta:.0} s to go",
                 100.0 * done as f64 / total.max(1) as f64

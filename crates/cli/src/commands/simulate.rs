@@ -579,12 +579,7 @@ fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
     let out = &args.output;
     crate::output::check_file("-o", out)?;
     if let Some(dir) = &args.csv {
-        let norm = |p: &Path| std::fs::canonicalize(p).or_else(|_| std::path::absolute(p));
-        let same = match (norm(out), norm(dir)) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => out == dir,
-        };
-        if same {
+        if crate::output::identity(out) == crate::output::identity(dir) {
             bail!(
                 "-o {} and --csv {}: the MCAP file and the CSV folder must be different paths",
                 out.display(),
@@ -962,8 +957,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     }
     let bar = crate::progress::bar(steps, "steps");
     // not a terminal: a log line at every 10 % and at least every 10 s
-    let (mut last_tenth, mut last_time) = (0usize, std::time::Instant::now());
-    let started = last_time;
+    let mut tenths = crate::progress::Tenths::new();
     let mut progress = |done: usize, total: usize| {
         if crate::signals::received().is_some() {
             return ControlFlow::Break(());
@@ -972,12 +966,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             b.set_position(done as u64);
             return ControlFlow::Continue(());
         }
-        let tenth = done * 10 / total.max(1);
-        if tenth > last_tenth || (done.is_multiple_of(64) && last_time.elapsed().as_secs() >= 10) {
-            last_tenth = tenth;
-            last_time = std::time::Instant::now();
-            let el = started.elapsed().as_secs_f64();
-            let eta = el / done.max(1) as f64 * (total - done) as f64;
+        if let Some((el, eta)) = tenths.due(done, total, done.is_multiple_of(64)) {
             tracing::info!(
                 "step {done}/{total} ({:.0} %), {el:.1} s elapsed, ~{eta:.0} s to go",
                 100.0 * done as f64 / total.max(1) as f64
