@@ -122,8 +122,9 @@ pub fn parse_inp(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), IoErr
 /// `tracing::warn!`; use [`parse_inp`] to get them as values.
 pub fn read_inp_file(path: &Path) -> Result<Mesh, IoError> {
     let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
-    let text = deck_text(bytes, &path.display().to_string())?;
-    let (mesh, warnings) = parse_inp(&text, &path.display().to_string())?;
+    let origin = path.display().to_string();
+    let text = deck_text(bytes, &origin)?;
+    let (mesh, warnings) = parse_inp(&text, &origin)?;
     for w in &warnings {
         tracing::warn!("{w}");
     }
