@@ -17,7 +17,7 @@ pub mod error;
 pub mod inp;
 pub mod mtx;
 pub mod petsc;
-mod stage;
+pub mod stage;
 pub mod vtu;
 
 pub use error::{IoError, Warning};

@@ -3,9 +3,34 @@
 //! complete are they moved into place (the staging directory renamed to a
 //! new target, or its files renamed into an existing one). On failure the
 //! staging directory is removed and the target is untouched.
+//!
+//! A process that stops an export from outside (the CLI on Ctrl-C)
+//! takes [`hold`] first: while it is held no export creates its staging
+//! directory or moves one into place, so the staging directory it then
+//! removes is one no commit is reading, and the target is either
+//! untouched or complete.
 use std::path::Path;
+use std::sync::{Mutex, MutexGuard};
 
 use dashpot_core::atomic::temp_path;
+
+/// Held while an export creates its staging directory or moves it into
+/// place, and by [`hold`].
+static STAGING: Mutex<()> = Mutex::new(());
+
+fn lock() -> MutexGuard<'static, ()> {
+    // a poisoned lock guards no data: go on
+    STAGING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Blocks every directory export of this process from creating its
+/// staging directory (`temp_path(dir)`) or moving it into place until
+/// the guard is dropped; waits for one doing so now. For a caller that
+/// removes the staging directory of an export running on another thread
+/// and then ends the process.
+pub fn hold() -> MutexGuard<'static, ()> {
+    lock()
+}
 
 /// Runs `write` on a fresh staging directory for `dir`, then moves its
 /// files into `dir`. `io_err` turns an OS error on a path into `E`.
@@ -22,9 +47,13 @@ pub(crate) fn write_dir<E>(
     write: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
     let staging = temp_path(dir);
-    let _ = std::fs::remove_dir_all(&staging);
-    std::fs::create_dir_all(&staging).map_err(|e| io_err(&staging, e))?;
+    {
+        let _held = lock();
+        let _ = std::fs::remove_dir_all(&staging);
+        std::fs::create_dir_all(&staging).map_err(|e| io_err(&staging, e))?;
+    }
     let result = write(&staging).and_then(|()| {
+        let _held = lock();
         if dir.is_dir() {
             let entries = std::fs::read_dir(&staging).map_err(|e| io_err(&staging, e))?;
             let mut written = Vec::new();
@@ -54,6 +83,22 @@ pub(crate) fn write_dir<E>(
         let _ = std::fs::remove_dir_all(&staging);
     }
     result
+}
+
+/// Removes an export's staging directory, retrying while files the
+/// writer creates meanwhile make it non-empty (once it is gone the writer
+/// can create none). For the holder of [`hold`].
+pub fn remove_staging(dir: &Path) -> std::io::Result<()> {
+    let staging = temp_path(dir);
+    let mut last = Ok(());
+    for _ in 0..100 {
+        match std::fs::remove_dir_all(&staging) {
+            Ok(()) => return Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => last = Err(e),
+        }
+    }
+    last
 }
 
 #[cfg(test)]

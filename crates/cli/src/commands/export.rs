@@ -15,6 +15,7 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::{Args, ValueEnum};
+use dashpot_core::SecondOrderSystem;
 use dashpot_io::petsc::{IndexWidth, PetscOptions};
 
 use super::generate::MassArg;
@@ -37,7 +38,9 @@ pub struct ExportArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "petsc")]
     pub format: ExportFormat,
-    /// Output directory (created if missing).
+    /// Output directory (created if missing). The files are written beside
+    /// it and moved in only when all are complete: a failure or Ctrl-C
+    /// leaves DIR as it was.
     #[arg(short, long, value_name = "DIR")]
     pub output: PathBuf,
     /// Export the closed loop (Mt, Dt, Kt) with this controller instead of the plant.
@@ -66,19 +69,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
         Some(ctrl) => crate::model::close_with_controller_file(&mesh, plant, ctrl, &args.model)?.2,
     };
     drop(mesh);
-    let files: Vec<PathBuf> = match args.format {
-        ExportFormat::Petsc => {
-            let opts = PetscOptions {
-                index_width: if args.index64 {
-                    IndexWidth::I64
-                } else {
-                    IndexWidth::I32
-                },
-            };
-            dashpot_io::petsc::write_system_dir(&sys, &args.output, opts)?
-        }
-        ExportFormat::Mtx => dashpot_io::mtx::write_system_dir(&sys, &args.output)?,
-    };
+    let (sys, files) = write_interruptibly(sys, args)?;
     println!(
         "{} DOF, nnz(K) = {}: wrote {}",
         sys.n(),
@@ -90,4 +81,60 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
             .join(", ")
     );
     Ok(())
+}
+
+/// Writes the export on a thread of its own while this one watches for
+/// Ctrl-C, `kill` or a closed terminal (the writers have no stopping
+/// point inside a file: the large station's `K` alone takes seconds). On
+/// a signal the staging directory is removed, with every export's
+/// commit held off ([`dashpot_io::stage::hold`]), so the target is left
+/// as it was, and the command fails; `main` then ends the process by the
+/// signal.
+fn write_interruptibly(
+    sys: SecondOrderSystem,
+    args: &ExportArgs,
+) -> anyhow::Result<(SecondOrderSystem, Vec<PathBuf>)> {
+    let _catch = crate::signals::catch();
+    let (dir, format, index64) = (args.output.clone(), args.format, args.index64);
+    let writer = std::thread::spawn(move || {
+        let files = match format {
+            ExportFormat::Petsc => {
+                let opts = PetscOptions {
+                    index_width: if index64 {
+                        IndexWidth::I64
+                    } else {
+                        IndexWidth::I32
+                    },
+                };
+                dashpot_io::petsc::write_system_dir(&sys, &dir, opts).map_err(anyhow::Error::from)
+            }
+            ExportFormat::Mtx => {
+                dashpot_io::mtx::write_system_dir(&sys, &dir).map_err(anyhow::Error::from)
+            }
+        };
+        (sys, files)
+    });
+    while !writer.is_finished() {
+        if let Some(sig) = crate::signals::received() {
+            // held until the process ends: no export commits after this
+            std::mem::forget(dashpot_io::stage::hold());
+            let removed = dashpot_io::stage::remove_staging(&args.output);
+            let what = match removed {
+                Ok(()) => "nothing written".to_string(),
+                Err(e) => format!(
+                    "its staging folder {} could not be removed: {e}",
+                    dashpot_core::atomic::temp_path(&args.output).display()
+                ),
+            };
+            bail!(
+                "export interrupted by signal {sig}: {what}; {} is as it was",
+                args.output.display()
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let (sys, files) = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the export's writer thread panicked"))?;
+    Ok((sys, files?))
 }
