@@ -48,6 +48,13 @@ CONTENTS
   first mode shapes, the controller matrices needed to implement it, and the
   run times and problem sizes.
 
+EXIT STATUS
+  0 once the report is written, whatever its verdict: the verdict is in
+  its certificate section and in the `certificate:` line on stderr (for a
+  pass/fail status in a script, use `dashpot certify`, which exits 1 when
+  not certified). 1 on an error, and when the controller gives no closed
+  loop to report on (nothing is written then).
+
 EXAMPLES
   dashpot report                       (the bundled medium station, 99,534 DOF)
   dashpot report models/station_small.toml --controller models/controllers/station.toml \\

@@ -343,6 +343,12 @@ impl<'a> Reader<'a> {
         let mut ids = Vec::new();
         for d in &card.data {
             let id = self.int(d, 0, "node number")?;
+            if id == 0 {
+                return Err(self.err(
+                    d.line,
+                    "node number 0: node numbers start at 1 (CalculiX takes node 0 for undefined)",
+                ));
+            }
             let mut x = [0.0; 3];
             for (c, xc) in x.iter_mut().enumerate() {
                 *xc = self.float_or(d, 1 + c, "coordinate", 0.0)?;
@@ -392,6 +398,12 @@ impl<'a> Reader<'a> {
         let mut ids = Vec::new();
         for d in &card.data {
             let id = self.int(d, 0, "element number")?;
+            if id == 0 {
+                return Err(self.err(
+                    d.line,
+                    "element number 0: element numbers start at 1 (CalculiX 2.20 crashes on element 0)",
+                ));
+            }
             let nn = etype.nodes();
             if d.fields.len() != 1 + nn {
                 return Err(self.err(
@@ -1513,6 +1525,14 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
                 ));
             }
         }
+    }
+    if r.nodes.is_empty() {
+        // before, an empty deck (or one of comments and *HEADING only)
+        // failed in assembly with "no active degree of freedom"
+        return Err(r.err(
+            text.lines().count().max(1),
+            "the deck ends without a *NODE card: it defines no node",
+        ));
     }
     // pass 2: properties that refer to sets and materials
     for card in &cards {

@@ -1020,3 +1020,19 @@ fn an_include_is_refused_with_what_to_do() {
         "*INCLUDE: dashpot reads one flat deck; paste the contents of mesh.inp here",
     );
 }
+
+/// Node and element number 0 were read, though CalculiX takes node 0 for
+/// undefined (its *BOUNDARY on node 0 is an error) and crashes on element
+/// 0; a deck without nodes failed only in assembly, with "no active
+/// degree of freedom". Each is now refused at its line.
+#[test]
+fn numbers_start_at_one_and_a_deck_needs_a_node() {
+    bad("*NODE\n0, 0, 0, 0\n", 2, "node number 0");
+    bad(
+        &format!("{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n0, 1, 2\n"),
+        10,
+        "element number 0",
+    );
+    bad("", 1, "without a *NODE card");
+    bad("** a comment\n*HEADING\nempty\n", 3, "defines no node");
+}
