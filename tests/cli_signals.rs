@@ -14,7 +14,7 @@
 mod cli_common;
 
 use std::os::unix::process::ExitStatusExt;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use cli_common::{file_names, root, write};
@@ -55,10 +55,7 @@ fn a_terminated_simulation_removes_its_partial_outputs() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(300));
-    let out = terminate(child);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(out.status.signal(), Some(15), "{:?}: {stderr}", out.status);
+    let stderr = terminate(child);
     assert!(
         stderr.contains("interrupted after step") && stderr.contains("nothing written"),
         "{stderr}"
@@ -92,8 +89,9 @@ fn output_into_a_closed_pipe_ends_quietly() {
 
 /// Sends SIGTERM (not SIGINT: a test runner started in the background
 /// may ignore SIGINT, and its children would inherit that) and waits for
-/// the process to end.
-fn terminate(child: Child) -> Output {
+/// the process to end, without a panic and by that signal; returns its
+/// stderr.
+fn terminate(child: Child) -> String {
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
@@ -108,13 +106,17 @@ fn terminate(child: Child) -> Output {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    child.wait_with_output().unwrap()
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(15), "{:?}: {stderr}", out.status);
+    stderr
 }
 
 /// Starts `export` of the medium station into `out` and terminates it as
 /// soon as its staging folder appears (the Matrix Market files of 10⁵ DOF
 /// take about half a second to write, so the signal lands mid-write).
-fn interrupted_export(dir: &std::path::Path) -> Output {
+fn interrupted_export(dir: &std::path::Path) {
     let model = root().join("models/station_medium.toml");
     let mut child = Command::new(env!("CARGO_BIN_EXE_dashpot"))
         .arg("export")
@@ -135,15 +137,11 @@ fn interrupted_export(dir: &std::path::Path) -> Output {
         );
         std::thread::sleep(Duration::from_millis(1));
     }
-    let out = terminate(child);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(out.status.signal(), Some(15), "{:?}: {stderr}", out.status);
+    let stderr = terminate(child);
     assert!(
         stderr.contains("export interrupted by signal 15: nothing written"),
         "{stderr}"
     );
-    out
 }
 
 #[test]
