@@ -292,18 +292,83 @@ fn fewer_modes_than_the_rigid_body_ones_take_a_few_factorizations() {
             "--count {count}: {}",
             r.stdout
         );
-        let factorizations = r
-            .stdout
-            .split(" factorizations")
-            .next()
-            .and_then(|s| s.rsplit(' ').next())
-            .and_then(|s| s.parse::<usize>().ok())
-            .unwrap_or_else(|| panic!("no factorization count: {}", r.stdout));
+        let factorizations = factorizations(&r.stdout);
         assert!(
             factorizations <= 20,
             "--count {count}: {factorizations} factorizations"
         );
     }
+}
+
+/// The factorization count of the summary line.
+fn factorizations(stdout: &str) -> usize {
+    stdout
+        .split(" factorizations")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|s| s.parse::<usize>().ok())
+        .unwrap_or_else(|| panic!("no factorization count: {stdout}"))
+}
+
+/// The 1-DOF paper example (λ = 1 exactly) with `--count 5`: the Sturm
+/// bracketing of the wanted eigenvalue took all 60 counts of a small
+/// model's budget (62 factorizations, 60 log lines), creeping up on
+/// λ = 1 from below, because a bound was tested for tightness only when
+/// a new one was found.
+#[test]
+fn a_one_dof_model_takes_a_few_factorizations() {
+    let model = workspace("models/paper_example1.toml");
+    let r = cli_common::run(["-q", "modes", &model, "--count", "5"]).ok();
+    assert!(
+        r.stdout
+            .contains("completeness: found 1 of 1 eigenvalues below"),
+        "{}",
+        r.stdout
+    );
+    let f = factorizations(&r.stdout);
+    assert!(f <= 12, "{f} factorizations");
+}
+
+/// A band whose lower edge lies above zero leaves the rigid-body modes
+/// out by request; `modes` printed "note: 6 rigid-body motion(s) are free
+/// but only 0 zero-frequency mode(s) were requested/found" for it. The
+/// note stays for a request from the bottom of the spectrum that holds
+/// fewer zero modes than the free motions (here `--max-freq` inside the
+/// zero cluster's rounding is raised above it, so all six are found and
+/// no note is due either).
+#[test]
+fn a_band_above_zero_gives_no_note_about_missing_rigid_body_modes() {
+    let band = cli_common::run(["modes", &model(), "--min-freq", "0.04", "--max-freq", "0.2"]).ok();
+    assert!(
+        band.stdout.contains("completeness: found"),
+        "{}",
+        band.stdout
+    );
+    assert!(
+        !band.stderr.contains("rigid-body motion(s) are free"),
+        "{}",
+        band.stderr
+    );
+    let bottom = cli_common::run(["modes", &model(), "--max-freq", "0.1"]).ok();
+    assert!(
+        bottom.stdout.contains("rigid-body modes: 6;"),
+        "{}",
+        bottom.stdout
+    );
+    assert!(!bottom.stderr.contains("note:"), "{}", bottom.stderr);
+}
+
+/// `--block 0` is refused by name (the message named `slice_modes`, an
+/// internal parameter no option sets).
+#[test]
+fn a_zero_block_size_is_refused_by_name() {
+    let r = cli_common::run(["modes", &model(), "--block", "0"]).failed();
+    assert!(
+        r.stderr.contains("block size must be at least 1"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("slice_modes"), "{}", r.stderr);
 }
 
 /// The conditioning line's "first flexible eigenvalue" is a proven

@@ -1043,8 +1043,11 @@ fn check_params(p: &ModalParams) -> Result<()> {
     if !(p.tol > 0.0 && p.tol < 1e-2) {
         return bad(format!("tol must be in (0, 1e-2), got {}", p.tol));
     }
-    if p.block == 0 || p.slice_modes == 0 {
-        return bad("block and slice_modes must be at least 1".into());
+    if p.block == 0 {
+        return bad("the block size must be at least 1".into());
+    }
+    if p.slice_modes == 0 {
+        return bad("slice_modes must be at least 1".into());
     }
     if let Some(s) = p.shift {
         if !s.is_finite() {
@@ -1157,6 +1160,14 @@ fn sturm_upper_bound(
                 zero_floor = Some(c);
             }
             lo = Some((tau, c));
+            // a count below `want` close enough under the bound makes it
+            // tight too (before, only a new bound was tested: with the
+            // wanted eigenvalue just below the bound every bisection point
+            // counted too few, and a 1-DOF model with λ = 1 spent all 60
+            // counts of its budget creeping up on 1)
+            if hi.is_some_and(|(th, ch)| ch <= 2 * want && th <= 4.0 * tau) {
+                break;
+            }
         }
         tau = match (lo, hi) {
             (Some((tl, cl)), Some((th, ch))) => {
@@ -1367,6 +1378,24 @@ mod tests {
     /// of eigenvalues strictly below τ.
     fn squares_below(tau: f64) -> usize {
         (1..).take_while(|&j| ((j * j) as f64) < tau).count()
+    }
+
+    /// A model whose one eigenvalue λ = 1 is the first bound the ×10³
+    /// steps from 10⁻¹² reach (the 1-DOF paper example 1): the bisection
+    /// points below it count 0, and the bound is kept once one of them
+    /// lies within 4× of it.
+    #[test]
+    fn a_bound_just_above_the_wanted_eigenvalue_is_kept_without_creeping_up_on_it() {
+        let mut calls = 0;
+        let tau = sturm_upper_bound(1e-12, 1, 0, (60, 1e3, 0.0), |t| {
+            calls += 1;
+            Ok(usize::from(t >= 1.0))
+        })
+        .unwrap()
+        .expect("a proven bound");
+        assert!((1.0..1.0 + 1e-12).contains(&tau), "τ = {tau}");
+        // 10⁻¹², 10⁻⁹, 10⁻⁶, 10⁻³, 1, then 0.032, 0.18, 0.42 (≥ 1/4)
+        assert_eq!(calls, 8);
     }
 
     #[test]

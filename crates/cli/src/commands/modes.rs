@@ -122,7 +122,11 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     let check =
         dashpot_modal::rigid_body_check(&sys.K, &sys.M, &result, &rigid, params.rigid_tol, 12);
     print_table(&result, &part);
-    report_mechanisms(&check, &sys.dofs);
+    report_mechanisms(
+        &check,
+        &sys.dofs,
+        result.completeness.above_eigenvalue > 0.0,
+    );
     if let Some(path) = &args.json {
         write_json(path, &result, &part, &check, &sys.dofs)?;
     }
@@ -260,7 +264,10 @@ fn describe(dofs: &[(usize, f64)], map: &DofMap) -> String {
         .join(", ")
 }
 
-fn report_mechanisms(check: &RigidBodyCheck, map: &DofMap) {
+/// Mechanisms (more zero modes than free rigid motions) as a warning; too
+/// few zero modes as a note, unless `above_zero` (a band whose lower edge
+/// lies above zero leaves the zero modes out by request).
+fn report_mechanisms(check: &RigidBodyCheck, map: &DofMap, above_zero: bool) {
     if check.found > check.expected {
         eprintln!(
             "warning: mechanism: {} zero-frequency mode(s) but the supports leave only {} rigid-body motion(s) free",
@@ -273,7 +280,7 @@ fn report_mechanisms(check: &RigidBodyCheck, map: &DofMap) {
                 describe(&m.dofs, map)
             );
         }
-    } else if check.found < check.expected {
+    } else if check.found < check.expected && !above_zero {
         eprintln!(
             "note: {} rigid-body motion(s) are free but only {} zero-frequency mode(s) were requested/found",
             check.expected, check.found
