@@ -331,3 +331,62 @@ fn the_direct_method_reports_its_progress() {
     .ok();
     assert!(quiet.stderr.is_empty(), "{}", quiet.stderr);
 }
+
+/// `actuator:J` and `sensor:J` without `--controller` said "actuator 1
+/// does not exist (the controller has 0)", naming a controller that was
+/// not given; past the last channel the range is now stated.
+#[test]
+fn channel_numbers_are_checked_against_the_controller_given_or_its_absence() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = small();
+    for (flag, spec, kind) in [
+        ("--input", "actuator:0", "actuators"),
+        ("--output", "sensor:0", "sensors"),
+    ] {
+        let (input, output) = if flag == "--input" {
+            (spec, "101:uz")
+        } else {
+            ("101:uz", spec)
+        };
+        let r = dashpot(
+            dir.path(),
+            &[
+                "frf", &model, "--input", input, "--output", output, "--points", "2",
+            ],
+        )
+        .failed()
+        .no_panic();
+        assert!(
+            r.stderr.contains(&format!(
+                "{flag} {spec}: the model has no {kind} (they come with --controller)"
+            )),
+            "{}",
+            r.stderr
+        );
+    }
+    let ctrl = station_controller();
+    let r = dashpot(
+        dir.path(),
+        &[
+            "frf",
+            &model,
+            "--controller",
+            &ctrl,
+            "--input",
+            "actuator:999",
+            "--output",
+            "101:uz",
+            "--points",
+            "2",
+        ],
+    )
+    .failed()
+    .no_panic();
+    assert!(
+        r.stderr
+            .contains("--input actuator:999: actuator 999 does not exist (the controller has ")
+            && r.stderr.contains(", numbered 0 to "),
+        "{}",
+        r.stderr
+    );
+}

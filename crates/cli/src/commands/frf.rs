@@ -267,16 +267,26 @@ fn node_dof(
     Ok(index)
 }
 
+/// Channel `j` of `count` (numbered from 0), or what is wrong with it:
+/// without `--controller` there are no channels at all.
+fn channel_index(what: &str, kind: &str, j: usize, count: usize) -> anyhow::Result<usize> {
+    match count {
+        0 => bail!("{what}: the model has no {kind}s (they come with --controller)"),
+        _ if j >= count => bail!(
+            "{what}: {kind} {j} does not exist (the controller has {count}, numbered 0 to {})",
+            count - 1
+        ),
+        _ => Ok(j),
+    }
+}
+
 fn parse_input(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Input> {
     let what = format!("--input {spec}");
     let parts: Vec<&str> = spec.split(':').collect();
     match parts.as_slice() {
         ["actuator", j] => {
             let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
-            if j >= sys.p() {
-                bail!("{what}: actuator {j} does not exist (the controller has {})", sys.p());
-            }
-            Ok(Input::Actuator(j))
+            Ok(Input::Actuator(channel_index(&what, "actuator", j, sys.p())?))
         }
         [node, dir] => Ok(Input::Dof(node_dof(mesh, sys, node, dir, &what)?)),
         [label] => match sys.actuators.iter().position(|a| a.label == *label) {
@@ -304,10 +314,7 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
     match parts.as_slice() {
         ["sensor", j] => {
             let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
-            if j >= sys.m() {
-                bail!("{what}: sensor {j} does not exist (the controller has {})", sys.m());
-            }
-            Ok(Output::Sensor(j))
+            Ok(Output::Sensor(channel_index(&what, "sensor", j, sys.m())?))
         }
         [node, dir] => Ok(Output::Dof(
             node_dof(mesh, sys, node, dir, &what)?,
