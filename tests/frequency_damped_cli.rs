@@ -139,3 +139,34 @@ fn free_floating_station_reports_exact_rigid_poles_and_no_unstable_artefacts() {
         .filter(|m| m["rigid_body"] == false)
         .all(|m| m["frequency_hz"].as_f64().unwrap() > 1e-3));
 }
+
+/// The undamped 1-DOF plant (m = k = 1, Re λ = 0): ζ was printed as
+/// `-0.0000e0` and written as `-0.0`, and the completeness line spoke of
+/// "the 1 modes reported are".
+#[test]
+fn an_undamped_mode_has_a_damping_ratio_of_plus_zero_and_one_mode_is_singular() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("d.json");
+    let r = dashpot()
+        .args([
+            "-q",
+            "modes",
+            &root("models/paper_example1.toml"),
+            "--damped",
+            "--count",
+            "5",
+            "--json",
+        ])
+        .arg(&json)
+        .run()
+        .ok();
+    assert!(!r.stdout.contains("-0.0000e0"), "{}", r.stdout);
+    assert!(
+        r.stdout.contains("the 1 mode reported is exact"),
+        "{}",
+        r.stdout
+    );
+    let doc = read_json(&json);
+    let zeta = doc["modes"][0]["damping_ratio"].as_f64().unwrap();
+    assert!(zeta == 0.0 && zeta.is_sign_positive(), "ζ = {zeta:?}");
+}

@@ -1077,7 +1077,12 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             imag: lambda.im,
             omega,
             frequency_hz: omega / (2.0 * std::f64::consts::PI),
-            damping_ratio: if omega > 0.0 { -lambda.re / omega } else { 0.0 },
+            // `+ 0.0`: an undamped mode (Re λ = 0) has ζ = 0, not −0
+            damping_ratio: if omega > 0.0 {
+                -lambda.re / omega + 0.0
+            } else {
+                0.0
+            },
             kind: if is_real {
                 ModeKind::Real
             } else {
@@ -1278,18 +1283,23 @@ fn completeness_statement(
     counts: CrossCheck,
     undamped: Option<usize>,
 ) -> String {
+    let (modes, are) = if found == 1 {
+        ("mode", "is")
+    } else {
+        ("modes", "are")
+    };
     let mut s = match status {
         QepStatus::Converged => format!(
-            "TOAR shift-invert at sigma = {sigma:.6e} rad/s: the {found} modes nearest sigma converged \
+            "TOAR shift-invert at sigma = {sigma:.6e} rad/s: the {found} {modes} nearest sigma converged \
              (Ritz residual <= {tol:.0e} |theta|); every eigenvalue with |lambda - sigma| < {radius:.6e} rad/s \
              is expected among them (Krylov evidence; the quadratic eigenproblem has no Sturm count)."
         ),
         QepStatus::Exhausted => format!(
-            "The Krylov space became invariant: the {found} modes reported are exact up to rounding; \
+            "The Krylov space became invariant: the {found} {modes} reported {are} exact up to rounding; \
              no further eigenvalues are reachable from the start vector."
         ),
         QepStatus::MaxRestarts => format!(
-            "NOT CONVERGED: restart budget exhausted; only the {found} converged modes are reported and \
+            "NOT CONVERGED: restart budget exhausted; only the {found} converged {modes} {are} reported and \
              no completeness is claimed."
         ),
     };
