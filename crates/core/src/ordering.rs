@@ -75,7 +75,7 @@ fn group_columns(a: SymbolicSparseColMatRef<'_, usize>) -> Groups {
 /// An AMD ordering of `a`'s pattern (both triangles stored, sorted row
 /// indices) computed on its compressed graph: `perm[k]` is the original
 /// index of the `k`-th pivot. `None` when compression does not pay (fewer
-/// than [`MIN_GAIN`] of the columns merge) or AMD fails; the caller then
+/// than `MIN_GAIN` of the columns merge) or AMD fails; the caller then
 /// orders the pattern as it is.
 pub fn compressed_amd(a: SymbolicSparseColMatRef<'_, usize>) -> Option<Vec<usize>> {
     let n = a.ncols();

@@ -10,7 +10,7 @@
 //!
 //! then the Newmark updates of `x` and `v`. The right-hand side is one
 //! fused pass over the sparse pattern for all load cases
-//! ([`crate::kernel`]); the solve is one block solve against the LDLᵀ of
+//! (the crate's `kernel` module); the solve is one block solve against the LDLᵀ of
 //! `S`; the updates are one elementwise pass. Nothing is allocated inside
 //! [`Integrator::step`].
 //!

@@ -11,7 +11,7 @@
 //!   with its stability limit checked ([`explicit`]);
 //! * a block of load cases solved against one factorization, rayon
 //!   mat-vecs that give the same bits sequentially and in parallel
-//!   ([`kernel`]);
+//!   (the crate's `kernel` module);
 //! * an energy audit every step ([`integrator::Energy`]);
 //! * the digital-controller form, the controller integrated as its own
 //!   second-order system fed by `y` and producing `u` ([`digital`]);

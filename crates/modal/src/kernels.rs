@@ -399,7 +399,7 @@ pub struct NodeRuns<'a> {
 const RUN_LENGTHS: [usize; 2] = [6, 3];
 
 impl<'a> NodeRuns<'a> {
-    /// Finds the longest run length of [`RUN_LENGTHS`] the whole matrix
+    /// Finds the longest run length of `RUN_LENGTHS` the whole matrix
     /// has (one pass over its row indices per length tried, on all
     /// threads), or none. A run need not start at a multiple of its
     /// length: it is `R` consecutive rows of one column.

@@ -15,7 +15,7 @@
 //! `PINNED`). Keywords and names are case-insensitive, `**` starts a
 //! comment, a keyword line or an element line ending in a comma continues
 //! on the next line. Section shapes follow Abaqus
-//! ([`sections`](self::sections)): `I11` is about local 1 = `n1` = the mesh's
+//! ([`sections`]): `I11` is about local 1 = `n1` = the mesh's
 //! local y, so `Iy = I11`, `Iz = I22`.
 //!
 //! Steps, loads, output requests and thermal data do not change
