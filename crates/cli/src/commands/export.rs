@@ -63,13 +63,27 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
             "--index64 applies to --format petsc only (Matrix Market files carry no index width)"
         );
     }
+    let t = std::time::Instant::now();
     let (mesh, plant) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
     let sys = match &args.controller {
         None => plant,
         Some(ctrl) => crate::model::close_with_controller_file(&mesh, plant, ctrl, &args.model)?.2,
     };
     drop(mesh);
+    // the large station takes seconds to build and as many to write
+    tracing::info!(
+        "{} DOF built in {:.2} s; writing the {} files into {}",
+        sys.n(),
+        t.elapsed().as_secs_f64(),
+        match args.format {
+            ExportFormat::Petsc => "PETSc",
+            ExportFormat::Mtx => "Matrix Market",
+        },
+        args.output.display()
+    );
+    let t = std::time::Instant::now();
     let (sys, files) = write_interruptibly(sys, args)?;
+    tracing::info!("written in {:.2} s", t.elapsed().as_secs_f64());
     println!(
         "{} DOF, nnz(K) = {}: wrote {}",
         sys.n(),
