@@ -5,12 +5,13 @@
 //!   printing to stdout". [`default_sigpipe`] gives `SIGPIPE` back its
 //!   default: the process ends quietly, as `cat` and `grep` do.
 //! - **Ctrl-C, `kill`, a closed terminal** during a run that streams its
-//!   output into temporary files (`simulate`): while a [`Catch`] lives,
-//!   the first `SIGINT`, `SIGTERM` or `SIGHUP` only sets a flag
-//!   ([`received`]) that the run checks between steps; it then stops with
-//!   an error, its recorders remove their temporary files, and `main`
-//!   ends the process by the same signal ([`reraise`]), so the shell sees
-//!   an interrupted command. A second signal ends the process at once.
+//!   output into temporary files (`simulate`, `export`): while a [`Catch`]
+//!   lives, the first `SIGINT`, `SIGTERM` or `SIGHUP` only sets a flag
+//!   ([`received`]) that the run checks (`simulate` between steps, `export`
+//!   while its writer thread works); it then stops with an error, its
+//!   temporary files removed, and `main` ends the process by the same
+//!   signal ([`reraise`]), so the shell sees an interrupted command. A
+//!   second signal ends the process at once.
 use std::sync::atomic::{AtomicI32, Ordering};
 
 /// The signal a [`Catch`] received, 0 for none.
