@@ -240,7 +240,7 @@ fn channel_errors_name_the_node_or_dof_and_write_nothing() {
         ),
         (
             "--input actuator:0 --output 1:uz",
-            "actuator 0 does not exist",
+            "the model has no actuators (they come with --controller)",
         ),
         (
             "--input 1:uz --output 1:uz --from 2 --to 1",
