@@ -40,6 +40,10 @@ use toml::Spanned;
 use crate::error::{line_of, toml_error, BatchError, Result};
 use crate::memory::MemoryModel;
 
+/// The largest `timeout_s` (about 31 years): above it the limit is surely
+/// a mistake, and `inf` cannot be a [`std::time::Duration`].
+pub const MAX_TIMEOUT_S: f64 = 1e9;
+
 /// Which document a sweep dimension overrides.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Target {
@@ -340,9 +344,72 @@ struct RawSpec {
 
 impl BatchSpec {
     /// Reads and validates a batch spec file.
+    /// Its base files are read and the sweep's overrides applied to them
+    /// ([`BatchSpec::check_base_files`]).
     pub fn from_file(path: &Path) -> Result<BatchSpec> {
         let text = std::fs::read_to_string(path).map_err(|e| BatchError::io(path, e))?;
-        Self::parse(&text, path)
+        let spec = Self::parse(&text, path)?;
+        spec.check_base_files(&text)?;
+        Ok(spec)
+    }
+
+    /// Reads every base file and applies the sweep's overrides to it as a
+    /// case would (each dimension's first value, in dimension order). A
+    /// base file that is missing, a folder or not TOML, or a key the
+    /// overrides cannot set (an index past the end of an array, a key
+    /// below a number), fails every case of the batch the same way: before,
+    /// a run created the output folder and recorded each case as failed at
+    /// setup. It is an error of the spec now, at the line of its `model`,
+    /// `controller` or `scenario` key or of the sweep key, before anything
+    /// is written. `text` is the spec's text (for the lines).
+    pub fn check_base_files(&self, text: &str) -> Result<()> {
+        let spans = DeTable::parse(text).ok();
+        let key_line = |key: &str| {
+            spans
+                .as_ref()
+                .and_then(|s| s.get_ref().get(key))
+                .map_or(1, |v| line_of(text, v.span().start))
+        };
+        for (target, files) in [
+            (Target::Model, &self.models),
+            (Target::Controller, &self.controllers),
+            (Target::Scenario, &self.scenarios),
+        ] {
+            for f in files {
+                let refused = |message: String| BatchError::Spec {
+                    file: self.file.clone(),
+                    line: key_line(target.as_str()),
+                    key: target.as_str().to_string(),
+                    message: format!("{}: {message}", f.display()),
+                };
+                if f.is_dir() {
+                    return Err(refused(format!(
+                        "is a folder; `{target}` names a {target} spec file"
+                    )));
+                }
+                let body = std::fs::read_to_string(f).map_err(|e| refused(e.to_string()))?;
+                let mut doc: toml::Table =
+                    toml::from_str(&body).map_err(|e| toml_error(f, &body, &e))?;
+                for d in &self.dimensions {
+                    if d.target != target || d.path.is_empty() {
+                        continue;
+                    }
+                    crate::expand::set_path(&mut doc, &d.path, &d.values[0]).map_err(|m| {
+                        BatchError::Spec {
+                            file: self.file.clone(),
+                            line: d.line,
+                            key: format!("sweep.{}", d.name()),
+                            message: format!(
+                                "every case would fail at setup: {}: cannot set `{}`: {m}",
+                                f.display(),
+                                d.path.join(".")
+                            ),
+                        }
+                    })?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Parses a batch spec; `file` names it in errors and anchors relative
@@ -452,6 +519,22 @@ impl BatchSpec {
 
         // file dimensions first
         let mut dimensions = Vec::new();
+        // a file listed twice gives two cases with one id
+        for (key, files, span) in [
+            ("model", &models, Some(model_span.clone())),
+            ("controller", &controllers, controller_span.clone()),
+            ("scenario", &scenarios, scenario_span.clone()),
+        ] {
+            for (i, f) in files.iter().enumerate() {
+                if files[..i].contains(f) {
+                    return Err(err(
+                        span.unwrap_or(0..0),
+                        key,
+                        format!("{} is listed twice", f.display()),
+                    ));
+                }
+            }
+        }
         let file_dim =
             |target: Target, files: &[PathBuf], span: std::ops::Range<usize>| Dimension {
                 target,
@@ -532,7 +615,8 @@ impl BatchSpec {
         }
 
         if let Some(t) = raw.timeout_s {
-            if t.is_nan() || t <= 0.0 {
+            // `inf` or 1e300 would panic in `Duration::from_secs_f64`
+            if !(t > 0.0 && t <= MAX_TIMEOUT_S) {
                 return Err(err(
                     spans
                         .get_ref()
@@ -540,7 +624,10 @@ impl BatchSpec {
                         .map(|s| s.span())
                         .unwrap_or(0..0),
                     "timeout_s",
-                    "must be positive".into(),
+                    format!(
+                        "{t} s: must be a positive number of seconds, at most {MAX_TIMEOUT_S:e} \
+                         (omit it for no limit)"
+                    ),
                 ));
             }
         }
@@ -561,6 +648,24 @@ impl BatchSpec {
                         .unwrap_or(0..0);
                     return Err(err(span, &format!("memory.{k}"), "must be positive".into()));
                 }
+            }
+        }
+        // nnz(L) ≈ c n^α: a NaN exponent made every estimate 0 bytes (the
+        // budget admitted everything); a factor grows with n (the default
+        // fit is 0.94) and at most like a dense one, n²
+        if let Some(a) = memory.nnz_l_exponent {
+            if !(a > 0.0 && a <= 2.0) {
+                let span = spans
+                    .get_ref()
+                    .get("memory")
+                    .and_then(|m| child(m, "nnz_l_exponent"))
+                    .map(|s| s.span())
+                    .unwrap_or(0..0);
+                return Err(err(
+                    span,
+                    "memory.nnz_l_exponent",
+                    format!("{a}: must lie in (0, 2] (nnz(L) ≈ c n^α grows with n, and at most like a dense factor's n²)"),
+                ));
             }
         }
 

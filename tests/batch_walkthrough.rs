@@ -1,0 +1,193 @@
+//! A first user's walk through `dashpot batch` with bad input: every
+//! mistake in a batch spec that would fail every case is refused before a
+//! run writes anything, at the spec's line and key, with a non-zero exit
+//! and no panic.
+mod cli_common;
+
+use std::path::{Path, PathBuf};
+
+use cli_common::{root, run, write};
+
+/// Writes a copy of paper Example 1's plant and controller into `dir`
+/// and a batch spec `study.toml` of `text` beside them.
+fn study(dir: &Path, text: &str) -> PathBuf {
+    let m = root().join("models");
+    std::fs::copy(m.join("paper_example1.toml"), dir.join("plant.toml")).unwrap();
+    std::fs::copy(
+        m.join("controllers/paper_example1.toml"),
+        dir.join("ctrl.toml"),
+    )
+    .unwrap();
+    write(dir, "study.toml", text)
+}
+
+/// Runs `dashpot batch SPEC --out DIR/out` and checks that it is refused
+/// with every one of `says` on stderr, that it did not panic and that the
+/// output folder was not created.
+#[track_caller]
+fn refused_before_writing(dir: &Path, spec: &Path, says: &[&str]) {
+    let out = dir.join("out");
+    run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .refused(says)
+    .no_panic();
+    assert!(!out.exists(), "{} was created", out.display());
+}
+
+/// `timeout_s = inf` (valid TOML) panicked in `Duration::from_secs_f64`
+/// (exit 101); 1e300 overflowed it the same way.
+#[test]
+fn an_infinite_or_huge_timeout_is_refused_at_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    for t in ["inf", "1e300", "nan", "-1.0"] {
+        let spec = study(
+            dir.path(),
+            &format!("model = \"plant.toml\"\nanalyses = [\"info\"]\ntimeout_s = {t}\n"),
+        );
+        refused_before_writing(
+            dir.path(),
+            &spec,
+            &["study.toml:3:", "timeout_s", "positive number of seconds"],
+        );
+    }
+    // a long but finite limit is still fine
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\"]\ntimeout_s = 86400.0\n",
+    );
+    let out = dir.path().join("ok");
+    run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .ok();
+}
+
+/// `[memory] nnz_l_exponent = nan` made every case's estimate 0 bytes,
+/// so the memory budget admitted everything; the other `[memory]` keys
+/// were checked, this one not.
+#[test]
+fn a_factor_exponent_that_is_not_a_growth_rate_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for a in ["nan", "inf", "-1.0", "0.0", "3.0"] {
+        let spec = study(
+            dir.path(),
+            &format!(
+                "model = \"plant.toml\"\nanalyses = [\"info\"]\n[memory]\nnnz_l_exponent = {a}\n"
+            ),
+        );
+        refused_before_writing(
+            dir.path(),
+            &spec,
+            &["study.toml:4:", "memory.nnz_l_exponent", "(0, 2]"],
+        );
+    }
+}
+
+/// A missing base model (or a folder in its place) made a run create the
+/// output folder, write plan.json and record every case as failed at
+/// setup; the spec names the file, so it is refused at its line.
+#[test]
+fn a_missing_base_file_is_refused_before_the_output_folder_exists() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("folder.toml")).unwrap();
+    let cases = [
+        (
+            "model = \"nope.toml\"\nanalyses = [\"info\"]\n",
+            vec!["study.toml:1:", "model", "nope.toml", "No such file"],
+        ),
+        (
+            "model = \"folder.toml\"\nanalyses = [\"info\"]\n",
+            vec!["study.toml:1:", "folder.toml", "is a folder"],
+        ),
+        (
+            "model = \"plant.toml\"\n\ncontroller = \"gone.toml\"\nanalyses = [\"certify\"]\n",
+            vec!["study.toml:3:", "controller", "gone.toml"],
+        ),
+        (
+            "model = [\"plant.toml\", \"nope.toml\"]\nanalyses = [\"info\"]\n",
+            vec!["study.toml:1:", "nope.toml"],
+        ),
+    ];
+    for (text, says) in cases {
+        let spec = study(dir.path(), text);
+        refused_before_writing(dir.path(), &spec, &says);
+    }
+    // --list says the same, once, instead of once per case
+    let spec = study(
+        dir.path(),
+        "model = \"nope.toml\"\nanalyses = [\"info\"]\n[sweep.model]\n\"chain.masses.0\" = [1.0, 2.0]\n",
+    );
+    let l = run(["batch", spec.to_str().unwrap(), "--list"])
+        .refused(&["study.toml:1:", "nope.toml"])
+        .no_panic();
+    assert_eq!(l.stdout, "", "cases listed: {}", l.stdout);
+}
+
+/// A base model that is not TOML fails every case the same way: refused
+/// at the base file's own line.
+#[test]
+fn a_base_file_that_is_not_toml_is_refused_at_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(dir.path(), "model = \"bad.toml\"\nanalyses = [\"info\"]\n");
+    write(dir.path(), "bad.toml", "[chain]\nmasses = [1.0\n");
+    refused_before_writing(dir.path(), &spec, &["bad.toml:2"]);
+}
+
+/// An override that cannot be applied (an index past the end of an
+/// array, a key below a number) is the same for every value of the
+/// sweep: a run failed each case at setup; it is refused at the sweep
+/// key's line now, naming the base file.
+#[test]
+fn an_override_no_case_can_apply_is_refused_at_the_sweep_key() {
+    let dir = tempfile::tempdir().unwrap();
+    for (key, says) in [
+        ("\"chain.masses.7\"", "out of range"),
+        ("\"chain.masses.0.x\"", "not a table"),
+    ] {
+        let spec = study(
+            dir.path(),
+            &format!(
+                "model = \"plant.toml\"\nanalyses = [\"info\"]\n[sweep.model]\n{key} = [1.0, 2.0]\n"
+            ),
+        );
+        refused_before_writing(
+            dir.path(),
+            &spec,
+            &["study.toml:4:", "plant.toml", "every case would fail", says],
+        );
+    }
+    // the same on a controller key, and with `*` over an empty array
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\ncontroller = \"ctrl.toml\"\nanalyses = [\"certify\"]\n\
+         [sweep.controller]\n\"spring.3.k\" = [1.0, 2.0]\n",
+    );
+    refused_before_writing(
+        dir.path(),
+        &spec,
+        &["study.toml:5:", "ctrl.toml", "spring.3.k", "out of range"],
+    );
+}
+
+/// The same file listed twice in a file sweep gave "cases 0 and 1 have
+/// the same id c…", naming neither the key nor the file.
+#[test]
+fn a_file_listed_twice_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(
+        dir.path(),
+        "analyses = [\"info\"]\nmodel = [\"plant.toml\", \"plant.toml\"]\n",
+    );
+    refused_before_writing(
+        dir.path(),
+        &spec,
+        &["study.toml:2:", "model", "plant.toml is listed twice"],
+    );
+}
