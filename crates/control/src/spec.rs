@@ -452,6 +452,26 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
     for m in &spec.mass {
         let span = m.span();
         let m = m.get_ref();
+        // a name used twice was "DOF label `mc` is used twice", with no
+        // line, when the loop was closed
+        let clash = if m.name == GROUND {
+            Some("virtual ground".to_string())
+        } else if groups.contains_key(&m.name) {
+            Some("a [[port]]".to_string())
+        } else if net.masses.iter().any(|o| o.name == m.name) {
+            Some("an earlier [[mass]]".to_string())
+        } else {
+            None
+        };
+        if let Some(what) = clash {
+            return Err(ctx.err(
+                span,
+                format!(
+                    "mass `{}`: the name is already {what}; every port and mass needs its own name",
+                    m.name
+                ),
+            ));
+        }
         if !(m.mass.is_finite() && m.mass > 0.0) {
             return Err(ctx.err(
                 span,
@@ -572,7 +592,14 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
             ));
         }
         for p in ports {
-            let mc = format!("{p}.absorber");
+            // a second absorber on a port (two tuned masses) gets its own
+            // name: two masses of one name failed the loop's closing
+            let mut mc = format!("{p}.absorber");
+            let mut k = 1;
+            while net.masses.iter().any(|m| m.name == mc) || groups.contains_key(&mc) {
+                k += 1;
+                mc = format!("{p}.absorber{k}");
+            }
             net.masses.push(VirtualMass {
                 name: mc.clone(),
                 mass: a.mass,
