@@ -191,3 +191,117 @@ fn a_file_listed_twice_is_named() {
         &["study.toml:2:", "model", "plant.toml is listed twice"],
     );
 }
+
+/// `[args]` that the analysis's command line does not take (an unknown
+/// option, a second `--json`) failed every case with the child's usage
+/// message, and `--list` called the study valid; both now refuse the
+/// spec at the `[args]` line, naming the analysis and the option.
+#[test]
+fn args_an_analysis_does_not_take_are_refused_at_their_line() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, says) in [
+        ("modes = [\"--bogus\"]", "--bogus"),
+        ("modes = [\"--count\", \"many\"]", "many"),
+        ("info = [\"--json\", \"x.json\"]", "--json"),
+        ("modes = [\"--help\"]", "help text"),
+    ] {
+        let spec = study(
+            dir.path(),
+            &format!("model = \"plant.toml\"\nanalyses = [\"info\", \"modes\"]\n[args]\n{args}\n"),
+        );
+        let kind = args.split(' ').next().unwrap();
+        let at = format!("study.toml:4: args.{kind}");
+        refused_before_writing(dir.path(), &spec, &[&at, "every case would fail", says]);
+        let l = run(["batch", spec.to_str().unwrap(), "--list"])
+            .refused(&[&at, says])
+            .no_panic();
+        assert_eq!(l.stdout, "", "{}", l.stdout);
+    }
+    // arguments it takes still run
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\", \"modes\"]\n[args]\nmodes = [\"--count\", \"1\"]\n",
+    );
+    let out = dir.path().join("fine");
+    run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .ok();
+}
+
+/// `--out` naming a file (the batch spec itself, the model) failed after
+/// the run's header with "b.toml/plan.json: Not a directory", and a
+/// merge into a file with "File exists"; both are refused up front now,
+/// the file left as it was.
+#[test]
+fn an_output_folder_that_is_a_file_is_refused_and_the_file_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\"]\n",
+    );
+    let before = std::fs::read(&spec).unwrap();
+    let plant = dir.path().join("plant.toml");
+    let plant_before = std::fs::read(&plant).unwrap();
+    for target in [&spec, &plant] {
+        let t = target.to_str().unwrap();
+        let r = run(["batch", spec.to_str().unwrap(), "--out", t])
+            .refused(&["--out", t, "is a file, not a folder"])
+            .no_panic();
+        assert!(!r.stderr.contains("Not a directory"), "{}", r.stderr);
+    }
+    let below = plant.join("results");
+    run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        below.to_str().unwrap(),
+    ])
+    .refused(&["--out", "is a file, not a folder"]);
+    // a merge into a file
+    let out = dir.path().join("out");
+    run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .ok();
+    run([
+        "batch",
+        "--merge",
+        out.to_str().unwrap(),
+        "--out",
+        spec.to_str().unwrap(),
+    ])
+    .refused(&["--out", "is a file, not a folder"])
+    .no_panic();
+    assert_eq!(std::fs::read(&spec).unwrap(), before);
+    assert_eq!(std::fs::read(&plant).unwrap(), plant_before);
+}
+
+/// `--memory-gb inf` ran with a "memory budget 18446744073.7 GB"; a
+/// negative shard index got clap's "unexpected argument '-1'" and a tip
+/// (`-- -1`) that does not work for an option.
+#[test]
+fn an_infinite_budget_and_a_negative_shard_get_their_own_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\"]\n",
+    );
+    let out = dir.path().join("out");
+    let (s, o) = (spec.to_str().unwrap(), out.to_str().unwrap());
+    run(["batch", s, "--out", o, "--memory-gb", "inf"])
+        .refused(&["memory budget inf GB", "finite"])
+        .no_panic();
+    assert!(!out.exists());
+    let r = run(["batch", s, "--out", o, "--shard", "-1/2"])
+        .refused(&["bad shard `-1/2`", "i is not a number"])
+        .no_panic();
+    assert!(!r.stderr.contains("unexpected argument"), "{}", r.stderr);
+    assert!(!out.exists());
+}

@@ -254,6 +254,8 @@ impl AnalysisKind {
 pub struct AnalysisRequest {
     pub kind: AnalysisKind,
     pub args: Vec<String>,
+    /// Line of its `[args]` entry in the batch file, if it has one.
+    pub args_line: Option<usize>,
 }
 
 /// A parsed, validated batch spec.
@@ -496,6 +498,7 @@ impl BatchSpec {
             analyses.push(AnalysisRequest {
                 kind,
                 args: Vec::new(),
+                args_line: None,
             });
         }
         if analyses.is_empty() {
@@ -506,7 +509,10 @@ impl BatchSpec {
         for (key, args) in raw.args {
             let kind = AnalysisKind::parse(key.get_ref());
             match analyses.iter_mut().find(|r| Some(r.kind) == kind) {
-                Some(r) => r.args = args,
+                Some(r) => {
+                    r.args = args;
+                    r.args_line = Some(line_of(text, key.span().start));
+                }
                 None => {
                     return Err(err(
                         key.span(),

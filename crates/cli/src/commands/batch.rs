@@ -4,10 +4,12 @@
 //! generated files, so a crash or an out-of-memory kill fails that case
 //! only. `dashpot batch --merge DIR… --out DIR` merges shards' results.
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::Args;
+use dashpot_batch::child::ChildAnalysis;
+use dashpot_batch::runner::CaseJob;
 use dashpot_batch::{expand, memory, summary, BatchSpec, RunOptions, Runner, Shard};
 
 /// Arguments of `dashpot batch`.
@@ -34,7 +36,7 @@ pub struct BatchArgs {
     /// study left in OUT, since they no longer describe the folder, and
     /// names them in a note on stderr. --merge reads each case's
     /// result.json, never these files.
-    #[arg(long, value_name = "i/n")]
+    #[arg(long, value_name = "i/n", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// Output folder (default: BATCH's stem + "-results"; with --merge: "merged").
     ///
@@ -87,7 +89,7 @@ const MAX_LISTED_ERRORS: usize = 20;
 /// `origin:LINE:COL:`) replaced by `base`: the positions are in the case's
 /// generated document, which `--list` does not write, so they would send
 /// the reader to lines of a file that does not exist.
-fn at_base(message: &str, origin: &str, base: &std::path::Path) -> String {
+fn at_base(message: &str, origin: &str, base: &Path) -> String {
     let Some(mut rest) = message
         .strip_prefix(origin)
         .and_then(|r| r.strip_prefix(':'))
@@ -144,10 +146,93 @@ fn check_case(spec: &BatchSpec, case: &expand::Case) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Refuses an `--out` that cannot hold a results folder: an existing
+/// file there (the batch spec itself, a model) failed only after the run
+/// started, with "OUT/plan.json: Not a directory" (a merge: "OUT: File
+/// exists"), and a path below a file.
+fn check_out_folder(out: &Path) -> anyhow::Result<()> {
+    if out.exists() && !out.is_dir() {
+        bail!(
+            "--out {}: is a file, not a folder; --out names the folder the results go into",
+            out.display()
+        );
+    }
+    crate::output::check_dir("--out", out)
+}
+
+/// Parses each analysis's command line as a case's child process gets
+/// it (the spec's `[args]` after the arguments batch gives), so that an
+/// unknown option, a value of the wrong type or an option batch already
+/// sets (`--json`) is an error of the spec at its `[args]` line, before
+/// the run; before, every case failed with the child's usage message.
+/// The case's paths do not matter to the parse: the first case's
+/// folder under `out` stands for all.
+fn check_args(spec: &BatchSpec, out: &Path) -> anyhow::Result<()> {
+    let case = expand::Case {
+        index: 0,
+        id: "c000000000000".into(),
+        params: Vec::new(),
+        model: spec.models[0].clone(),
+        controller: spec.controllers.first().cloned(),
+        scenario: spec.scenarios.first().cloned(),
+    };
+    let dir = out.join("cases").join(&case.id);
+    let model = dir.join("model.toml");
+    let controller = dir.join("controller.toml");
+    let scenario = dir.join("scenario.toml");
+    let job = CaseJob {
+        case: &case,
+        dir: &dir,
+        model: &model,
+        controller: case.controller.as_ref().map(|_| controller.as_path()),
+        scenario: case.scenario.as_ref().map(|_| scenario.as_path()),
+        dof: None,
+    };
+    for req in &spec.analyses {
+        let child = ChildAnalysis {
+            exe: PathBuf::from("dashpot"),
+            kind: req.kind,
+            args: req.args.clone(),
+            threads: Some(1),
+            timeout: None,
+        };
+        let argv = child.arguments(&job);
+        let Err(e) = crate::command()
+            .try_get_matches_from(std::iter::once("dashpot".to_string()).chain(argv.clone()))
+        else {
+            continue;
+        };
+        let why = match e.kind() {
+            clap::error::ErrorKind::DisplayHelp
+            | clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+                "it asks for the help text instead of a run".to_string()
+            }
+            clap::error::ErrorKind::DisplayVersion => {
+                "it asks for the version instead of a run".to_string()
+            }
+            _ => {
+                let text = e.to_string();
+                let first = text.lines().next().unwrap_or_default();
+                first.strip_prefix("error: ").unwrap_or(first).to_string()
+            }
+        };
+        let at = match req.args_line {
+            Some(line) => format!("{}:{line}: args.{}", spec.file.display(), req.kind.name()),
+            None => format!("{}: analysis {}", spec.file.display(), req.kind.name()),
+        };
+        bail!(
+            "{at}: every case would fail: `dashpot {}` is not a valid command line: {why}",
+            argv.join(" ")
+        );
+    }
+    Ok(())
+}
+
 /// Runs `dashpot batch`.
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     if !args.merge.is_empty() {
         let out = args.out.clone().unwrap_or_else(|| PathBuf::from("merged"));
+        check_out_folder(&out)?;
         let info = summary::merge(&args.merge, &out)?;
         println!(
             "merged {} cases ({} ok, {} failed, {} too large; {} duplicates) into {}",
@@ -181,6 +266,14 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         Some(s) => Shard::parse(s)?,
         None => Shard::from_slurm(|k| std::env::var(k).ok())?.unwrap_or(Shard::ALL),
     };
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = batch
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        PathBuf::from(format!("{stem}-results"))
+    });
+    check_args(&spec, &out)?;
     if args.list {
         let cases = expand::expand(&spec)?;
         let mine = shard.select(&cases);
@@ -216,17 +309,12 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let out = args.out.clone().unwrap_or_else(|| {
-        let stem = batch
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        PathBuf::from(format!("{stem}-results"))
-    });
+    check_out_folder(&out)?;
     let budget_gb = args.memory_gb.or(spec.memory.budget_gb);
     let budget_bytes = match budget_gb {
-        Some(gb) if gb > 0.0 => (gb * 1e9) as u64,
-        Some(gb) => bail!("memory budget {gb} GB must be positive"),
+        // `inf` printed as a budget of 18446744073.7 GB
+        Some(gb) if gb > 0.0 && gb.is_finite() => (gb * 1e9) as u64,
+        Some(gb) => bail!("memory budget {gb} GB must be positive and finite"),
         None => memory::available_bytes()
             .map(|b| b / 10 * 8)
             .unwrap_or(8_000_000_000),
