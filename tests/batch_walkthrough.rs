@@ -305,3 +305,114 @@ fn an_infinite_budget_and_a_negative_shard_get_their_own_errors() {
     assert!(!r.stderr.contains("unexpected argument"), "{}", r.stderr);
     assert!(!out.exists());
 }
+
+/// The pids of the running children of process `pid` (Linux `/proc`).
+#[cfg(target_os = "linux")]
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+    {
+        let path = task.unwrap().path().join("children");
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        out.extend(
+            text.split_whitespace()
+                .filter_map(|p| p.parse::<u32>().ok()),
+        );
+    }
+    out
+}
+
+/// Whether process `pid` still runs (not gone, not a zombie).
+#[cfg(target_os = "linux")]
+fn running(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // the state follows the parenthesised command name
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| !rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// `kill PID` of a batch (what a supervisor or a scheduler sending
+/// SIGTERM to the batch process does) left its running analysis behind
+/// as an orphan that computed on and wrote into its case folder after the
+/// batch had gone (and would race a `--resume` into the same folder).
+/// The analysis now ends with the batch, and the case has no result, so
+/// a resume runs it again.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_killed_batch_takes_its_running_analysis_with_it() {
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    // about 900 million steps: minutes, far longer than the test waits
+    write(
+        dir.path(),
+        "long.toml",
+        "[time]\nscheme = \"average_acceleration\"\ndt = 0.001\nduration = 900000.0\n\
+         [output]\nevery = 1000000\nnodes = [1]\n[[case]]\nname = \"decay\"\n\
+         [case.initial]\ndisplacement = [{ node = 1, dir = \"ux\", value = 0.1 }]\n",
+    );
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nscenario = \"long.toml\"\nanalyses = [\"simulate\"]\n",
+    );
+    let out = dir.path().join("out");
+    let mut batch = cli_common::dashpot()
+        .args([
+            "batch",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .spawn_quiet();
+    let pid = batch.id();
+    let t0 = Instant::now();
+    let child = loop {
+        if let Some(&c) = children_of(pid).first() {
+            break c;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the batch started no analysis"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // let the child get going, then end the batch alone
+    std::thread::sleep(Duration::from_millis(300));
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    batch.wait().unwrap();
+    let t1 = Instant::now();
+    while running(child) && t1.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let orphan = running(child);
+    if orphan {
+        let _ = std::process::Command::new("kill")
+            .args(["-KILL", &child.to_string()])
+            .status();
+    }
+    assert!(
+        !orphan,
+        "the analysis (pid {child}) still ran 10 s after its batch was killed"
+    );
+    let cases = cli_common::case_dirs(&out);
+    assert_eq!(cases.len(), 1, "{cases:?}");
+    let case = out.join("cases").join(&cases[0]);
+    assert!(
+        !case.join("result.json").exists(),
+        "an interrupted case finished"
+    );
+    // the simulation removed its partial recording
+    let left: Vec<String> = cli_common::file_names(&case)
+        .into_iter()
+        .filter(|n| n.contains("mcap"))
+        .collect();
+    assert!(left.is_empty(), "partial outputs left: {left:?}");
+}

@@ -80,6 +80,39 @@ pub fn run_child(mut cmd: Command, timeout: Option<Duration>) -> std::io::Result
     })
 }
 
+/// Makes the child end (by `SIGTERM`) when the batch that started it
+/// does. Without it, a batch killed by `kill PID` or a scheduler left its
+/// running analyses behind as orphans, computing on and writing into
+/// their case folders after the batch was gone, and racing a `--resume`
+/// run started into the same folder. `SIGTERM` lets a `simulate` child
+/// remove its partial outputs; the case has no `result.json`, so
+/// `--resume` runs it again. The signal is sent when the thread that
+/// spawned the child ends, and that thread waits for the child in
+/// [`run_child`], so it fires only when the whole batch goes.
+#[cfg(target_os = "linux")]
+pub fn end_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid, prctl and getppid are async-signal-safe and the
+    // closure allocates nothing, as `pre_exec` requires.
+    let parent = unsafe { libc::getpid() };
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // the batch ended between fork and prctl: do not start
+            if libc::getppid() != parent {
+                return Err(std::io::Error::from(std::io::ErrorKind::Interrupted));
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Elsewhere a child outlives a killed batch (no `PR_SET_PDEATHSIG`).
+#[cfg(not(target_os = "linux"))]
+pub fn end_with_parent(_cmd: &mut Command) {}
+
 /// The last `n` non-empty lines of a log file (the child's error message).
 pub fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
@@ -174,6 +207,7 @@ impl Analysis for ChildAnalysis {
             .try_clone()
             .map_err(|e| AnalysisFailure::new(format!("{}: {e}", log_path.display())))?;
         let mut cmd = Command::new(&self.exe);
+        end_with_parent(&mut cmd);
         cmd.args(self.arguments(job))
             .stdin(Stdio::null())
             .stdout(Stdio::from(log))
