@@ -318,11 +318,16 @@ impl Ctx<'_> {
         Ok(out)
     }
 
+    /// The `minus` DOF of a relative location whose own DOFs are `of`.
+    /// A `minus` naming the location's own DOF made the coordinate
+    /// `x − x`, identically zero: a controller on it did nothing, and
+    /// certified.
     fn minus(
         &self,
         span: &Range<usize>,
         what: &str,
         m: &Option<LocSpec>,
+        of: &[(String, DofRef)],
     ) -> Result<Option<DofRef>> {
         let Some(m) = m else { return Ok(None) };
         let v = self.expand(
@@ -340,7 +345,16 @@ impl Ctx<'_> {
                 format!("{what}.minus must name exactly one DOF"),
             ));
         }
-        Ok(Some(v.into_iter().next().expect("one").1))
+        let (label, dof) = v.into_iter().next().expect("one");
+        if of.iter().any(|(_, d)| *d == dof) {
+            return Err(self.err(
+                span.clone(),
+                format!(
+                    "{what}: `minus` names {label}, the location's own DOF, so its relative coordinate is identically zero"
+                ),
+            ));
+        }
+        Ok(Some(dof))
     }
 
     fn matrix(&self, span: &Range<usize>, name: &str, rows: &[Vec<f64>]) -> Result<Mat<f64>> {
@@ -412,7 +426,7 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
         let p = p.get_ref();
         let what = format!("port `{}`", p.name);
         let locs = ctx.expand(&span, &what, p.node, &p.node_set, &p.dof, &p.dir, &p.dirs)?;
-        let minus = ctx.minus(&span, &what, &p.minus)?;
+        let minus = ctx.minus(&span, &what, &p.minus, &locs)?;
         if minus.is_some() && locs.len() != 1 {
             return Err(ctx.err(
                 span,
@@ -638,7 +652,7 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
                 ),
             ));
         }
-        let minus = ctx.minus(&sp, &what, &s.minus)?;
+        let minus = ctx.minus(&sp, &what, &s.minus, &locs)?;
         let quantity = match s.quantity.as_deref() {
             Some("displacement") => Quantity::Displacement,
             Some("velocity") => Quantity::Velocity,
@@ -671,7 +685,7 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
                 format!("{what}: a matrix-form actuator must name exactly one DOF"),
             ));
         }
-        let minus = ctx.minus(&sp, &what, &a.minus)?;
+        let minus = ctx.minus(&sp, &what, &a.minus, &locs)?;
         actuators.push(Actuator {
             label: a.name.clone(),
             terms: terms(locs.into_iter().next().expect("one").1, &minus),
