@@ -8,6 +8,14 @@ use dashpot_fem::{MassFormulation, Mesh};
 
 /// Reads a model file into a mesh, by extension.
 pub fn load_mesh(path: &Path) -> anyhow::Result<Mesh> {
+    // a folder got "unknown model format" (or, named `*.toml`, "cannot
+    // read: Is a directory")
+    if path.is_dir() {
+        bail!(
+            "{}: is a folder; MODEL is a file (a .toml generator spec or an .inp deck)",
+            path.display()
+        );
+    }
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())

@@ -57,7 +57,10 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     crate::output::check_file_opt("--json", args.json.as_deref())?;
     let f0 = args.zero_frequency;
     if !(f0.is_finite() && f0 > 0.0) {
-        bail!("--zero-frequency {f0}: must be a positive, finite frequency (Hz)");
+        bail!(
+            "--zero-frequency {}: must be a positive, finite frequency (Hz)",
+            hz(f0)
+        );
     }
     let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let sets: NodeSets = crate::model::node_sets(&mesh);
@@ -143,6 +146,17 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A frequency as the user would write it: plain between 10⁻³ and 10⁶,
+/// else in exponent form (`--zero-frequency 1e300` was echoed with 301
+/// digits).
+fn hz(f: f64) -> String {
+    if f == 0.0 || !f.is_finite() || (1e-3..1e6).contains(&f.abs()) {
+        format!("{f}")
+    } else {
+        format!("{f:e}")
+    }
+}
+
 /// Refuses a zero threshold `f0` that reaches into the plant's flexible
 /// spectrum. With `r` rigid-body motions (the candidates that are null
 /// vectors of K), `r + 1` mutually uncoupled DOFs bound `λ_{r+1}` from
@@ -167,11 +181,12 @@ fn check_zero_frequency(
     let cap = lambda.sqrt() / (2.0 * std::f64::consts::PI);
     if f0 >= cap {
         bail!(
-            "--zero-frequency {f0}: not below the plant's first flexible mode: the plant has \
+            "--zero-frequency {}: not below the plant's first flexible mode: the plant has \
              {r} rigid-body motion(s) and at least {} natural frequencies at or below \
              {cap:.4e} Hz (Rayleigh bound on {} uncoupled DOFs), so a mode that is not a \
              rigid-body motion would count as zero; give a threshold below {cap:.4e} Hz \
              (default {} Hz)",
+            hz(f0),
             r + 1,
             r + 1,
             CertifyParams::default().zero_frequency_hz
