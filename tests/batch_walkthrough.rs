@@ -416,3 +416,28 @@ fn a_killed_batch_takes_its_running_analysis_with_it() {
         .collect();
     assert!(left.is_empty(), "partial outputs left: {left:?}");
 }
+
+/// `--jobs 64` on a two-case study printed "64 jobs × 1 threads" and gave
+/// each case a 64th of the cores, though at most two cases can run; the
+/// jobs are capped at the shard's case count, and the threads follow.
+#[test]
+fn more_jobs_than_cases_are_capped_and_the_cores_shared_among_those() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\"]\n[sweep.model]\n\"chain.masses.0\" = [1.0, 2.0]\n",
+    );
+    let out = dir.path().join("out");
+    let r = run([
+        "batch",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "64",
+    ])
+    .ok();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let header = format!("2 jobs × {} threads", (cores / 2).max(1));
+    assert!(r.stderr.contains(&header), "no `{header}`: {}", r.stderr);
+}

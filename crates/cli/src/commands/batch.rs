@@ -23,7 +23,8 @@ pub struct BatchArgs {
     /// The batch spec (see models/batches/).
     #[arg(required_unless_present = "merge")]
     pub batch: Option<PathBuf>,
-    /// Cases running at once (each gets cores / N threads).
+    /// Cases running at once (each gets cores / N threads; at most the
+    /// shard's case count).
     #[arg(short, long, value_name = "N", default_value_t = 1)]
     pub jobs: usize,
     /// Run shard i of n (0-based), e.g. 3/16. Default: from
@@ -323,11 +324,20 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
-    let threads = (cores / args.jobs).max(1);
+    // more jobs than the shard has cases never run: the header said "64
+    // jobs × 1 threads" for 2 cases, and each case got a 64th of the cores
+    let total = spec.case_count();
+    let shard_cases = if shard.index < total {
+        (total - shard.index - 1) / shard.count + 1
+    } else {
+        0
+    };
+    let jobs = args.jobs.min(shard_cases.max(1));
+    let threads = (cores / jobs).max(1);
     let (analyses, sizer) = dashpot_batch::child_analyses(&spec, &exe, Some(threads));
     let options = RunOptions {
         out: out.clone(),
-        jobs: args.jobs,
+        jobs,
         shard,
         resume: args.resume,
         retry_failed: args.retry_failed,
@@ -343,7 +353,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
             spec.name,
             spec.case_count(),
             shard.label(),
-            args.jobs,
+            jobs,
             threads,
             budget_bytes as f64 / 1e9,
             out.display()
