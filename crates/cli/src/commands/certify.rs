@@ -146,11 +146,10 @@ pub fn run(args: &CertifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A frequency as the user would write it: plain between 10⁻³ and 10⁶,
-/// else in exponent form (`--zero-frequency 1e300` was echoed with 301
-/// digits).
+/// A frequency in a message: plain from 10⁻⁴ to below 10¹⁶ Hz, else in
+/// exponent form (`--zero-frequency 1e300` was echoed with 301 digits).
 fn hz(f: f64) -> String {
-    if f == 0.0 || !f.is_finite() || (1e-3..1e6).contains(&f.abs()) {
+    if f == 0.0 || !f.is_finite() || (1e-4..1e16).contains(&f.abs()) {
         format!("{f}")
     } else {
         format!("{f:e}")
