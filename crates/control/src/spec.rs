@@ -318,11 +318,16 @@ impl Ctx<'_> {
         Ok(out)
     }
 
+    /// The `minus` DOF of a relative location whose own DOFs are `of`.
+    /// A `minus` naming the location's own DOF made the coordinate
+    /// `x − x`, identically zero: a controller on it did nothing, and
+    /// certified.
     fn minus(
         &self,
         span: &Range<usize>,
         what: &str,
         m: &Option<LocSpec>,
+        of: &[(String, DofRef)],
     ) -> Result<Option<DofRef>> {
         let Some(m) = m else { return Ok(None) };
         let v = self.expand(
@@ -340,7 +345,16 @@ impl Ctx<'_> {
                 format!("{what}.minus must name exactly one DOF"),
             ));
         }
-        Ok(Some(v.into_iter().next().expect("one").1))
+        let (label, dof) = v.into_iter().next().expect("one");
+        if of.iter().any(|(_, d)| *d == dof) {
+            return Err(self.err(
+                span.clone(),
+                format!(
+                    "{what}: `minus` names {label}, the location's own DOF, so its relative coordinate is identically zero"
+                ),
+            ));
+        }
+        Ok(Some(dof))
     }
 
     fn matrix(&self, span: &Range<usize>, name: &str, rows: &[Vec<f64>]) -> Result<Mat<f64>> {
@@ -412,7 +426,7 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
         let p = p.get_ref();
         let what = format!("port `{}`", p.name);
         let locs = ctx.expand(&span, &what, p.node, &p.node_set, &p.dof, &p.dir, &p.dirs)?;
-        let minus = ctx.minus(&span, &what, &p.minus)?;
+        let minus = ctx.minus(&span, &what, &p.minus, &locs)?;
         if minus.is_some() && locs.len() != 1 {
             return Err(ctx.err(
                 span,
@@ -452,6 +466,26 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
     for m in &spec.mass {
         let span = m.span();
         let m = m.get_ref();
+        // a name used twice was "DOF label `mc` is used twice", with no
+        // line, when the loop was closed
+        let clash = if m.name == GROUND {
+            Some("virtual ground".to_string())
+        } else if groups.contains_key(&m.name) {
+            Some("a [[port]]".to_string())
+        } else if net.masses.iter().any(|o| o.name == m.name) {
+            Some("an earlier [[mass]]".to_string())
+        } else {
+            None
+        };
+        if let Some(what) = clash {
+            return Err(ctx.err(
+                span,
+                format!(
+                    "mass `{}`: the name is already {what}; every port and mass needs its own name",
+                    m.name
+                ),
+            ));
+        }
         if !(m.mass.is_finite() && m.mass > 0.0) {
             return Err(ctx.err(
                 span,
@@ -572,7 +606,14 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
             ));
         }
         for p in ports {
-            let mc = format!("{p}.absorber");
+            // a second absorber on a port (two tuned masses) gets its own
+            // name: two masses of one name failed the loop's closing
+            let mut mc = format!("{p}.absorber");
+            let mut k = 1;
+            while net.masses.iter().any(|m| m.name == mc) || groups.contains_key(&mc) {
+                k += 1;
+                mc = format!("{p}.absorber{k}");
+            }
             net.masses.push(VirtualMass {
                 name: mc.clone(),
                 mass: a.mass,
@@ -611,7 +652,7 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
                 ),
             ));
         }
-        let minus = ctx.minus(&sp, &what, &s.minus)?;
+        let minus = ctx.minus(&sp, &what, &s.minus, &locs)?;
         let quantity = match s.quantity.as_deref() {
             Some("displacement") => Quantity::Displacement,
             Some("velocity") => Quantity::Velocity,
@@ -644,7 +685,7 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
                 format!("{what}: a matrix-form actuator must name exactly one DOF"),
             ));
         }
-        let minus = ctx.minus(&sp, &what, &a.minus)?;
+        let minus = ctx.minus(&sp, &what, &a.minus, &locs)?;
         actuators.push(Actuator {
             label: a.name.clone(),
             terms: terms(locs.into_iter().next().expect("one").1, &minus),
