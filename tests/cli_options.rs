@@ -488,3 +488,13 @@ fn an_output_naming_an_input_file_is_refused_and_the_input_kept() {
     .ok();
     assert!(std::path::Path::new(&out).is_file());
 }
+
+/// Log lines written to a pipe or a file carry no terminal colour codes
+/// (before, every line was wrapped in `ESC[2m…ESC[0m` and `ESC[32m INFO`).
+#[test]
+fn log_lines_into_a_pipe_have_no_colour_codes() {
+    let model = workspace("models/station_small.toml");
+    let r = run(["modes", &model, "--count", "3"]).ok();
+    assert!(r.stderr.contains("INFO"), "{}", r.stderr);
+    assert!(!r.stderr.contains('\u{1b}'), "{:?}", r.stderr);
+}

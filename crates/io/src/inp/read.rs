@@ -11,9 +11,11 @@ use super::parse::{cards, Card, DataLine};
 use super::sections::{shape_properties, DEFAULT_N1};
 use crate::error::{IoError, Warning};
 
-/// Keywords that do not change `M`, `D`, `K` (analysis steps, loads,
-/// output requests, thermal data): skipped with a warning.
-const HARMLESS: &[&str] = &[
+/// Keywords that describe the analysis, not the model (steps, procedures,
+/// output requests): skipped, and named in one log line. Every deck
+/// `generate` writes has five of them; a warning for each made reading
+/// one back look like something was wrong.
+const ANALYSIS: &[&str] = &[
     "HEADING",
     "PREPRINT",
     "STEP",
@@ -36,6 +38,12 @@ const HARMLESS: &[&str] = &[
     "CONTACT PRINT",
     "CONTACT FILE",
     "RESTART",
+];
+
+/// Keywords that do not change `M`, `D`, `K` but that a user may expect to
+/// act (loads, thermal data): skipped with a warning each (loads are
+/// given to `simulate` and `frf` instead).
+const NOT_MODELLED: &[&str] = &[
     "CLOAD",
     "DLOAD",
     "AMPLITUDE",
@@ -1433,6 +1441,7 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
     // pass 1: geometry, sets, materials (sections may name materials and
     // sets defined further down)
     let mut material: Option<usize> = None;
+    let mut skipped = Vec::new();
     for card in &cards {
         let kw = card.keyword.as_str();
         r.check_params(card)?;
@@ -1505,7 +1514,11 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
             | "ROTARY INERTIA"
             | "NONSTRUCTURAL MASS"
             | "BOUNDARY" => material = None,
-            _ if HARMLESS.contains(&kw) => {
+            _ if ANALYSIS.contains(&kw) => {
+                material = None;
+                skipped.push(format!("*{kw} (line {})", card.line));
+            }
+            _ if NOT_MODELLED.contains(&kw) => {
                 material = None;
                 r.warn(card.line, format!("*{kw} ignored (no effect on M, D, K)"));
             }
@@ -1548,6 +1561,18 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), Io
             "BOUNDARY" => r.boundary_card(card)?,
             _ => {}
         }
+    }
+    if !skipped.is_empty() {
+        const NAMED: usize = 6;
+        let more = match skipped.len().saturating_sub(NAMED) {
+            0 => String::new(),
+            k => format!(" and {k} more"),
+        };
+        skipped.truncate(NAMED);
+        tracing::info!(
+            "{origin}: skipped the analysis and output cards {}{more} (dashpot reads the model only)",
+            skipped.join(", ")
+        );
     }
     r.finish(&directives)
 }

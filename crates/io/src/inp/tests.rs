@@ -188,9 +188,26 @@ fn reads_every_supported_card() {
             },
         ]
     );
-    // *HEADING, *STEP, *FREQUENCY, *END STEP
-    assert_eq!(warnings.len(), 4, "{warnings:?}");
-    assert_eq!(warnings[0].line, 1);
+    // *HEADING, *STEP, *FREQUENCY, *END STEP describe the analysis: one
+    // log line, no warning (before, a warning each)
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
+/// A load is skipped with a warning at its line (a user may expect it to
+/// act); the analysis cards around it are not warned about.
+#[test]
+fn loads_are_warned_about_and_analysis_cards_are_not() {
+    let deck = format!(
+        "{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n\
+         *STEP\n*STATIC\n*CLOAD\n2, 1, 10.0\n*NODE PRINT\nU\n*END STEP\n"
+    );
+    let (_, warnings) = parse_inp(&deck, "load.inp").unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(warnings[0].line, 15);
+    assert!(
+        warnings[0].message.starts_with("*CLOAD ignored"),
+        "{warnings:?}"
+    );
 }
 
 fn mesh() -> Mesh {
