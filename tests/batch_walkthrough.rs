@@ -21,20 +21,23 @@ fn study(dir: &Path, text: &str) -> PathBuf {
     write(dir, "study.toml", text)
 }
 
-/// Runs `dashpot batch SPEC --out DIR/out` and checks that it is refused
-/// with every one of `says` on stderr, that it did not panic and that the
-/// output folder was not created.
-#[track_caller]
-fn refused_before_writing(dir: &Path, spec: &Path, says: &[&str]) {
-    let out = dir.join("out");
+/// `dashpot batch SPEC --out OUT`.
+fn batch(spec: &Path, out: &Path) -> cli_common::Run {
     run([
         "batch",
         spec.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ])
-    .refused(says)
-    .no_panic();
+}
+
+/// Runs `dashpot batch SPEC --out DIR/out` and checks that it is refused
+/// with every one of `says` on stderr, that it did not panic and that the
+/// output folder was not created.
+#[track_caller]
+fn refused_before_writing(dir: &Path, spec: &Path, says: &[&str]) {
+    let out = dir.join("out");
+    batch(&spec, &out).refused(says).no_panic();
     assert!(!out.exists(), "{} was created", out.display());
 }
 
@@ -60,13 +63,7 @@ fn an_infinite_or_huge_timeout_is_refused_at_its_line() {
         "model = \"plant.toml\"\nanalyses = [\"info\"]\ntimeout_s = 86400.0\n",
     );
     let out = dir.path().join("ok");
-    run([
-        "batch",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .ok();
+    batch(&spec, &out).ok();
 }
 
 /// `[memory] nnz_l_exponent = nan` made every case's estimate 0 bytes,
@@ -223,13 +220,7 @@ fn args_an_analysis_does_not_take_are_refused_at_their_line() {
         "model = \"plant.toml\"\nanalyses = [\"info\", \"modes\"]\n[args]\nmodes = [\"--count\", \"1\"]\n",
     );
     let out = dir.path().join("fine");
-    run([
-        "batch",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .ok();
+    batch(&spec, &out).ok();
 }
 
 /// `--out` naming a file (the batch spec itself, the model) failed after
@@ -254,22 +245,10 @@ fn an_output_folder_that_is_a_file_is_refused_and_the_file_kept() {
         assert!(!r.stderr.contains("Not a directory"), "{}", r.stderr);
     }
     let below = plant.join("results");
-    run([
-        "batch",
-        spec.to_str().unwrap(),
-        "--out",
-        below.to_str().unwrap(),
-    ])
-    .refused(&["--out", "is a file, not a folder"]);
+    batch(&spec, &below).refused(&["--out", "is a file, not a folder"]);
     // a merge into a file
     let out = dir.path().join("out");
-    run([
-        "batch",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .ok();
+    batch(&spec, &out).ok();
     run([
         "batch",
         "--merge",

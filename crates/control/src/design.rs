@@ -6,7 +6,7 @@
 //!
 //! For a feedback kind with sensor matrix `H` (`Hd`, `Hv`, `Ha`),
 //! controller block `C` (`Kc`, `Dc`, `Mc`) and output matrix `Hc`
-//! (`Hdc`, `Hvc`, `Hac`), with `Bᵀ = Q H` ([`placement`]):
+//! (`Hdc`, `Hvc`, `Hac`), with `Bᵀ = Q H` ([`placement`](crate::placement)):
 //!
 //! * `Bc = Hcᵀ Q` (Eq. 17, makes `B Hc = Hᵀ Bcᵀ`, i.e. the coupling symmetric),
 //! * `B̄ = C⁻¹ Bc` (Eq. 26, 43), `G = Hc B̄` (Eq. 27, 44),

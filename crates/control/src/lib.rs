@@ -4,13 +4,13 @@
 //! `M x'' + D x' + K x = B u`, `y = Ha x'' + Hv x' + Hd x` (Eq. 1–2 of the
 //! virtual-passive paper):
 //!
-//! * [`instrument`]: sensors and actuators on node DOFs or combinations → sparse `B`, `Ha`, `Hv`, `Hd`;
+//! * [`instrument`](mod@instrument): sensors and actuators on node DOFs or combinations → sparse `B`, `Ha`, `Hv`, `Hd`;
 //! * [`placement`]: the conditions `Bᵀ = Cb Hv` (Eq. 5) and `Bᵀ = Qb Hd` (Eq. 15);
 //! * [`design`]: matrix-form designs — direct velocity feedback (Eq. 3–7),
 //!   displacement (Eq. 13–29), velocity-variant and acceleration (Eq. 41–47) dynamic controllers;
 //! * [`network`]: the physical form — virtual masses, springs, dashpots;
 //! * [`controller`]: the [`Controller`] type and [`close_loop`] (Eq. 12);
-//! * [`certify`]: the inertia-based stability certificate;
+//! * [`certify`](mod@certify): the inertia-based stability certificate;
 //! * [`deflate`]: exact deflation of known rigid-body motions from its counts;
 //! * [`spec`]: the controller TOML spec.
 #![allow(non_snake_case)]
