@@ -265,3 +265,23 @@ fn bundled_medium_and_large_station_specs_generate_their_dof_counts() {
     let num = dashpot_fem::assembly::DofNumbering::of(&large).unwrap();
     assert!((950_000..1_050_000).contains(&num.n), "large: {}", num.n);
 }
+
+/// A chain link to ground with `k = 0` and `c = 0` (the zero end of a
+/// sweep) holds nothing: `info` called the free chain "supports none (1
+/// springs/dashpots to ground)".
+#[test]
+fn a_ground_link_of_zero_stiffness_and_damping_is_no_support() {
+    let spec = |k: f64| {
+        format!(
+            "[chain]\nmasses = [1.0, 2.0]\n[[chain.link]]\na = 1\nb = 2\nk = 5.0\n\
+             [[chain.link]]\na = 2\nk = {k:?}\nc = 0.0\n"
+        )
+    };
+    for (k, grounded) in [(0.0, 0), (3.0, 1)] {
+        let mesh = parse_spec(&spec(k), "chain.toml").unwrap();
+        let sys = assemble(&mesh).unwrap();
+        let s = ModelSummary::of(&mesh, &sys);
+        assert_eq!(s.springs_dashpots, 2, "k = {k}");
+        assert_eq!(s.grounded_springs, grounded, "k = {k}");
+    }
+}

@@ -15,7 +15,8 @@ pub struct ModelSummary {
     pub frame_elements: usize,
     pub point_masses: usize,
     pub springs_dashpots: usize,
-    /// Springs/dashpots to ground (`b = None`).
+    /// Springs/dashpots to ground (`b = None`) with a non-zero stiffness
+    /// or damping.
     pub grounded_springs: usize,
     pub dofs: usize,
     /// Stored entries of the shared M/D/K pattern (both triangles).
@@ -69,7 +70,12 @@ impl ModelSummary {
             frame_elements: count(ElementKind::Frame3d2),
             point_masses: mesh.point_masses.len(),
             springs_dashpots: mesh.discretes.len(),
-            grounded_springs: mesh.discretes.iter().filter(|d| d.b.is_none()).count(),
+            // a link of k = 0 and c = 0 (a sweep's zero end) holds nothing
+            grounded_springs: mesh
+                .discretes
+                .iter()
+                .filter(|d| d.b.is_none() && (d.stiffness != 0.0 || d.damping != 0.0))
+                .count(),
             dofs: sys.n(),
             nnz: sys.K.val().len(),
             mass_formulation: mesh.mass,
