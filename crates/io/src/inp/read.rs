@@ -1395,6 +1395,9 @@ pub(crate) fn parse_float(s: &str) -> Option<f64> {
 
 /// Reads a deck. See [`super::parse_inp`].
 pub(crate) fn parse(text: &str, origin: &str) -> Result<(Mesh, Vec<Warning>), IoError> {
+    // the byte-order mark Windows editors put first ("data line before
+    // the first keyword" at line 1, before)
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let (cards, directives) = cards(text);
     let mut r = Reader {
         file: origin,

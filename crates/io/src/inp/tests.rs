@@ -1053,3 +1053,19 @@ fn numbers_start_at_one_and_a_deck_needs_a_node() {
     bad("", 1, "without a *NODE card");
     bad("** a comment\n*HEADING\nempty\n", 3, "defines no node");
 }
+
+/// A deck saved by a Windows editor starts with a byte-order mark (and
+/// may end its lines with CR LF): it reads like the same deck without.
+#[test]
+fn a_byte_order_mark_and_crlf_line_ends_are_read() {
+    let deck = format!(
+        "{HEAD}*ELEMENT, TYPE=T3D2, ELSET=E\n1, 1, 2\n*SOLID SECTION, ELSET=E, MATERIAL=M\n1e-4\n"
+    );
+    let (plain, _) = parse_inp(&deck, "plain.inp").unwrap();
+    let windows = format!("\u{feff}{}", deck.replace('\n', "\r\n"));
+    let (read, warnings) = parse_inp(&windows, "windows.inp").unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(read.nodes.len(), plain.nodes.len());
+    assert_eq!(read.elements.len(), plain.elements.len());
+    assert_eq!(read.nodes[1].x, plain.nodes[1].x);
+}
