@@ -37,7 +37,7 @@ fn batch(spec: &Path, out: &Path) -> cli_common::Run {
 #[track_caller]
 fn refused_before_writing(dir: &Path, spec: &Path, says: &[&str]) {
     let out = dir.join("out");
-    batch(&spec, &out).refused(says).no_panic();
+    batch(spec, &out).refused(says).no_panic();
     assert!(!out.exists(), "{} was created", out.display());
 }
 
