@@ -420,3 +420,47 @@ fn more_jobs_than_cases_are_capped_and_the_cores_shared_among_those() {
     let header = format!("2 jobs × {} threads", (cores / 2).max(1));
     assert!(r.stderr.contains(&header), "no `{header}`: {}", r.stderr);
 }
+
+/// A sweep key its document does not have (`chain.massez` for
+/// `chain.masses.0`, `spring.0.kk` for `spring.0.k`) was set as a new key
+/// in every case's document: the run wrote OUT and failed all cases with
+/// "unknown field". It is refused at the sweep key's line now, naming the
+/// base file and the keys it has; a value one case gets wrong still fails
+/// only that case.
+#[test]
+fn a_sweep_key_the_document_does_not_have_is_refused_at_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    for (sweep, says) in [
+        (
+            "[sweep.model]\n\"chain.massez\" = [1.0, 2.0]\n",
+            [
+                "study.toml:5:",
+                "sweep.model.chain.massez",
+                "unknown field `massez`",
+            ],
+        ),
+        (
+            "[sweep.controller]\n\"spring.0.kk\" = [1.0, 2.0]\n",
+            [
+                "study.toml:5:",
+                "sweep.controller.spring.0.kk",
+                "unknown field `kk`",
+            ],
+        ),
+    ] {
+        let spec = study(
+            dir.path(),
+            &format!(
+                "model = \"plant.toml\"\ncontroller = \"ctrl.toml\"\nanalyses = [\"certify\"]\n{sweep}"
+            ),
+        );
+        refused_before_writing(dir.path(), &spec, &says);
+    }
+    // the same keys spelt right run
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\ncontroller = \"ctrl.toml\"\nanalyses = [\"certify\"]\n\
+         [sweep.controller]\n\"spring.0.k\" = [1.0, 2.0]\n",
+    );
+    batch(&spec, &dir.path().join("fine")).ok();
+}

@@ -388,6 +388,21 @@ pub fn load_controller_file(path: &Path, sets: &NodeSets) -> Result<ControllerSp
     parse_controller(&text, &file, sets)
 }
 
+/// Checks controller spec `text` against the spec's keys and value types
+/// only, as [`parse_controller`] reads them (no model needed: node sets
+/// are not resolved).
+pub fn check_keys(text: &str, origin: &str) -> Result<()> {
+    let sets = NodeSets::default();
+    let ctx = Ctx {
+        file: origin,
+        text,
+        sets: &sets,
+    };
+    toml::from_str::<SpecFile>(text)
+        .map(|_| ())
+        .map_err(|e| ctx.err(e.span().unwrap_or(0..0), e.message().trim().to_string()))
+}
+
 /// Parses a controller spec; `origin` prefixes every error.
 pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<ControllerSpec> {
     let ctx = Ctx {

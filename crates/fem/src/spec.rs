@@ -62,6 +62,16 @@ pub fn parse_spec(text: &str, origin: &str) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// Checks spec `text` against the spec's keys and value types only, as
+/// [`parse_spec`] reads them, without generating the mesh (for a batch
+/// that checks its sweep keys before running every case).
+pub fn check_keys(text: &str, origin: &str) -> Result<()> {
+    toml::from_str::<SpecFile>(text).map(|_| ()).map_err(|e| {
+        let offset = e.span().map(|s| s.start).unwrap_or(0);
+        FemError::spec_at(origin, text, offset, e.message().trim().to_string())
+    })
+}
+
 /// Error context: the file name and text, to turn spans into lines.
 pub(crate) struct Ctx<'a> {
     pub file: &'a str,

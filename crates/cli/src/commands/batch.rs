@@ -147,6 +147,66 @@ fn check_case(spec: &BatchSpec, case: &expand::Case) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Refuses a sweep key its document does not have (a misspelt
+/// `chain.massez`, `spring.0.kk`): every case fails on it the same way.
+/// Before, a run set it as a new key in each case's document, wrote the
+/// output folder and failed all cases with "unknown field". Each key is
+/// set alone, to its first value, in each base file of its kind, and the
+/// result checked against the spec's keys (no mesh generated); only an
+/// unknown key refuses the batch, as a value one case gets wrong fails
+/// only that case.
+fn check_sweep_keys(spec: &BatchSpec) -> anyhow::Result<()> {
+    use dashpot_batch::spec::Target;
+    for d in spec.dimensions.iter().filter(|d| !d.path.is_empty()) {
+        let files = match d.target {
+            Target::Model => &spec.models,
+            Target::Controller => &spec.controllers,
+            Target::Scenario => &spec.scenarios,
+        };
+        for f in files {
+            // unreadable or malformed base files were refused when the
+            // spec was read (BatchSpec::check_base_files)
+            let Ok(body) = std::fs::read_to_string(f) else {
+                continue;
+            };
+            let Ok(mut doc) = toml::from_str::<toml::Table>(&body) else {
+                continue;
+            };
+            if expand::set_path(&mut doc, &d.path, &d.values[0]).is_err() {
+                continue;
+            }
+            let text = toml::to_string(&doc)?;
+            let origin = f.display().to_string();
+            let checked: Result<(), String> = match d.target {
+                Target::Model => {
+                    dashpot_fem::spec::check_keys(&text, &origin).map_err(|e| e.to_string())
+                }
+                Target::Controller => {
+                    dashpot_control::spec::check_keys(&text, &origin).map_err(|e| e.to_string())
+                }
+                Target::Scenario => crate::commands::simulate::check_scenario(&text, &origin)
+                    .map_err(|e| format!("{e:#}")),
+            };
+            if let Err(e) = checked {
+                if let Some(at) = e.find("unknown field") {
+                    let what = e[at..].lines().next().unwrap_or_default();
+                    bail!(dashpot_batch::BatchError::Spec {
+                        file: spec.file.clone(),
+                        line: d.line,
+                        key: format!("sweep.{}", d.name()),
+                        message: format!(
+                            "every case would fail: {} has no key `{}` ({what})",
+                            f.display(),
+                            d.path.join(".")
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Refuses an `--out` that cannot hold a results folder: an existing
 /// file there (the batch spec itself, a model) failed only after the run
 /// started, with "OUT/plan.json: Not a directory" (a merge: "OUT: File
@@ -275,6 +335,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         PathBuf::from(format!("{stem}-results"))
     });
     check_args(&spec, &out)?;
+    check_sweep_keys(&spec)?;
     if args.list {
         let cases = expand::expand(&spec)?;
         let mine = shard.select(&cases);
