@@ -355,6 +355,16 @@ impl BatchSpec {
         Ok(spec)
     }
 
+    /// An error of the spec at sweep key `d`'s line.
+    pub fn sweep_error(&self, d: &Dimension, message: String) -> BatchError {
+        BatchError::Spec {
+            file: self.file.clone(),
+            line: d.line,
+            key: format!("sweep.{}", d.name()),
+            message,
+        }
+    }
+
     /// Reads every base file and applies the sweep's overrides to it as a
     /// case would (each dimension's first value, in dimension order). A
     /// base file that is missing, a folder or not TOML, or a key the
@@ -397,16 +407,14 @@ impl BatchSpec {
                         continue;
                     }
                     crate::expand::set_path(&mut doc, &d.path, &d.values[0]).map_err(|m| {
-                        BatchError::Spec {
-                            file: self.file.clone(),
-                            line: d.line,
-                            key: format!("sweep.{}", d.name()),
-                            message: format!(
+                        self.sweep_error(
+                            d,
+                            format!(
                                 "every case would fail at setup: {}: cannot set `{}`: {m}",
                                 f.display(),
                                 d.path.join(".")
                             ),
-                        }
+                        )
                     })?;
                 }
             }

@@ -190,16 +190,14 @@ fn check_sweep_keys(spec: &BatchSpec) -> anyhow::Result<()> {
             if let Err(e) = checked {
                 if let Some(at) = e.find("unknown field") {
                     let what = e[at..].lines().next().unwrap_or_default();
-                    bail!(dashpot_batch::BatchError::Spec {
-                        file: spec.file.clone(),
-                        line: d.line,
-                        key: format!("sweep.{}", d.name()),
-                        message: format!(
+                    bail!(spec.sweep_error(
+                        d,
+                        format!(
                             "every case would fail: {} has no key `{}` ({what})",
                             f.display(),
                             d.path.join(".")
                         ),
-                    });
+                    ));
                 }
             }
         }
