@@ -260,3 +260,18 @@ fn errors_name_key_and_line() {
     );
     assert_eq!((line, key.as_str()), (4, "args.modes"));
 }
+
+/// `Shard::size` counts the positions `Shard::contains` takes (it sets
+/// how many jobs a shard can use).
+#[test]
+fn a_shard_size_is_the_number_of_positions_it_contains() {
+    for count in 1..7 {
+        for index in 0..count {
+            let shard = dashpot_batch::Shard::new(index, count).unwrap();
+            for total in 0..25 {
+                let held = (0..total).filter(|&p| shard.contains(p)).count();
+                assert_eq!(shard.size(total), held, "{index}/{count} of {total}");
+            }
+        }
+    }
+}

@@ -172,6 +172,11 @@ impl Shard {
         p % self.count == self.index
     }
 
+    /// How many of `total` cases (positions `0..total`) the shard holds.
+    pub fn size(&self, total: usize) -> usize {
+        total.saturating_sub(self.index).div_ceil(self.count)
+    }
+
     /// The cases of this shard, in order.
     pub fn select<'a>(&self, cases: &'a [Case]) -> Vec<&'a Case> {
         cases.iter().filter(|c| self.contains(c.index)).collect()

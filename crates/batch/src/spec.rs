@@ -344,19 +344,32 @@ struct RawSpec {
     timeout_s: Option<f64>,
 }
 
+/// Checks a base document's keys: `(target, text, origin)` to `Err` with
+/// the document parser's message ([`BatchSpec::from_file_checked`]).
+pub type KeyCheck = dyn Fn(Target, &str, &str) -> std::result::Result<(), String>;
+
 impl BatchSpec {
     /// Reads and validates a batch spec file.
     /// Its base files are read and the sweep's overrides applied to them
     /// ([`BatchSpec::check_base_files`]).
     pub fn from_file(path: &Path) -> Result<BatchSpec> {
+        Self::from_file_checked(path, &|_, _, _| Ok(()))
+    }
+
+    /// [`from_file`](Self::from_file), with each base file's keys (after
+    /// the sweep's overrides) checked by `keys(target, text, origin)`, the
+    /// document's own parser, which this crate does not know: a sweep key
+    /// the document does not have (a misspelt `chain.massez`) is then an
+    /// error at its line ([`BatchSpec::check_base_files`]).
+    pub fn from_file_checked(path: &Path, keys: &KeyCheck) -> Result<BatchSpec> {
         let text = std::fs::read_to_string(path).map_err(|e| BatchError::io(path, e))?;
         let spec = Self::parse(&text, path)?;
-        spec.check_base_files(&text)?;
+        spec.check_base_files(&text, keys)?;
         Ok(spec)
     }
 
     /// An error of the spec at sweep key `d`'s line.
-    pub fn sweep_error(&self, d: &Dimension, message: String) -> BatchError {
+    fn sweep_error(&self, d: &Dimension, message: String) -> BatchError {
         BatchError::Spec {
             file: self.file.clone(),
             line: d.line,
@@ -373,8 +386,13 @@ impl BatchSpec {
     /// a run created the output folder and recorded each case as failed at
     /// setup. It is an error of the spec now, at the line of its `model`,
     /// `controller` or `scenario` key or of the sweep key, before anything
-    /// is written. `text` is the spec's text (for the lines).
-    pub fn check_base_files(&self, text: &str) -> Result<()> {
+    /// is written. So is an override of a key the document does not have:
+    /// before, each case's document got it as a new key, and every case
+    /// failed with "unknown field". `keys` checks an overridden document
+    /// (an "unknown field `NAME`" in its message is that error, named at
+    /// the sweep key whose path holds `NAME`); `text` is the spec's text
+    /// (for the lines).
+    pub fn check_base_files(&self, text: &str, keys: &KeyCheck) -> Result<()> {
         let spans = DeTable::parse(text).ok();
         let key_line = |key: &str| {
             spans
@@ -402,10 +420,12 @@ impl BatchSpec {
                 let body = std::fs::read_to_string(f).map_err(|e| refused(e.to_string()))?;
                 let mut doc: toml::Table =
                     toml::from_str(&body).map_err(|e| toml_error(f, &body, &e))?;
-                for d in &self.dimensions {
-                    if d.target != target || d.path.is_empty() {
-                        continue;
-                    }
+                let dims: Vec<&Dimension> = self
+                    .dimensions
+                    .iter()
+                    .filter(|d| d.target == target && !d.path.is_empty())
+                    .collect();
+                for d in &dims {
                     crate::expand::set_path(&mut doc, &d.path, &d.values[0]).map_err(|m| {
                         self.sweep_error(
                             d,
@@ -417,6 +437,34 @@ impl BatchSpec {
                         )
                     })?;
                 }
+                if dims.is_empty() {
+                    continue;
+                }
+                let overridden = toml::to_string(&doc).map_err(|e| refused(e.to_string()))?;
+                let Err(m) = keys(target, &overridden, &f.display().to_string()) else {
+                    continue;
+                };
+                let Some(at) = m.find("unknown field `") else {
+                    continue;
+                };
+                let what = m[at..].lines().next().unwrap_or_default();
+                let name = what["unknown field `".len()..].split('`').next();
+                let message = |path: &str| {
+                    format!(
+                        "every case would fail: {} has no key `{path}` ({what})",
+                        f.display()
+                    )
+                };
+                return Err(
+                    match dims
+                        .iter()
+                        .rev()
+                        .find(|d| name.is_some_and(|n| d.path.iter().any(|p| p == n)))
+                    {
+                        Some(d) => self.sweep_error(d, message(&d.path.join("."))),
+                        None => refused(what.to_string()),
+                    },
+                );
             }
         }
         Ok(())

@@ -10,6 +10,7 @@ use anyhow::{bail, Context};
 use clap::Args;
 use dashpot_batch::child::ChildAnalysis;
 use dashpot_batch::runner::CaseJob;
+use dashpot_batch::spec::Target;
 use dashpot_batch::{expand, memory, summary, BatchSpec, RunOptions, Runner, Shard};
 
 /// Arguments of `dashpot batch`.
@@ -147,62 +148,19 @@ fn check_case(spec: &BatchSpec, case: &expand::Case) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Refuses a sweep key its document does not have (a misspelt
-/// `chain.massez`, `spring.0.kk`): every case fails on it the same way.
-/// Before, a run set it as a new key in each case's document, wrote the
-/// output folder and failed all cases with "unknown field". Each key is
-/// set alone, to its first value, in each base file of its kind, and the
-/// result checked against the spec's keys (no mesh generated); only an
-/// unknown key refuses the batch, as a value one case gets wrong fails
-/// only that case.
-fn check_sweep_keys(spec: &BatchSpec) -> anyhow::Result<()> {
-    use dashpot_batch::spec::Target;
-    for d in spec.dimensions.iter().filter(|d| !d.path.is_empty()) {
-        let files = match d.target {
-            Target::Model => &spec.models,
-            Target::Controller => &spec.controllers,
-            Target::Scenario => &spec.scenarios,
-        };
-        for f in files {
-            // unreadable or malformed base files were refused when the
-            // spec was read (BatchSpec::check_base_files)
-            let Ok(body) = std::fs::read_to_string(f) else {
-                continue;
-            };
-            let Ok(mut doc) = toml::from_str::<toml::Table>(&body) else {
-                continue;
-            };
-            if expand::set_path(&mut doc, &d.path, &d.values[0]).is_err() {
-                continue;
-            }
-            let text = toml::to_string(&doc)?;
-            let origin = f.display().to_string();
-            let checked: Result<(), String> = match d.target {
-                Target::Model => {
-                    dashpot_fem::spec::check_keys(&text, &origin).map_err(|e| e.to_string())
-                }
-                Target::Controller => {
-                    dashpot_control::spec::check_keys(&text, &origin).map_err(|e| e.to_string())
-                }
-                Target::Scenario => crate::commands::simulate::check_scenario(&text, &origin)
-                    .map_err(|e| format!("{e:#}")),
-            };
-            if let Err(e) = checked {
-                if let Some(at) = e.find("unknown field") {
-                    let what = e[at..].lines().next().unwrap_or_default();
-                    bail!(spec.sweep_error(
-                        d,
-                        format!(
-                            "every case would fail: {} has no key `{}` ({what})",
-                            f.display(),
-                            d.path.join(".")
-                        ),
-                    ));
-                }
-            }
+/// The document parsers behind a batch's sweep-key check
+/// ([`BatchSpec::from_file_checked`]): keys and value types only, no mesh
+/// generated and no model needed.
+fn check_keys(target: Target, text: &str, origin: &str) -> Result<(), String> {
+    match target {
+        Target::Model => dashpot_fem::spec::check_keys(text, origin).map_err(|e| e.to_string()),
+        Target::Controller => {
+            dashpot_control::spec::check_keys(text, origin).map_err(|e| e.to_string())
+        }
+        Target::Scenario => {
+            crate::commands::simulate::check_scenario(text, origin).map_err(|e| format!("{e:#}"))
         }
     }
-    Ok(())
 }
 
 /// Refuses an `--out` that cannot hold a results folder: an existing
@@ -320,7 +278,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let batch = args.batch.as_ref().expect("clap requires BATCH");
-    let spec = BatchSpec::from_file(batch)?;
+    let spec = BatchSpec::from_file_checked(batch, &check_keys)?;
     let shard = match &args.shard {
         Some(s) => Shard::parse(s)?,
         None => Shard::from_slurm(|k| std::env::var(k).ok())?.unwrap_or(Shard::ALL),
@@ -333,7 +291,6 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         PathBuf::from(format!("{stem}-results"))
     });
     check_args(&spec, &out)?;
-    check_sweep_keys(&spec)?;
     if args.list {
         let cases = expand::expand(&spec)?;
         let mine = shard.select(&cases);
@@ -385,13 +342,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         .unwrap_or(1);
     // more jobs than the shard has cases never run: the header said "64
     // jobs × 1 threads" for 2 cases, and each case got a 64th of the cores
-    let total = spec.case_count();
-    let shard_cases = if shard.index < total {
-        (total - shard.index - 1) / shard.count + 1
-    } else {
-        0
-    };
-    let jobs = args.jobs.min(shard_cases.max(1));
+    let jobs = args.jobs.min(shard.size(spec.case_count()).max(1));
     let threads = (cores / jobs).max(1);
     let (analyses, sizer) = dashpot_batch::child_analyses(&spec, &exe, Some(threads));
     let options = RunOptions {
