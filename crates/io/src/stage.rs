@@ -18,18 +18,14 @@ use dashpot_core::atomic::temp_path;
 /// place, and by [`hold`].
 static STAGING: Mutex<()> = Mutex::new(());
 
-fn lock() -> MutexGuard<'static, ()> {
-    // a poisoned lock guards no data: go on
-    STAGING.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// Blocks every directory export of this process from creating its
 /// staging directory (`temp_path(dir)`) or moving it into place until
 /// the guard is dropped; waits for one doing so now. For a caller that
 /// removes the staging directory of an export running on another thread
 /// and then ends the process.
 pub fn hold() -> MutexGuard<'static, ()> {
-    lock()
+    // a poisoned lock guards no data: go on
+    STAGING.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Runs `write` on a fresh staging directory for `dir`, then moves its
@@ -48,12 +44,12 @@ pub(crate) fn write_dir<E>(
 ) -> Result<(), E> {
     let staging = temp_path(dir);
     {
-        let _held = lock();
+        let _held = hold();
         let _ = std::fs::remove_dir_all(&staging);
         std::fs::create_dir_all(&staging).map_err(|e| io_err(&staging, e))?;
     }
     let result = write(&staging).and_then(|()| {
-        let _held = lock();
+        let _held = hold();
         if dir.is_dir() {
             let entries = std::fs::read_dir(&staging).map_err(|e| io_err(&staging, e))?;
             let mut written = Vec::new();

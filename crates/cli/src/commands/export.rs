@@ -81,13 +81,12 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
         },
         args.output.display()
     );
+    let (n, nnz) = (sys.n(), sys.K.as_ref().row_idx().len());
     let t = std::time::Instant::now();
-    let (sys, files) = write_interruptibly(sys, args)?;
+    let files = write_interruptibly(sys, args)?;
     tracing::info!("written in {:.2} s", t.elapsed().as_secs_f64());
     println!(
-        "{} DOF, nnz(K) = {}: wrote {}",
-        sys.n(),
-        sys.K.as_ref().row_idx().len(),
+        "{n} DOF, nnz(K) = {nnz}: wrote {}",
         files
             .iter()
             .map(|f| f.display().to_string())
@@ -104,29 +103,23 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
 /// commit held off ([`dashpot_io::stage::hold`]), so the target is left
 /// as it was, and the command fails; `main` then ends the process by the
 /// signal.
-fn write_interruptibly(
-    sys: SecondOrderSystem,
-    args: &ExportArgs,
-) -> anyhow::Result<(SecondOrderSystem, Vec<PathBuf>)> {
+fn write_interruptibly(sys: SecondOrderSystem, args: &ExportArgs) -> anyhow::Result<Vec<PathBuf>> {
     let _catch = crate::signals::catch();
     let (dir, format, index64) = (args.output.clone(), args.format, args.index64);
-    let writer = std::thread::spawn(move || {
-        let files = match format {
-            ExportFormat::Petsc => {
-                let opts = PetscOptions {
-                    index_width: if index64 {
-                        IndexWidth::I64
-                    } else {
-                        IndexWidth::I32
-                    },
-                };
-                dashpot_io::petsc::write_system_dir(&sys, &dir, opts).map_err(anyhow::Error::from)
-            }
-            ExportFormat::Mtx => {
-                dashpot_io::mtx::write_system_dir(&sys, &dir).map_err(anyhow::Error::from)
-            }
-        };
-        (sys, files)
+    let writer = std::thread::spawn(move || match format {
+        ExportFormat::Petsc => {
+            let opts = PetscOptions {
+                index_width: if index64 {
+                    IndexWidth::I64
+                } else {
+                    IndexWidth::I32
+                },
+            };
+            dashpot_io::petsc::write_system_dir(&sys, &dir, opts).map_err(anyhow::Error::from)
+        }
+        ExportFormat::Mtx => {
+            dashpot_io::mtx::write_system_dir(&sys, &dir).map_err(anyhow::Error::from)
+        }
     });
     while !writer.is_finished() {
         if let Some(sig) = crate::signals::received() {
@@ -147,8 +140,7 @@ fn write_interruptibly(
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let (sys, files) = writer
+    writer
         .join()
-        .map_err(|_| anyhow::anyhow!("the export's writer thread panicked"))?;
-    Ok((sys, files?))
+        .map_err(|_| anyhow::anyhow!("the export's writer thread panicked"))?
 }
