@@ -238,6 +238,12 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 }
 
 impl Ctx<'_> {
+    /// The spec's tables as written, an error at the offending key.
+    fn read_keys(&self) -> Result<SpecFile> {
+        toml::from_str(self.text)
+            .map_err(|e| self.err(e.span().unwrap_or(0..0), e.message().trim().to_string()))
+    }
+
     fn err(&self, span: Range<usize>, message: impl Into<String>) -> ControlError {
         let (line, col) = line_col(self.text, span.start);
         ControlError::Spec {
@@ -398,9 +404,7 @@ pub fn check_keys(text: &str, origin: &str) -> Result<()> {
         text,
         sets: &sets,
     };
-    toml::from_str::<SpecFile>(text)
-        .map(|_| ())
-        .map_err(|e| ctx.err(e.span().unwrap_or(0..0), e.message().trim().to_string()))
+    ctx.read_keys().map(|_| ())
 }
 
 /// Parses a controller spec; `origin` prefixes every error.
@@ -410,8 +414,7 @@ pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<Con
         text,
         sets,
     };
-    let spec: SpecFile = toml::from_str(text)
-        .map_err(|e| ctx.err(e.span().unwrap_or(0..0), e.message().trim().to_string()))?;
+    let spec = ctx.read_keys()?;
     let physical = !spec.port.is_empty()
         || !spec.mass.is_empty()
         || !spec.spring.is_empty()

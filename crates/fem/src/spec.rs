@@ -37,10 +37,7 @@ pub fn load_spec_file(path: &Path) -> Result<Mesh> {
 /// Parses spec `text` and generates its mesh; `origin` (a file name)
 /// prefixes every error message.
 pub fn parse_spec(text: &str, origin: &str) -> Result<Mesh> {
-    let spec: SpecFile = toml::from_str(text).map_err(|e| {
-        let offset = e.span().map(|s| s.start).unwrap_or(0);
-        FemError::spec_at(origin, text, offset, e.message().trim().to_string())
-    })?;
+    let spec = read_keys(text, origin)?;
     let ctx = Ctx { file: origin, text };
     let mut mesh = match (&spec.station, &spec.chain) {
         (Some(s), None) => generate::station::generate(&ctx, s)?,
@@ -66,7 +63,12 @@ pub fn parse_spec(text: &str, origin: &str) -> Result<Mesh> {
 /// [`parse_spec`] reads them, without generating the mesh (for a batch
 /// that checks its sweep keys before running every case).
 pub fn check_keys(text: &str, origin: &str) -> Result<()> {
-    toml::from_str::<SpecFile>(text).map(|_| ()).map_err(|e| {
+    read_keys(text, origin).map(|_| ())
+}
+
+/// The spec's tables as written, an error at the offending key's line.
+fn read_keys(text: &str, origin: &str) -> Result<SpecFile> {
+    toml::from_str(text).map_err(|e| {
         let offset = e.span().map(|s| s.start).unwrap_or(0);
         FemError::spec_at(origin, text, offset, e.message().trim().to_string())
     })
