@@ -16,7 +16,8 @@
 # are determined (estimate < 1e-3). scipy is a benchmark peer only,
 # pip-installed into a private venv under the target directory.
 # Writes benches/results/frf_scipy.md (station_medium) or
-# benches/results/frf_scipy_MODEL.md.
+# benches/results/frf_scipy_MODEL.md: this run on top, under a heading with
+# the date, commit and CPU, and the earlier runs kept below it.
 set -euo pipefail
 MODEL=${1:-station_medium}
 POINTS=${POINTS:-200}
@@ -96,9 +97,9 @@ PY
 RES=$("$VENV/bin/python" "$WORK/splu.py" "$WORK" "$SUBSET" "${CH[@]}")
 echo "$RES"
 
-"$VENV/bin/python" - "$WORK" "$RES" "$WALL1" "$WALL2" "$MODEL" "$OUT" <<'PY'
+"$VENV/bin/python" - "$WORK" "$RES" "$WALL1" "$WALL2" "$MODEL" "$WORK/page.md" <<'PY'
 import json, sys, os, datetime
-work, res, wall1, wall2, model, out = sys.argv[1:]
+work, res, wall1, wall2, model, page = sys.argv[1:]
 r = json.loads(res)
 d1 = json.load(open(f"{work}/dashpot-1.json"))["direct"]["info"]
 d2 = json.load(open(f"{work}/dashpot-2.json"))["direct"]["info"]
@@ -121,6 +122,7 @@ lines = [
     f"dashpot's times include its ordering and symbolic analysis and the per-point refinement estimate; the wall time adds reading the model and assembly. scipy's exclude reading the matrices ({r['read_s']:.1f} s).",
     f"Agreement: at the {r['determined']} of {pts} frequencies where dashpot's estimate is below 1e-3, max |H_dashpot - H_scipy| / max |H_scipy| = {r['max_rel_diff_determined']:.1e}; median over all points {r['median_rel_diff_all']:.1e}.",
 ]
-open(out, "w").write("\n".join(lines) + "\n")
+open(page, "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY
+keep_history "$WORK/page.md" "$OUT"

@@ -11,7 +11,9 @@
 # the same shift-invert problem. scipy is a benchmark peer only: it is
 # pip-installed into a private venv under the target directory, never a
 # dependency of dashpot. Writes benches/results/modal_scipy.{md,json}
-# (station_medium) or benches/results/modal_scipy_MODEL.{md,json}.
+# (station_medium) or benches/results/modal_scipy_MODEL.{md,json}: the .md
+# gains this run on top, under a heading with the date, commit and CPU, and
+# keeps the earlier runs below; the .json holds this run only.
 set -euo pipefail
 MODEL=${1:-station_medium}
 REPS=${REPS:-3}
@@ -72,9 +74,9 @@ for r in $(seq 1 "$REPS"); do
   /usr/bin/time -v -o "$WORK/scipy-$r.time" "$VENV/bin/python" "$WORK/eigsh.py" "$WORK" "$r"
 done
 
-"$VENV/bin/python" - "$WORK" "$REPS" "$OUT" "$MODEL" <<'PY'
+"$VENV/bin/python" - "$WORK" "$REPS" "$OUT" "$MODEL" "$WORK/page.md" <<'PY'
 import json, re, statistics, sys
-w, reps, out, model = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+w, reps, out, model, page = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 def tv(f):
     t = open(f).read()
     wall = t.split("Elapsed (wall clock) time (h:mm:ss or m:ss): ")[1].split()[0].split(":")
@@ -152,6 +154,7 @@ Lanczos used after its shift placement). scipy {sp['version']}, numpy {sp['numpy
   zero modes (rounding noise in both) differ by {zero_diff:.1e} of the first
   flexible eigenvalue.
 """
-open(out + ".md", "w").write(md)
+open(page, "w").write(md)
 print(md)
 PY
+keep_history "$WORK/page.md" "$OUT.md"
