@@ -131,7 +131,7 @@ alternating run by run); load average
 shift-invert problem at the same σ = {res['sigma']:.4e} (the shift dashpot's
 Lanczos used after its shift placement). scipy {sp['version']}, numpy {sp['numpy']}.
 
-| | solve [s] | process wall [s] | peak RSS [GB] |
+| | solve [s] | process wall [s] | peak RSS [GiB] |
 |---|---:|---:|---:|
 | dashpot modes | {dp['solve_s']:.2f} | {dp['process_wall_s']:.2f} | {dp['peak_rss_gb']:.2f} |
 | scipy eigsh (ARPACK + SuperLU) | {sp['eigsh_s']:.2f} | {sp['process_wall_s']:.2f} | {sp['peak_rss_gb']:.2f} |
