@@ -101,12 +101,63 @@ fn bad_references_name_what_is_wrong() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("give `quantity`"), "{err}");
-    // a node of the spec that the plant lacks: typed error naming the channel and DOF
+    // a node of the spec that the plant lacks: an error at the port's
+    // line, naming the port and the node
     let (sets, sys) = plant("models/paper_example1.toml");
     let text = "[[port]]\nname = \"far\"\nnode = 7\ndir = \"ux\"\n[[dashpot]]\nbetween = [\"far\", \"ground\"]\nc = 1.0\n";
     let spec = parse_controller(text, "c.toml", &sets).unwrap();
     let err = spec.build(sys).unwrap_err().to_string();
-    assert!(err.contains("far") && err.contains("node 7 ux"), "{err}");
+    assert!(
+        err.starts_with("c.toml:1:1: port `far`: node 7 has no free DOF"),
+        "{err}"
+    );
+}
+
+/// A DOF the plant does not have is an error at the line of the table
+/// that names it (it used to carry no line: "far: DOF node 7 ux is not in
+/// the model"), with the node's free DOFs when the node has some, for
+/// ports, a `minus` and matrix-form channels alike.
+#[test]
+fn a_dof_the_plant_lacks_is_an_error_at_its_line_with_the_free_dofs() {
+    // paper Example 1: one mass on a spring, node 1 with the single DOF ux
+    let (sets, sys) = plant("models/paper_example1.toml");
+    let text = "# absorber\n\n[[port]]\nname = \"m\"\nnode = 1\ndir = \"uz\"\n[[dashpot]]\nbetween = [\"m\", \"ground\"]\nc = 1.0\n";
+    let err = parse_controller(text, "c.toml", &sets)
+        .unwrap()
+        .build(sys.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("c.toml:3:1: port `m`: node 1 has no free uz DOF")
+            && err.contains("its free DOFs: ux"),
+        "{err}"
+    );
+    // the relative part of a port
+    let text = "[[port]]\nname = \"m\"\nnode = 1\ndir = \"ux\"\n\n[[port]]\nname = \"rel\"\nnode = 1\ndir = \"ux\"\nminus = { node = 5, dir = \"ux\" }\n[[dashpot]]\nbetween = [\"m\", \"ground\"]\nc = 1.0\n";
+    let err = parse_controller(text, "c.toml", &sets)
+        .unwrap()
+        .build(sys.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("c.toml:6:1: port `rel`.minus: node 5 has no free DOF"),
+        "{err}"
+    );
+    // a matrix-form sensor
+    let text = "[matrix]\nMc = [[1.0]]\nKc = [[1.0]]\n[[matrix.sensor]]\nname = \"y\"\nquantity = \"velocity\"\nnode = 1\ndir = \"ux\"\n[[matrix.sensor]]\nname = \"y2\"\nquantity = \"velocity\"\nnode = 1\ndir = \"ry\"\n";
+    let err = parse_controller(text, "c.toml", &sets)
+        .unwrap()
+        .build(sys.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("c.toml:9:1: sensor `y2`: node 1 has no free ry DOF"),
+        "{err}"
+    );
+    // and a spec whose DOFs all exist builds
+    let text = "[[port]]\nname = \"m\"\nnode = 1\ndir = \"ux\"\n[[dashpot]]\nbetween = [\"m\", \"ground\"]\nc = 1.0\n";
+    let built = parse_controller(text, "c.toml", &sets).unwrap().build(sys);
+    assert!(built.is_ok(), "{:?}", built.err());
 }
 
 #[test]

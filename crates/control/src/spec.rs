@@ -49,6 +49,7 @@
 //! [matrix.displacement]      # also [matrix.velocity], [matrix.acceleration]
 //! Hc = [[10.0]]              # or Bbar = [[...]] (nc × m); direct = [[...]] (p × p, PSD)
 //! ```
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
@@ -180,8 +181,17 @@ struct PartSpec {
 
 /// A parsed controller spec, resolved against the model's node sets.
 #[derive(Clone, Debug)]
+pub struct ControllerSpec {
+    form: Form,
+    /// Every plant DOF the spec names, with where: checked against the
+    /// plant by [`build`](Self::build), so a DOF the model does not have
+    /// is an error at its line.
+    located: Vec<Located>,
+}
+
+#[derive(Clone, Debug)]
 #[allow(clippy::large_enum_variant)]
-pub enum ControllerSpec {
+enum Form {
     /// Physical form: a network of virtual elements.
     Physical(Network),
     /// Matrix form: channels and a design.
@@ -192,17 +202,30 @@ pub enum ControllerSpec {
     },
 }
 
+/// A plant DOF named by the spec: what named it (`port `m``), and the
+/// file position of that table.
+#[derive(Clone, Debug)]
+struct Located {
+    dof: DofRef,
+    what: String,
+    file: String,
+    line: usize,
+    col: usize,
+}
+
 impl ControllerSpec {
     /// Instruments `plant` (in place: no copy of a large plant) and returns
-    /// it with the controller.
+    /// it with the controller. A DOF of the spec the plant does not have
+    /// is an error at the spec's line, naming the node's free DOFs.
     pub fn build(&self, mut plant: SecondOrderSystem) -> Result<(SecondOrderSystem, Controller)> {
-        match self {
-            ControllerSpec::Physical(net) => {
+        self.check_dofs(&plant)?;
+        match &self.form {
+            Form::Physical(net) => {
                 let r = net.realize()?;
                 instrument_in_place(&mut plant, &r.sensors, &r.actuators)?;
                 Ok((plant, r.controller))
             }
-            ControllerSpec::Matrix {
+            Form::Matrix {
                 sensors,
                 actuators,
                 design: d,
@@ -213,12 +236,53 @@ impl ControllerSpec {
             }
         }
     }
+
+    /// Every named DOF exists in `plant`; else the first missing one, at
+    /// its line.
+    fn check_dofs(&self, plant: &SecondOrderSystem) -> Result<()> {
+        for l in &self.located {
+            if l.dof.resolve(plant, &l.what).is_ok() {
+                continue;
+            }
+            let message = match &l.dof {
+                DofRef::Node { node, dir } => {
+                    let free: Vec<String> = Direction::ALL
+                        .iter()
+                        .filter(|d| plant.dofs.index_of(*node, **d).is_some())
+                        .map(|d| d.to_string())
+                        .collect();
+                    if free.is_empty() {
+                        format!(
+                            "{}: node {node} has no free DOF in the model (no such node, or all its DOFs are constrained)",
+                            l.what
+                        )
+                    } else {
+                        format!(
+                            "{}: node {node} has no free {dir} DOF (constrained, or its element type has none; its free DOFs: {})",
+                            l.what,
+                            free.join(", ")
+                        )
+                    }
+                }
+                other => format!("{}: DOF {other} is not in the model", l.what),
+            };
+            return Err(ControlError::Spec {
+                file: l.file.clone(),
+                line: l.line,
+                col: l.col,
+                message,
+            });
+        }
+        Ok(())
+    }
 }
 
 struct Ctx<'a> {
     file: &'a str,
     text: &'a str,
     sets: &'a NodeSets,
+    /// The DOFs [`expand`](Self::expand) resolved, for [`ControllerSpec::build`].
+    located: RefCell<Vec<Located>>,
 }
 
 /// 1-based line and column (characters) of byte `offset` in `text`.
@@ -286,7 +350,9 @@ impl Ctx<'_> {
             if dir.is_some() || dirs.is_some() {
                 return Err(self.err(span.clone(), format!("{what}: `dof` takes no `dir`")));
             }
-            return Ok(vec![(l.clone(), DofRef::label(l.clone()))]);
+            let out = vec![(l.clone(), DofRef::label(l.clone()))];
+            self.record(span, what, &out);
+            return Ok(out);
         }
         let dir_list: Vec<Direction> = match (dir, dirs) {
             (Some(d), None) => vec![self.dir(span, d)?],
@@ -321,7 +387,23 @@ impl Ctx<'_> {
                 out.push((format!("node {n} {d}"), DofRef::node(n, d)));
             }
         }
+        self.record(span, what, &out);
         Ok(out)
+    }
+
+    /// Keeps the DOFs `what` (the table at `span`) names, for the check
+    /// against the plant in [`ControllerSpec::build`].
+    fn record(&self, span: &Range<usize>, what: &str, dofs: &[(String, DofRef)]) {
+        let (line, col) = line_col(self.text, span.start);
+        self.located
+            .borrow_mut()
+            .extend(dofs.iter().map(|(_, dof)| Located {
+                dof: dof.clone(),
+                what: what.to_string(),
+                file: self.file.to_string(),
+                line,
+                col,
+            }));
     }
 
     /// The `minus` DOF of a relative location whose own DOFs are `of`.
@@ -403,6 +485,7 @@ pub fn check_keys(text: &str, origin: &str) -> Result<()> {
         file: origin,
         text,
         sets: &sets,
+        located: RefCell::default(),
     };
     ctx.read_keys().map(|_| ())
 }
@@ -413,6 +496,7 @@ pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<Con
         file: origin,
         text,
         sets,
+        located: RefCell::default(),
     };
     let spec = ctx.read_keys()?;
     let physical = !spec.port.is_empty()
@@ -421,7 +505,7 @@ pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<Con
         || !spec.dashpot.is_empty()
         || !spec.inerter.is_empty()
         || !spec.absorber.is_empty();
-    match (&spec.matrix, physical) {
+    let form = match (&spec.matrix, physical) {
         (Some(m), true) => Err(ctx.err(
             m.span(),
             "a controller spec is either physical ([[port]], [[mass]], …) or [matrix], not both",
@@ -432,10 +516,14 @@ pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<Con
         )),
         (Some(m), false) => matrix_form(&ctx, m),
         (None, true) => physical_form(&ctx, &spec),
-    }
+    }?;
+    Ok(ControllerSpec {
+        form,
+        located: ctx.located.into_inner(),
+    })
 }
 
-fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
+fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<Form> {
     let mut net = Network::default();
     // port name -> names of its expansions
     let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
@@ -649,10 +737,10 @@ fn physical_form(ctx: &Ctx<'_>, spec: &SpecFile) -> Result<ControllerSpec> {
         }
     }
     net.elements = elements;
-    Ok(ControllerSpec::Physical(net))
+    Ok(Form::Physical(net))
 }
 
-fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec> {
+fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<Form> {
     let span = m.span();
     let m = m.get_ref();
     let mut sensors = Vec::new();
@@ -766,7 +854,7 @@ fn matrix_form(ctx: &Ctx<'_>, m: &Spanned<MatrixSpec>) -> Result<ControllerSpec>
     d.displacement = part(&m.displacement, "displacement")?;
     d.velocity = part(&m.velocity, "velocity")?;
     d.acceleration = part(&m.acceleration, "acceleration")?;
-    Ok(ControllerSpec::Matrix {
+    Ok(Form::Matrix {
         sensors,
         actuators,
         design: d,
