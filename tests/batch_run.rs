@@ -208,6 +208,13 @@ fn shards_cover_every_case_exactly_once() {
     assert_eq!(m.merged, 21);
     assert!(m.missing.is_empty());
     assert_eq!(m.duplicates, 0);
+    assert!(m.repeated.is_empty());
+    // the same folder given again (by another spelling of its path) is
+    // read once: its cases are not duplicates of themselves
+    let again = summary::merge(&[out.clone(), out.join("."), out.clone()], &merged).unwrap();
+    assert_eq!(again.merged, 21);
+    assert_eq!(again.duplicates, 0);
+    assert_eq!(again.repeated, vec![out.join("."), out.clone()]);
     let csv = std::fs::read_to_string(merged.join("summary.csv")).unwrap();
     assert_eq!(csv.lines().count(), 22);
     let mut ids: Vec<&str> = csv

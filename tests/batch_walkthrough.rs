@@ -464,3 +464,47 @@ fn a_sweep_key_the_document_does_not_have_is_refused_at_its_line() {
     );
     batch(&spec, &dir.path().join("fine")).ok();
 }
+
+/// A job array with more tasks than the study has cases: the spare tasks
+/// end with status 0 (Slurm must not count them as failed), and now say
+/// why instead of only printing "0 of 2 cases in shard 3/4"; a shard with
+/// cases says nothing of the kind.
+#[test]
+fn an_empty_shard_ends_with_status_zero_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = study(
+        dir.path(),
+        "model = \"plant.toml\"\nanalyses = [\"info\"]\n[sweep.model]\n\"chain.masses.0\" = [1.0, 2.0]\n",
+    );
+    let shard = |s: &str, out: &str| {
+        run([
+            "batch",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.path().join(out).to_str().unwrap(),
+            "--shard",
+            s,
+        ])
+        .ok()
+    };
+    let r = shard("3/4", "spare");
+    assert!(
+        r.stderr.contains("shard 3/4 has no cases")
+            && r.stderr
+                .contains("the study has 2 case(s), fewer than its 4 shards"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stdout.contains("0 of 2 cases in shard 3/4"),
+        "{}",
+        r.stdout
+    );
+    let r = shard("1/4", "busy");
+    assert!(!r.stderr.contains("has no cases"), "{}", r.stderr);
+    assert!(
+        r.stdout.contains("1 of 2 cases in shard 1/4"),
+        "{}",
+        r.stdout
+    );
+}

@@ -586,6 +586,10 @@ pub struct MergeInfo {
     pub missing: Vec<String>,
     /// Cases with results in more than one folder (the most recent kept).
     pub duplicates: usize,
+    /// Inputs that name a folder given before (the same folder by its
+    /// canonical path, e.g. `out` and `./out`): read once, not counted as
+    /// duplicates.
+    pub repeated: Vec<PathBuf>,
     /// Case results left out because their folder's plan does not list
     /// them (cases of an earlier run of the study with other values).
     pub not_in_plan: usize,
@@ -703,7 +707,19 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
             });
         }
     }
+    // a folder named twice (`--merge out out`, or `out` and `./out`) is
+    // read once: twice, every case of it counted as a duplicate
+    let mut seen_dirs: HashSet<PathBuf> = HashSet::new();
+    let mut unique: Vec<&PathBuf> = Vec::new();
     for dir in dirs {
+        let key = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.clone());
+        if seen_dirs.insert(key) {
+            unique.push(dir);
+        } else {
+            info.repeated.push(dir.clone());
+        }
+    }
+    for dir in unique {
         let plan_path = dir.join("plan.json");
         let plan = Plan::read(&plan_path)?;
         if let Some(p) = &plan {

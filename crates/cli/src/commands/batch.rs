@@ -260,6 +260,12 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
             info.duplicates,
             out.join("summary.csv").display()
         );
+        for dir in &info.repeated {
+            tracing::warn!(
+                "{}: this folder was given to --merge more than once; its results were read once",
+                dir.display()
+            );
+        }
         if info.not_in_plan > 0 {
             tracing::warn!(
                 "{} case result(s) left out: their folder's plan.json does not list them (cases of an earlier run of the study with other values)",
@@ -343,6 +349,18 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     // more jobs than the shard has cases never run: the header said "64
     // jobs × 1 threads" for 2 cases, and each case got a 64th of the cores
     let jobs = args.jobs.min(shard.size(spec.case_count()).max(1));
+    // a job array with more tasks than the study has cases: the spare
+    // tasks end at once (status 0, so the array does not count them as
+    // failed), and say why
+    if shard.size(spec.case_count()) == 0 {
+        tracing::warn!(
+            "shard {} has no cases: the study has {} case(s), fewer than its {} shards; this task has nothing to do (use at most {} shards)",
+            shard.label(),
+            spec.case_count(),
+            shard.count,
+            spec.case_count()
+        );
+    }
     let threads = (cores / jobs).max(1);
     let (analyses, sizer) = dashpot_batch::child_analyses(&spec, &exe, Some(threads));
     let options = RunOptions {
