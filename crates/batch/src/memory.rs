@@ -18,6 +18,7 @@
 //! `[memory]`. The runner also learns: when a finished
 //! case's measured peak RSS exceeds its estimate, later estimates are
 //! scaled up by the observed ratio ([`Budget::observe`]).
+use std::path::Path;
 use std::sync::{Condvar, Mutex};
 
 /// The power-law factor-size model.
@@ -100,15 +101,69 @@ pub fn fit_power_law(samples: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some(((my - a * mx).exp(), a))
 }
 
-/// Memory the machine can give now: `MemAvailable` from `/proc/meminfo`
-/// (Linux), in bytes.
+/// Memory the machine can give this process now, in bytes: `MemAvailable`
+/// from `/proc/meminfo` (Linux), or the room left under the process's
+/// cgroup memory limit when that is less (a container, a Slurm job with
+/// `--mem`: there `MemAvailable` is the whole node's, and a budget taken
+/// from it let the cgroup kill cases).
 pub fn available_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    text.lines()
-        .find(|l| l.starts_with("MemAvailable:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|kb| kb.parse::<u64>().ok())
-        .map(|kb| kb * 1024)
+    let meminfo = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map(|kb| kb * 1024);
+    match (meminfo, cgroup_room()) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Room left under the cgroup memory limit of this process (cgroup v2:
+/// `memory.max − memory.current`; v1: `memory.limit_in_bytes −
+/// memory.usage_in_bytes`), when there is a limit.
+fn cgroup_room() -> Option<u64> {
+    let cgroups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    cgroup_room_at(Path::new("/sys/fs/cgroup"), &cgroups)
+}
+
+/// [`cgroup_room`] with the cgroup file system at `root` and
+/// `/proc/self/cgroup` reading `cgroups`.
+fn cgroup_room_at(root: &Path, cgroups: &str) -> Option<u64> {
+    let read = |dir: &Path, file: &str| -> Option<u64> {
+        // v2 writes "max" for no limit, v1 a number near 2⁶³
+        let v: u64 = std::fs::read_to_string(dir.join(file))
+            .ok()?
+            .trim()
+            .parse()
+            .ok()?;
+        (v < 1 << 60).then_some(v)
+    };
+    for line in cgroups.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
+        let path = path.trim_start_matches('/');
+        let room = if controllers.is_empty() {
+            let dir = root.join(path);
+            read(&dir, "memory.max")
+                .zip(read(&dir, "memory.current").or(Some(0)))
+                .map(|(max, cur)| max.saturating_sub(cur))
+        } else if controllers.split(',').any(|c| c == "memory") {
+            let dir = root.join("memory").join(path);
+            read(&dir, "memory.limit_in_bytes")
+                .zip(read(&dir, "memory.usage_in_bytes").or(Some(0)))
+                .map(|(max, cur)| max.saturating_sub(cur))
+        } else {
+            None
+        };
+        if room.is_some() {
+            return room;
+        }
+    }
+    None
 }
 
 /// The shared memory budget of the running cases.
@@ -217,5 +272,43 @@ impl Budget {
     /// The largest sum of reservations seen (≤ total by construction).
     pub fn peak_reserved(&self) -> u64 {
         self.state.lock().unwrap().peak_reserved
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_room_under_a_cgroup_limit_is_read_for_v1_and_v2() {
+        let root = tempfile::tempdir().unwrap();
+        let put = |dir: &str, file: &str, text: &str| {
+            let d = root.path().join(dir);
+            std::fs::create_dir_all(&d).unwrap();
+            std::fs::write(d.join(file), text).unwrap();
+        };
+        // v2, a Slurm job limited to 4 GB with 1 GB in use
+        put("slurm/job_7", "memory.max", "4000000000\n");
+        put("slurm/job_7", "memory.current", "1000000000\n");
+        assert_eq!(
+            cgroup_room_at(root.path(), "0::/slurm/job_7\n"),
+            Some(3_000_000_000)
+        );
+        // v2 without a limit
+        put("user", "memory.max", "max\n");
+        assert_eq!(cgroup_room_at(root.path(), "0::/user\n"), None);
+        // v1: the memory controller's line, not the others'
+        put("memory/docker/abc", "memory.limit_in_bytes", "2000000000\n");
+        put("memory/docker/abc", "memory.usage_in_bytes", "500000000\n");
+        let v1 = "9:cpu,cpuacct:/docker/abc\n4:memory:/docker/abc\n0::/\n";
+        assert_eq!(cgroup_room_at(root.path(), v1), Some(1_500_000_000));
+        // v1 "unlimited" is a number near 2⁶³
+        put(
+            "memory/free",
+            "memory.limit_in_bytes",
+            "9223372036854771712\n",
+        );
+        put("memory/free", "memory.usage_in_bytes", "2622201856\n");
+        assert_eq!(cgroup_room_at(root.path(), "4:memory:/free\n"), None);
     }
 }

@@ -3,6 +3,7 @@
 use clap::{CommandFactory, FromArgMatches};
 
 pub mod commands;
+pub mod memory;
 pub mod model;
 pub mod output;
 pub mod progress;

@@ -20,14 +20,20 @@ pub fn load_mesh(path: &Path) -> anyhow::Result<Mesh> {
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    match ext.as_str() {
-        "toml" => Ok(dashpot_fem::spec::load_spec_file(path)?),
-        "inp" => Ok(dashpot_io::inp::read_inp_file(path)?),
+    let mesh = match ext.as_str() {
+        "toml" => dashpot_fem::spec::load_spec_file(path)?,
+        "inp" => dashpot_io::inp::read_inp_file(path)?,
         _ => bail!(
             "{}: unknown model format (expected a .toml generator spec or an .inp deck)",
             path.display()
         ),
+    };
+    // before assembly, where a model too large for the machine would be
+    // killed without a word; a numbering error is assembly's to report
+    if let Ok(num) = dashpot_fem::assembly::DofNumbering::of(&mesh) {
+        crate::memory::check(path, num.n);
     }
+    Ok(mesh)
 }
 
 /// Reads and assembles a model; `mass` overrides the file's mass

@@ -11,7 +11,7 @@ use clap::Args;
 use dashpot_batch::child::ChildAnalysis;
 use dashpot_batch::runner::CaseJob;
 use dashpot_batch::spec::Target;
-use dashpot_batch::{expand, memory, summary, BatchSpec, RunOptions, Runner, Shard};
+use dashpot_batch::{expand, summary, BatchSpec, RunOptions, Runner, Shard};
 
 /// Arguments of `dashpot batch`.
 #[derive(Debug, Args)]
@@ -66,7 +66,9 @@ pub struct BatchArgs {
     #[arg(long, requires = "resume")]
     pub retry_failed: bool,
     /// Memory budget in GB for the running cases (default: the spec's
-    /// [memory] budget_gb, else 80% of the available memory).
+    /// [memory] budget_gb, else 80% of the available memory: the kernel's
+    /// MemAvailable, or the room under the job's cgroup limit when less,
+    /// e.g. a Slurm job's --mem; DASHPOT_MEMORY_GB replaces both).
     #[arg(long, value_name = "GB")]
     pub memory_gb: Option<f64>,
     /// List the cases of the shard (id and parameters) and exit. Checks
@@ -338,7 +340,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         // `inf` printed as a budget of 18446744073.7 GB
         Some(gb) if gb > 0.0 && gb.is_finite() => (gb * 1e9) as u64,
         Some(gb) => bail!("memory budget {gb} GB must be positive and finite"),
-        None => memory::available_bytes()
+        None => crate::memory::available_bytes()
             .map(|b| b / 10 * 8)
             .unwrap_or(8_000_000_000),
     };

@@ -20,13 +20,24 @@ pub mod tune;
 /// Abaqus/CalculiX input deck (`.inp`). Every command that takes MODEL
 /// accepts either.
 #[derive(Debug, Parser)]
-#[command(name = "dashpot", version, propagate_version = true)]
+#[command(name = "dashpot", version, propagate_version = true, after_long_help = ENVIRONMENT)]
 pub struct Cli {
     #[command(flatten)]
     pub global: GlobalArgs,
     #[command(subcommand)]
     pub command: Command,
 }
+
+/// The environment variables dashpot reads (`dashpot --help`).
+const ENVIRONMENT: &str = "\
+Environment:
+  DASHPOT_LOG        Log filter in tracing's EnvFilter syntax (e.g. `dashpot=debug,warn`);
+                     replaces the level -v and -q choose
+  DASHPOT_MEMORY_GB  The memory, in GB, dashpot may count on (default: the kernel's
+                     MemAvailable, or less under a cgroup limit such as a container's or a
+                     Slurm job's). A model whose measured need (bytes per DOF of the command)
+                     exceeds it gets a warning before it is assembled; the run goes on
+  NO_COLOR           No colour codes in log lines (they are only written to a terminal)";
 
 /// Options every command takes.
 #[derive(Debug, Args)]
@@ -73,6 +84,20 @@ pub enum Command {
 
 /// Runs one command.
 pub fn dispatch(command: Command) -> anyhow::Result<()> {
+    use crate::memory::{set_need, Need};
+    set_need(match &command {
+        Command::Batch(_) => Need::unmeasured("batch"),
+        Command::Certify(_) => Need::CERTIFY,
+        Command::Export(_) => Need::unmeasured("export"),
+        Command::Frf(_) => Need::unmeasured("frf"),
+        Command::Generate(_) => Need::unmeasured("generate"),
+        Command::Info(_) => Need::INFO,
+        Command::Modes(a) if a.damped => Need::DAMPED,
+        Command::Modes(_) => Need::MODES,
+        Command::Report(_) => Need::unmeasured("report"),
+        Command::Simulate(_) => Need::SIMULATE,
+        Command::Tune(_) => Need::unmeasured("tune"),
+    });
     match command {
         Command::Batch(a) => batch::run(&a),
         Command::Certify(a) => certify::run(&a),
