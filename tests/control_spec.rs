@@ -121,12 +121,15 @@ fn bad_references_name_what_is_wrong() {
 fn a_dof_the_plant_lacks_is_an_error_at_its_line_with_the_free_dofs() {
     // paper Example 1: one mass on a spring, node 1 with the single DOF ux
     let (sets, sys) = plant("models/paper_example1.toml");
+    let build_err = |text: &str| {
+        parse_controller(text, "c.toml", &sets)
+            .unwrap()
+            .build(sys.clone())
+            .unwrap_err()
+            .to_string()
+    };
     let text = "# absorber\n\n[[port]]\nname = \"m\"\nnode = 1\ndir = \"uz\"\n[[dashpot]]\nbetween = [\"m\", \"ground\"]\nc = 1.0\n";
-    let err = parse_controller(text, "c.toml", &sets)
-        .unwrap()
-        .build(sys.clone())
-        .unwrap_err()
-        .to_string();
+    let err = build_err(text);
     assert!(
         err.starts_with("c.toml:3:1: port `m`: node 1 has no free uz DOF")
             && err.contains("its free DOFs: ux"),
@@ -134,22 +137,14 @@ fn a_dof_the_plant_lacks_is_an_error_at_its_line_with_the_free_dofs() {
     );
     // the relative part of a port
     let text = "[[port]]\nname = \"m\"\nnode = 1\ndir = \"ux\"\n\n[[port]]\nname = \"rel\"\nnode = 1\ndir = \"ux\"\nminus = { node = 5, dir = \"ux\" }\n[[dashpot]]\nbetween = [\"m\", \"ground\"]\nc = 1.0\n";
-    let err = parse_controller(text, "c.toml", &sets)
-        .unwrap()
-        .build(sys.clone())
-        .unwrap_err()
-        .to_string();
+    let err = build_err(text);
     assert!(
         err.starts_with("c.toml:6:1: port `rel`.minus: node 5 has no free DOF"),
         "{err}"
     );
     // a matrix-form sensor
     let text = "[matrix]\nMc = [[1.0]]\nKc = [[1.0]]\n[[matrix.sensor]]\nname = \"y\"\nquantity = \"velocity\"\nnode = 1\ndir = \"ux\"\n[[matrix.sensor]]\nname = \"y2\"\nquantity = \"velocity\"\nnode = 1\ndir = \"ry\"\n";
-    let err = parse_controller(text, "c.toml", &sets)
-        .unwrap()
-        .build(sys.clone())
-        .unwrap_err()
-        .to_string();
+    let err = build_err(text);
     assert!(
         err.starts_with("c.toml:9:1: sensor `y2`: node 1 has no free ry DOF"),
         "{err}"
