@@ -291,3 +291,57 @@ fn digital_form_refuses_acceleration_feedback() {
         Err(dashpot_integrate::IntegrateError::Controller(_))
     ));
 }
+
+/// The digital form's zero-order hold changes the held force at every
+/// sample, so the average-acceleration shortcut `W_num = 0` (which needs
+/// the pointwise residual of the step before to vanish for the force of
+/// this step) does not apply: the sampled controller's energy exchange
+/// shows as numerical work and the balance closes to round-off, for
+/// every scheme. Before, average acceleration (the default scheme, and
+/// that of models/scenarios/paper_example1_digital.toml) skipped that
+/// term and reported a balance error of 15 % of the initial energy.
+#[test]
+fn the_digital_forms_energy_balance_closes_for_every_scheme() {
+    let (plant, c) = example1(1.0, 1.0, 0.5, 10.0, 0.3);
+    let x0 = 0.1f64;
+    let e0 = 0.5 * x0 * x0;
+    let mut numerical = Vec::new();
+    for scheme in [
+        Scheme::AverageAcceleration,
+        Scheme::LinearAcceleration,
+        Scheme::GeneralizedAlpha { rho_inf: 0.8 },
+    ] {
+        let params = Params {
+            scheme,
+            dt: 1e-3,
+            ..Default::default()
+        };
+        let mut dig = DigitalLoop::new(
+            &plant,
+            &c,
+            &params,
+            &[LoadCase {
+                x0: Some(vec![x0]),
+                ..LoadCase::named("decay")
+            }],
+        )
+        .unwrap();
+        for _ in 0..10_000 {
+            dig.step().unwrap();
+        }
+        let e = dig.energy(0);
+        assert!(
+            e.balance_error.abs() < 1e-12 * e0,
+            "{scheme:?}: balance error {:e} of E0 = {e0:e}: {e:?}",
+            e.balance_error
+        );
+        numerical.push(e.numerical);
+    }
+    // the hold's energy exchange is a property of the sampling, nearly
+    // the same for every implicit scheme at this step
+    assert!(numerical[0] != 0.0, "{numerical:?}");
+    assert!(
+        (numerical[0] - numerical[1]).abs() < 0.05 * numerical[1].abs(),
+        "{numerical:?}"
+    );
+}

@@ -215,6 +215,12 @@ pub struct Integrator {
     /// Algorithmic-dissipation pass: its coefficients (None for average
     /// acceleration, where `W_num = 0`), `a_n` kept for `Δa`, scratch.
     numerical: Option<NumericalCoeffs>,
+    /// The scheme's coefficients of that pass (also for average
+    /// acceleration, which needs it once a held force changes).
+    num_coeffs: NumericalCoeffs,
+    /// A held force was set ([`Integrator::set_external`]): the
+    /// numerical pass stays on (see there).
+    held: bool,
     a_old: Vec<f64>,
     num_partials: Vec<f64>,
     num_out: Vec<f64>,
@@ -365,6 +371,8 @@ impl Integrator {
             qf: vec![[0.0; 3]; k],
             partials: vec![0.0; 3 * k * nchunks],
             numerical: (params.energy_audit && !trapezoidal).then_some(num_coeffs),
+            num_coeffs,
+            held: false,
             a_old: if needs_num { vec![0.0; nk] } else { Vec::new() },
             num_partials: if needs_num {
                 vec![0.0; k * nchunks]
@@ -445,10 +453,27 @@ impl Integrator {
     /// Replaces the force held constant over the next steps on case `case`
     /// (a zero-order hold: the digital controller's `B u`). Entries are
     /// `(dof, force)`; the storage is reused.
+    ///
+    /// The force jumps at the sample: the step's equation holds with the
+    /// new force, the one before with the old, so the pointwise residual
+    /// `r_n` of the new force is not zero and average acceleration's
+    /// `W_num = −(h/2) v̄ᵀ (r_{n+1} − r_n)` is not either. The audit then
+    /// computes `W_num` for it too (the sampling's energy exchange), so
+    /// the balance still closes to round-off.
     pub fn set_external(&mut self, case: usize, entries: impl IntoIterator<Item = (usize, f64)>) {
         let e = &mut self.external[case];
         e.clear();
         e.extend(entries);
+        if self.energy_audit && !self.held {
+            self.held = true;
+            if self.numerical.is_none() {
+                self.numerical = Some(self.num_coeffs);
+                let nk = self.n * self.k;
+                self.a_old.resize(nk, 0.0);
+                self.num_partials
+                    .resize(self.k * self.n.div_ceil(CHUNK).max(1), 0.0);
+            }
+        }
     }
 
     /// Advances every load case by one step `h`.
@@ -551,7 +576,8 @@ impl Integrator {
                     &mut self.num_out,
                     self.parallel,
                 );
-                if alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5 {
+                if alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5 && !self.held
+                {
                     // the singular-mass start's one step is done
                     self.numerical = None;
                 }
