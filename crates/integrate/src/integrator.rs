@@ -576,8 +576,7 @@ impl Integrator {
                     &mut self.num_out,
                     self.parallel,
                 );
-                if alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5 && !self.held
-                {
+                if alpha_m == 0.0 && alpha_f == 0.0 && beta == 0.25 && gamma == 0.5 && !self.held {
                     // the singular-mass start's one step is done
                     self.numerical = None;
                 }

@@ -137,6 +137,10 @@ pub struct FastResult {
     pub projection: ProjectionInfo,
     pub modal_seconds: f64,
     pub highest_mode_hz: f64,
+    /// The basis holds every finite mode of `(K, M)` (a model with fewer
+    /// DOF than `--modes`): the result is exact at every frequency, not
+    /// only below the highest mode.
+    pub all_modes: bool,
 }
 
 /// The fast FRF of `sys` on `params`: the `modes` lowest undamped modes
@@ -177,6 +181,7 @@ pub fn fast_response(
         projection: model.info.clone(),
         modal_seconds,
         highest_mode_hz: modal.modes.last().map_or(0.0, |m| m.frequency_hz),
+        all_modes: modal.modes.len() >= modal.info.rank_bound,
     })
 }
 
@@ -460,7 +465,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             f.projection.dimension,
             f.projection.seconds
         );
-        if args.to > f.highest_mode_hz {
+        if args.to > f.highest_mode_hz && !f.all_modes {
             tracing::warn!(
                 "frf: the grid reaches {} Hz, above the highest kept mode ({:.4} Hz): the fast result is not accurate there (raise --modes, or check with --method both)",
                 args.to,

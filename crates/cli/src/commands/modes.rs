@@ -127,11 +127,17 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         &sys.dofs,
         result.completeness.above_eigenvalue > 0.0,
     );
-    if let Some(path) = &args.json {
-        write_json(path, &result, &part, &check, &sys.dofs)?;
-    }
+    // from here on Ctrl-C (or SIGTERM, SIGHUP) stops the writes between
+    // two files and the shapes written are removed (crate::signals): a
+    // set of FILE-001.vtu, … without its FILE.pvd, and a temporary file of
+    // the shape being written, were left behind. The shapes go first, so
+    // an interrupted or failed set leaves no new JSON either.
+    let _catch = crate::signals::catch();
     if let Some(out) = &shapes {
         out.write(&mesh, &sys.dofs, &result)?;
+    }
+    if let Some(path) = &args.json {
+        write_json(path, &result, &part, &check, &sys.dofs)?;
     }
     Ok(())
 }
@@ -443,6 +449,18 @@ impl ShapeOutput {
         result
     }
 
+    /// The error that stops the writes once a signal was caught, after
+    /// `done` of `total` shapes.
+    fn interrupted(&self, done: usize, total: usize) -> anyhow::Result<()> {
+        match crate::signals::received() {
+            Some(sig) => bail!(
+                "--vtu {}: interrupted by signal {sig} after {done} of {total} mode shapes: nothing written (the shapes written so far and the folders made are removed)",
+                self.path.display()
+            ),
+            None => Ok(()),
+        }
+    }
+
     fn write_into(
         &self,
         mesh: &dashpot_fem::Mesh,
@@ -468,6 +486,7 @@ impl ShapeOutput {
         }
         let mut entries = Vec::with_capacity(r.modes.len());
         for m in &r.modes {
+            self.interrupted(entries.len(), r.modes.len())?;
             let file = self.dir.join(format!("{}-{:03}.vtu", self.stem, m.index));
             let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
             dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
@@ -475,6 +494,7 @@ impl ShapeOutput {
             written.push(file.clone());
             entries.push((m.index as f64, file));
         }
+        self.interrupted(entries.len(), r.modes.len())?;
         let pvd = self.path.with_extension("pvd");
         dashpot_io::vtu::write_pvd_file(&entries, &pvd)
             .context("cannot write the mode-shape collection")?;

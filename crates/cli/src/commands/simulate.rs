@@ -277,10 +277,14 @@ fn resolve(
     ids.into_iter()
         .map(|(id, span)| {
             sys.dofs.index_of(id, direction).ok_or_else(|| {
-                ctx.at(
-                    span,
-                    format!("node {id} has no free DOF {direction} (unknown or fixed)"),
-                )
+                let msg = if mesh.node_index(id).is_none() {
+                    format!("node {id} does not exist in the model")
+                } else {
+                    format!(
+                        "node {id} has no free DOF {direction} (fixed, or its elements have none)"
+                    )
+                };
+                ctx.at(span, msg)
             })
         })
         .collect()
@@ -589,6 +593,9 @@ fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
         if dir.exists() && !dir.is_dir() {
             bail!("--csv {}: is a file, not a folder", dir.display());
         }
+        // a folder below a file cannot be made: `--csv out.txt/h` failed,
+        // once the model was built, with "out.txt/h: Not a directory"
+        crate::output::check_dir("--csv", dir)?;
     }
     Ok(())
 }
@@ -863,7 +870,12 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         }
         if !any {
-            return Err(ctx.at(span.clone(), format!("node {id} has no free translation")));
+            let why = if mesh.node_index(*id).is_none() {
+                "does not exist in the model"
+            } else {
+                "has no free translation (ux, uy, uz all fixed, or none)"
+            };
+            return Err(ctx.at(span.clone(), format!("node {id} {why}")));
         }
     }
     if !idx.is_empty() {

@@ -1,0 +1,215 @@
+//! A user's walk through `simulate`, `frf`, `tune`, `modes` and `report`:
+//! the rough edges found, each pinned by the run that showed it.
+//!
+//! - `simulate --csv FILE/sub` (a CSV folder below a file) was refused
+//!   only once the model was built, as "FILE/sub: Not a directory",
+//!   without naming `--csv`.
+//! - A scenario that records or loads a node the model does not have
+//!   said "node 7 has no free translation" / "(unknown or fixed)"; it now
+//!   says the node does not exist.
+//! - The digital form's energy audit with average acceleration (the
+//!   bundled `paper_example1_digital.toml`) printed a balance error of
+//!   15 % of the initial energy: a false alarm of the audit.
+//! - `frf --method fast` on a model with fewer DOF than `--modes` warned
+//!   that the result is not accurate above the highest kept mode and to
+//!   raise `--modes`, although the basis holds every mode (exact).
+//! - `modes --vtu` stopped by a signal left the shapes written so far, a
+//!   half-written temporary file and the folder it made.
+mod cli_common;
+
+use cli_common::{file_names, run, workspace, write};
+
+const DECAY: &str = "[time]\ndt = 0.01\nduration = 0.1\n[[case]]\nname = \"a\"\n";
+
+#[test]
+fn a_csv_folder_below_a_file_is_refused_by_name_before_the_model_is_built() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = write(dir.path(), "s.toml", DECAY);
+    write(dir.path(), "notes.txt", "mine");
+    let csv = dir.path().join("notes.txt").join("h");
+    // a model that does not exist: the output check comes first
+    run([
+        "simulate",
+        "nowhere.toml",
+        "--scenario",
+        scen.to_str().unwrap(),
+        "-o",
+        dir.path().join("a.mcap").to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ])
+    .refused(&["--csv", "notes.txt is a file, not a folder"])
+    .no_panic();
+    assert_eq!(file_names(dir.path()), ["notes.txt", "s.toml"]);
+}
+
+#[test]
+fn a_scenario_naming_a_node_the_model_lacks_says_it_does_not_exist() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    let out = dir.path().join("a.mcap");
+    let recorded = write(
+        dir.path(),
+        "rec.toml",
+        &format!("[output]\nnodes = [7]\n{DECAY}"),
+    );
+    let loaded = write(
+        dir.path(),
+        "load.toml",
+        &format!("{DECAY}[[case.force]]\nnode = 7\ndir = \"ux\"\nfunction = \"constant\"\n"),
+    );
+    let fixed = write(
+        dir.path(),
+        "fixed.toml",
+        &format!("{DECAY}[[case.force]]\nnode = 1\ndir = \"uz\"\nfunction = \"constant\"\n"),
+    );
+    for (scen, line, says) in [
+        (&recorded, 2, "node 7 does not exist in the model"),
+        (&loaded, 7, "node 7 does not exist in the model"),
+        (&fixed, 7, "node 1 has no free DOF uz"),
+    ] {
+        let at = format!("{}:{line}: {says}", scen.display());
+        run([
+            "simulate",
+            &model,
+            "--scenario",
+            scen.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .refused(&[&at])
+        .no_panic();
+    }
+    assert!(!out.exists());
+}
+
+/// The numbers after `key` on the `case …` line of `simulate`'s stdout.
+fn energy(stdout: &str, key: &str) -> f64 {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("case "))
+        .unwrap_or_else(|| panic!("no case line in {stdout}"));
+    let rest = &line[line
+        .find(&format!(" {key} "))
+        .unwrap_or_else(|| panic!("no {key} in {line}"))
+        + key.len()
+        + 2..];
+    rest.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn the_bundled_digital_scenario_closes_its_energy_balance() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.mcap");
+    let r = run([
+        "-q",
+        "simulate",
+        &workspace("models/paper_example1.toml"),
+        "--controller",
+        &workspace("models/controllers/paper_example1.toml"),
+        "--scenario",
+        &workspace("models/scenarios/paper_example1_digital.toml"),
+        "-o",
+        out.to_str().unwrap(),
+    ])
+    .ok();
+    // x(0) = 0.1 m on k = 1 N/m: E0 = 5e-3 J
+    let e0 = 0.5 * 0.1f64 * 0.1;
+    let balance = energy(&r.stdout, "balance error");
+    assert!(balance.abs() < 1e-10 * e0, "{}", r.stdout);
+    // what the sampled controller exchanges is accounted, not lost: the
+    // plant's energy went to the controller (input < 0) and to the hold
+    let input = energy(&r.stdout, "input");
+    let numerical = energy(&r.stdout, "numerical");
+    assert!(input < -0.9 * e0 && numerical != 0.0, "{}", r.stdout);
+}
+
+#[test]
+fn the_fast_method_does_not_warn_about_modes_a_small_model_does_not_have() {
+    let model = workspace("models/paper_example2.toml");
+    // 2 DOF, 40 modes asked for: the basis is the whole space
+    let r = run([
+        "frf", &model, "--input", "1:ux", "--output", "2:ux", "--method", "both", "--from", "0.01",
+        "--to", "10", "--points", "30",
+    ])
+    .ok();
+    assert!(!r.stderr.contains("highest kept mode"), "{}", r.stderr);
+    // and it is exact there: fast against direct at rounding
+    let line = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("fast vs direct"))
+        .unwrap_or_else(|| panic!("{}", r.stdout));
+    let err: f64 = line
+        .split("= ")
+        .nth(1)
+        .and_then(|s| s.split(';').next())
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(err < 1e-12, "{line}");
+    // a model with more modes than the basis still gets the warning
+    run([
+        "frf",
+        &workspace("models/station_small.toml"),
+        "--input",
+        "lab_end:uz",
+        "--output",
+        "lab_end:uz",
+        "--method",
+        "fast",
+        "--modes",
+        "12",
+        "--to",
+        "5",
+        "--points",
+        "10",
+    ])
+    .ok()
+    .says(&["above the highest kept mode"]);
+}
+
+#[cfg(unix)]
+#[test]
+fn a_terminated_mode_shape_export_leaves_nothing_behind() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    // 20 shapes of the medium station (~2 MB each, written and synced one
+    // by one): the signal lands once the first is there
+    let mut child = cli_common::dashpot()
+        .current_dir(dir.path())
+        .args([
+            "-q",
+            "modes",
+            &workspace("models/station_medium.toml"),
+            "--count",
+            "20",
+            "--vtu",
+            "shapes/mode",
+            "--json",
+            "modes.json",
+        ])
+        .spawn_quiet();
+    let first = dir.path().join("shapes").join("mode-001.vtu");
+    let t0 = Instant::now();
+    while !first.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no {first:?}");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.signal(), Some(15), "{status:?}");
+    let left = file_names(dir.path());
+    assert!(
+        left.is_empty(),
+        "left behind: {left:?} {:?}",
+        file_names(&dir.path().join("shapes"))
+    );
+}
