@@ -213,3 +213,64 @@ fn a_terminated_mode_shape_export_leaves_nothing_behind() {
         file_names(&dir.path().join("shapes"))
     );
 }
+
+/// A scenario with one case `kick` loading node 1 by `table` from `file`.
+fn table_scenario(dir: &std::path::Path, file: &str) -> std::path::PathBuf {
+    write(
+        dir,
+        "table.toml",
+        &format!(
+            "[time]\ndt = 0.01\nduration = 0.1\n[[case]]\nname = \"kick\"\n\
+             [[case.force]]\nnode = 1\ndir = \"ux\"\nfunction = \"table\"\nfile = \"{file}\"\n"
+        ),
+    )
+}
+
+#[test]
+fn a_time_table_that_cannot_be_used_is_named_with_the_scenario_line_and_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    let out = dir.path().join("a.mcap");
+    let sim = |scen: &std::path::Path| {
+        run([
+            "simulate",
+            &model,
+            "--scenario",
+            scen.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+    };
+    // a missing table: before, only "nowhere.csv: cannot read"
+    let scen = table_scenario(dir.path(), "nowhere.csv");
+    let at = format!("{}:10: file = \"nowhere.csv\": cannot read", scen.display());
+    sim(&scen).refused(&[&at, "nowhere.csv"]).no_panic();
+    // a NaN in the table: before, "non-finite entry at position 4"
+    write(dir.path(), "nan.csv", "t,value\n0,1\n0.5,nan\n");
+    let scen = table_scenario(dir.path(), "nan.csv");
+    let at = format!("{}:10: time table ", scen.display());
+    sim(&scen)
+        .refused(&[&at, "nan.csv:3: `0.5,nan`: time and value must be finite"])
+        .no_panic();
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_diverging_run_names_its_case_and_leaves_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "big.csv", "t,value\n0,1\n0.05,1e308\n");
+    let scen = table_scenario(dir.path(), "big.csv");
+    run([
+        "simulate",
+        &workspace("models/paper_example1.toml"),
+        "--scenario",
+        scen.to_str().unwrap(),
+        "-o",
+        dir.path().join("a.mcap").to_str().unwrap(),
+        "--csv",
+        dir.path().join("csv").to_str().unwrap(),
+    ])
+    .refused(&["the response became non-finite", "in case `kick`"])
+    .no_panic();
+    assert_eq!(file_names(dir.path()), ["big.csv", "table.toml"]);
+}

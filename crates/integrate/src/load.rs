@@ -174,8 +174,17 @@ impl TimeFunction {
                         )));
                     }
                 }
-                if let Some(i) = t.iter().chain(g).position(|v| !v.is_finite()) {
-                    return Err(err(format!("non-finite entry at position {}", i + 1)));
+                if let Some(i) = t
+                    .iter()
+                    .zip(g)
+                    .position(|(t, g)| !(t.is_finite() && g.is_finite()))
+                {
+                    return Err(err(format!(
+                        "sample {} (t = {}, value = {}) is not finite",
+                        i + 1,
+                        t[i],
+                        g[i]
+                    )));
                 }
                 Ok(())
             }
@@ -200,6 +209,12 @@ impl TimeFunction {
                 .collect();
             let parsed: Option<Vec<f64>> = fields.iter().map(|f| f.parse().ok()).collect();
             match parsed {
+                Some(v) if v.len() == 2 && !v.iter().all(|x| x.is_finite()) => {
+                    return Err(IntegrateError::Table {
+                        what: format!("{what}:{}", lineno + 1),
+                        reason: format!("`{line}`: time and value must be finite numbers"),
+                    })
+                }
                 Some(v) if v.len() == 2 => {
                     t.push(v[0]);
                     g.push(v[1]);

@@ -884,6 +884,9 @@ pub struct CsvRecorder {
     buf: String,
     values: Vec<f64>,
     finished: bool,
+    /// The folders `create` made (outermost first): removed, when empty,
+    /// if the run does not finish.
+    made: Vec<PathBuf>,
 }
 
 impl CsvRecorder {
@@ -896,8 +899,25 @@ impl CsvRecorder {
         for g in &groups {
             g.check(state)?;
         }
+        // the missing folders, made one by one so that a run that does not
+        // finish removes them again (an empty `--csv` folder was left)
+        let missing: Vec<&Path> = dir
+            .ancestors()
+            .take_while(|d| !d.as_os_str().is_empty() && !d.exists())
+            .collect();
+        let mut me = CsvRecorder {
+            files: Vec::new(),
+            groups,
+            buf: String::new(),
+            values: Vec::new(),
+            finished: false,
+            made: Vec::new(),
+        };
+        for d in missing.into_iter().rev() {
+            std::fs::create_dir(d).map_err(io_err(d))?;
+            me.made.push(d.to_path_buf());
+        }
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-        let mut files = Vec::new();
         let efields = energy_fields(damping_parts);
         for case in 0..state.cases() {
             let prefix = if state.cases() > 1 {
@@ -905,7 +925,8 @@ impl CsvRecorder {
             } else {
                 String::new()
             };
-            let headers = groups
+            let headers = me
+                .groups
                 .iter()
                 .map(|g| (g.topic.clone(), &g.labels))
                 .chain(std::iter::once(("energy".to_string(), &efields)));
@@ -917,17 +938,14 @@ impl CsvRecorder {
                     .chain(labels.iter().cloned())
                     .collect::<Vec<_>>()
                     .join(",");
-                writeln!(w, "{header}").map_err(io_err(&path))?;
-                files.push((path, tmp, Some(w)));
+                // pushed before the header is written: a failure removes it
+                me.files.push((path, tmp, None));
+                let entry = me.files.last_mut().expect("just pushed");
+                writeln!(w, "{header}").map_err(io_err(&entry.0))?;
+                entry.2 = Some(w);
             }
         }
-        Ok(CsvRecorder {
-            files,
-            groups,
-            buf: String::new(),
-            values: Vec::new(),
-            finished: false,
-        })
+        Ok(me)
     }
 }
 
@@ -973,8 +991,13 @@ impl Recorder for CsvRecorder {
 impl Drop for CsvRecorder {
     fn drop(&mut self) {
         if !self.finished {
-            for (_, tmp, _) in &self.files {
+            for (_, tmp, w) in &mut self.files {
+                drop(w.take());
                 let _ = std::fs::remove_file(tmp);
+            }
+            // innermost first; remove_dir leaves a folder someone filled
+            for d in self.made.iter().rev() {
+                let _ = std::fs::remove_dir(d);
             }
         }
     }

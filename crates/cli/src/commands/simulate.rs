@@ -408,10 +408,21 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
                     "function `table` needs `file` (a CSV of t, value)",
                 )
             })?;
+            // errors at the `file` key's line: a missing table named only
+            // the CSV, not the scenario that asks for it
             let path = base.join(file.get_ref());
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("{}: cannot read", path.display()))?;
-            TimeFunction::table_from_csv(&text, &path.display().to_string())?
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                ctx.at(
+                    file.span(),
+                    format!(
+                        "file = {:?}: cannot read {}: {e}",
+                        file.get_ref(),
+                        path.display()
+                    ),
+                )
+            })?;
+            TimeFunction::table_from_csv(&text, &path.display().to_string())
+                .map_err(|e| ctx.at(file.span(), e))?
         }
     })
 }
@@ -1014,7 +1025,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         );
     }
-    let info = info?;
+    // the case by its name, not its index in the block
+    let info = info.map_err(|e| match e {
+        IntegrateError::Diverged { step, time, case } => anyhow!(
+            "the response became non-finite at step {step} (t = {time:e} s) in case `{}`",
+            stepper.case_name(case)
+        ),
+        e => e.into(),
+    })?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
