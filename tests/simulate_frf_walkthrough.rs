@@ -274,3 +274,31 @@ fn a_diverging_run_names_its_case_and_leaves_no_output() {
     .no_panic();
     assert_eq!(file_names(dir.path()), ["big.csv", "table.toml"]);
 }
+
+#[test]
+fn a_modal_request_that_cannot_be_met_is_refused_by_its_option_before_the_model_is_read() {
+    // the model does not exist: the request is checked first, by option
+    // (before: "MODEL: modal solve failed: invalid modal request: …",
+    // after reading and assembling the model)
+    for (args, says) in [
+        (&["--count", "0"][..], "--count 0: ask for at least 1 mode"),
+        (&["--min-freq", "-1"][..], "--min-freq -1: must be a finite"),
+        (
+            &["--max-freq", "nan"][..],
+            "--max-freq NaN: must be a finite",
+        ),
+        (
+            &["--min-freq", "1", "--max-freq", "0.5"][..],
+            "--min-freq 1 --max-freq 0.5: empty band",
+        ),
+        (
+            &["--block", "0"][..],
+            "--block 0: the block size must be at least 1",
+        ),
+    ] {
+        let r = run(["modes", "nowhere.toml"].iter().chain(args))
+            .refused(&[says])
+            .no_panic();
+        assert!(!r.stderr.contains("nowhere.toml"), "{}", r.stderr);
+    }
+}

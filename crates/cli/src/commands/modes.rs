@@ -84,6 +84,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     if args.damped {
         return super::damped::run(args);
     }
+    check_request(args)?;
     // an unwritable --vtu fails here, not after the solve
     let shapes = args.vtu.as_deref().map(ShapeOutput::check).transpose()?;
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
@@ -138,6 +139,30 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     }
     if let Some(path) = &args.json {
         write_json(path, &result, &part, &check, &sys.dofs)?;
+    }
+    Ok(())
+}
+
+/// Refuses, by its option and before the model is read, a request the
+/// modal solver would refuse after assembly ("MODEL: modal solve failed:
+/// invalid modal request: count must be at least 1", as if the model were
+/// at fault).
+fn check_request(args: &ModesArgs) -> anyhow::Result<()> {
+    if args.count == Some(0) {
+        bail!("--count 0: ask for at least 1 mode");
+    }
+    for (flag, f) in [("--min-freq", args.min_freq), ("--max-freq", args.max_freq)] {
+        if let Some(f) = f.filter(|f| !(f.is_finite() && *f >= 0.0)) {
+            bail!("{flag} {f}: must be a finite frequency >= 0 (Hz)");
+        }
+    }
+    if let (Some(lo), Some(hi)) = (args.min_freq, args.max_freq) {
+        if hi <= lo {
+            bail!("--min-freq {lo} --max-freq {hi}: empty band; need min-freq < max-freq (Hz)");
+        }
+    }
+    if args.block == 0 {
+        bail!("--block 0: the block size must be at least 1");
     }
     Ok(())
 }
