@@ -302,3 +302,55 @@ fn a_modal_request_that_cannot_be_met_is_refused_by_its_option_before_the_model_
         assert!(!r.stderr.contains("nowhere.toml"), "{}", r.stderr);
     }
 }
+
+#[test]
+fn an_unknown_channel_label_lists_the_labels_there_are() {
+    let model = workspace("models/paper_example1.toml");
+    let ctrl = workspace("models/controllers/paper_example1.toml");
+    // `simulate` records the sensor `m.d` as the column `m_d`; before, the
+    // message said only "1 sensors"
+    run([
+        "frf",
+        &model,
+        "--controller",
+        &ctrl,
+        "--input",
+        "m",
+        "--output",
+        "m_d",
+    ])
+    .refused(&[
+        "--output m_d: no sensor is labelled 'm_d'",
+        "1 sensor: m.d)",
+    ])
+    .no_panic();
+    run([
+        "frf",
+        &model,
+        "--controller",
+        &ctrl,
+        "--input",
+        "f",
+        "--output",
+        "m.d",
+    ])
+    .refused(&["--input f: no actuator is labelled 'f'", "1 actuator: m)"])
+    .no_panic();
+    run(["frf", &model, "--input", "f", "--output", "1:ux"])
+        .refused(&["the model has no actuators; they come with --controller"])
+        .no_panic();
+    // and the label listed is the one that works
+    run([
+        "frf",
+        &model,
+        "--controller",
+        &ctrl,
+        "--input",
+        "m",
+        "--output",
+        "m.d",
+        "--points",
+        "3",
+    ])
+    .ok();
+}

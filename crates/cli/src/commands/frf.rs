@@ -285,20 +285,45 @@ fn channel_index(what: &str, kind: &str, j: usize, count: usize) -> anyhow::Resu
     }
 }
 
+/// The channel labels a user can give, for an error message: `2
+/// sensors: m.d, m.v` (the first 12), or that there are none. Only the
+/// count was shown, and `simulate` writes the labels with `.` as `_`
+/// (`m_d`), so the label to type could not be found.
+fn labels_of<'a>(kind: &str, labels: impl ExactSizeIterator<Item = &'a str>) -> String {
+    let count = labels.len();
+    if count == 0 {
+        return format!("the model has no {kind}s; they come with --controller");
+    }
+    let shown: Vec<&str> = labels.take(12).collect();
+    format!(
+        "{count} {kind}{}: {}{}",
+        if count == 1 { "" } else { "s" },
+        shown.join(", "),
+        if count > shown.len() { ", …" } else { "" }
+    )
+}
+
 fn parse_input(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Input> {
     let what = format!("--input {spec}");
     let parts: Vec<&str> = spec.split(':').collect();
     match parts.as_slice() {
         ["actuator", j] => {
-            let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
-            Ok(Input::Actuator(channel_index(&what, "actuator", j, sys.p())?))
+            let j: usize = j
+                .parse()
+                .with_context(|| format!("{what}: '{j}' is not an index"))?;
+            Ok(Input::Actuator(channel_index(
+                &what,
+                "actuator",
+                j,
+                sys.p(),
+            )?))
         }
         [node, dir] => Ok(Input::Dof(node_dof(mesh, sys, node, dir, &what)?)),
         [label] => match sys.actuators.iter().position(|a| a.label == *label) {
             Some(j) => Ok(Input::Actuator(j)),
             None => bail!(
-                "{what}: no actuator is labelled '{label}' (write NODE:DIR for a unit force; {} actuators)",
-                sys.p()
+                "{what}: no actuator is labelled '{label}' (write NODE:DIR for a unit force; {})",
+                labels_of("actuator", sys.actuators.iter().map(|a| a.label.as_str()))
             ),
         },
         _ => bail!("{what}: expected NODE:DIR, actuator:J or an actuator label"),
@@ -329,8 +354,8 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
         [label] => match sys.sensors.iter().position(|s| s.label == *label) {
             Some(j) => Ok(Output::Sensor(j)),
             None => bail!(
-                "{what}: no sensor is labelled '{label}' (write NODE:DIR[:disp|vel|acc] for a DOF; {} sensors)",
-                sys.m()
+                "{what}: no sensor is labelled '{label}' (write NODE:DIR[:disp|vel|acc] for a DOF; {})",
+                labels_of("sensor", sys.sensors.iter().map(|s| s.label.as_str()))
             ),
         },
         _ => bail!("{what}: expected NODE:DIR[:disp|vel|acc], sensor:J or a sensor label"),
