@@ -354,3 +354,49 @@ fn an_unknown_channel_label_lists_the_labels_there_are() {
     ])
     .ok();
 }
+
+#[test]
+fn an_unknown_node_set_or_actuator_in_a_scenario_lists_the_known_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    let out = dir.path().join("a.mcap");
+    let sets = write(
+        dir.path(),
+        "sets.toml",
+        &format!("[output]\nnode_sets = [\"tip\"]\n{DECAY}"),
+    );
+    let act = write(
+        dir.path(),
+        "act.toml",
+        &format!("{DECAY}[[case.actuator]]\nname = \"f\"\nfunction = \"step\"\n"),
+    );
+    let sim = |scen: &std::path::Path, ctrl: Option<&str>| {
+        let mut args = vec![
+            "simulate".to_string(),
+            model.clone(),
+            "--scenario".into(),
+            scen.display().to_string(),
+            "-o".into(),
+            out.display().to_string(),
+        ];
+        if let Some(c) = ctrl {
+            args.extend(["--controller".to_string(), workspace(c)]);
+        }
+        run(args)
+    };
+    let at = format!(
+        "{}:2: unknown node set `tip` (node sets: all, m1)",
+        sets.display()
+    );
+    sim(&sets, None).refused(&[&at]).no_panic();
+    let at = format!(
+        "{}:7: unknown actuator `f` (the model has none; actuators come with --controller)",
+        act.display()
+    );
+    sim(&act, None).refused(&[&at]).no_panic();
+    let at = format!("{}:7: unknown actuator `f` (actuators: m)", act.display());
+    sim(&act, Some("models/controllers/paper_example1.toml"))
+        .refused(&[&at])
+        .no_panic();
+    assert!(!out.exists());
+}

@@ -271,7 +271,7 @@ fn resolve(
         let set = mesh
             .node_sets
             .get(s.get_ref())
-            .ok_or_else(|| ctx.at(s.span(), format!("unknown node set `{}`", s.get_ref())))?;
+            .ok_or_else(|| ctx.at(s.span(), unknown_set(mesh, s.get_ref())))?;
         ids.extend(set.iter().map(|&i| (mesh.nodes[i].id, s.span())));
     }
     ids.into_iter()
@@ -288,6 +288,17 @@ fn resolve(
             })
         })
         .collect()
+}
+
+/// The message of a node set the model does not define, with the ones it
+/// does (the scenario's author cannot guess the generator's names).
+fn unknown_set(mesh: &Mesh, name: &str) -> String {
+    let sets: Vec<&str> = mesh.node_sets.keys().map(String::as_str).collect();
+    if sets.is_empty() {
+        format!("unknown node set `{name}` (the model has no node sets)")
+    } else {
+        format!("unknown node set `{name}` (node sets: {})", sets.join(", "))
+    }
 }
 
 /// Refuses the first key given (`Some` span) that `owner` does not take,
@@ -786,9 +797,15 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 .iter()
                 .position(|c| c.label == *name.get_ref())
                 .ok_or_else(|| {
+                    let known: Vec<&str> = sys.actuators.iter().map(|c| c.label.as_str()).collect();
+                    let list = if known.is_empty() {
+                        "the model has none; actuators come with --controller".to_string()
+                    } else {
+                        format!("actuators: {}", known.join(", "))
+                    };
                     ctx.at(
                         name.span(),
-                        format!("unknown actuator `{}`", name.get_ref()),
+                        format!("unknown actuator `{}` ({list})", name.get_ref()),
                     )
                 })?;
             case.actuators.push(ActuatorLoad {
@@ -867,7 +884,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         let set = mesh
             .node_sets
             .get(s.get_ref())
-            .ok_or_else(|| ctx.at(s.span(), format!("unknown node set `{}`", s.get_ref())))?;
+            .ok_or_else(|| ctx.at(s.span(), unknown_set(&mesh, s.get_ref())))?;
         node_ids.extend(set.iter().map(|&i| (mesh.nodes[i].id, s.span())));
     }
     let (mut labels, mut idx) = (Vec::new(), Vec::new());
