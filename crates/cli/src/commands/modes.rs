@@ -153,7 +153,7 @@ fn check_request(args: &ModesArgs) -> anyhow::Result<()> {
     }
     for (flag, f) in [("--min-freq", args.min_freq), ("--max-freq", args.max_freq)] {
         if let Some(f) = f.filter(|f| !(f.is_finite() && *f >= 0.0)) {
-            bail!("{flag} {f}: must be a finite frequency >= 0 (Hz)");
+            bail!("{flag} {f}: must be a finite frequency ≥ 0 Hz");
         }
     }
     if let (Some(lo), Some(hi)) = (args.min_freq, args.max_freq) {

@@ -34,6 +34,24 @@ SCENARIO
   dissipated and input energy and the balance error (a check of the run).
   The MCAP file opens in Foxglove (plots, and the deformed structure in 3D).
 
+OUTPUT (SI units: s, m, rad, N, J)
+  stdout   per case the energy at the end: kinetic, strain, dissipated (the
+           damping's work; with --controller the controller's share in
+           parentheses), numerical (the scheme's algorithmic dissipation,
+           and in digital form the energy the sample-and-hold exchanges),
+           input (work of the loads; in digital form also of the
+           actuators), balance error (round-off size: a check of the run).
+  -o       MCAP, one topic per group: /nodes (ux, uy, uz of the recorded
+           nodes, m), /sensors, /actuators (N), /controller (controller
+           DOFs), /energy (J), /scene (the deformed structure, scaled by
+           scene_scale); with several cases /<case>/nodes, … .
+  --csv    the same histories as DIR/nodes.csv, DIR/energy.csv, … (with
+           several cases DIR/<case>_nodes.csv, …): a column t, then one per
+           label; the case and label names with other characters than
+           letters, digits and _ written with _ (sensor m.d: column m_d).
+  A run that fails or is interrupted (Ctrl-C, SIGTERM) leaves none of these
+  files, nor the folders it made.
+
 EXAMPLES
   dashpot simulate models/station_small.toml --controller models/controllers/station.toml \\
       --scenario models/scenarios/station_wing_impulse.toml -o run.mcap --csv histories")]
