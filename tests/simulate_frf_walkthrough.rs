@@ -400,3 +400,70 @@ fn an_unknown_node_set_or_actuator_in_a_scenario_lists_the_known_ones() {
         .no_panic();
     assert!(!out.exists());
 }
+
+#[test]
+fn an_output_named_as_another_format_is_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).display().to_string();
+    let ex1 = workspace("models/paper_example1.toml");
+    let ctrl = workspace("models/controllers/paper_example1.toml");
+    let scen = workspace("models/scenarios/paper_example1_free_decay.toml");
+    let frf = |extra: &[String]| {
+        let mut a: Vec<String> = ["frf", &ex1, "--input", "1:ux", "--output", "1:ux"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend(extra.iter().cloned());
+        run(a)
+    };
+    // the two files of frf swapped: each was written in the other's format
+    frf(&["--csv".into(), p("h.json"), "--json".into(), p("h.csv")])
+        .refused(&[
+            "--csv",
+            "h.json: writes CSV, not a .json file; give it the extension .csv",
+        ])
+        .no_panic();
+    frf(&["--json".into(), p("h.csv")])
+        .refused(&["--json", "h.csv: writes JSON, not a .csv file"])
+        .no_panic();
+    run(["simulate", &ex1, "--scenario", &scen, "-o", &p("run.csv")])
+        .refused(&["-o", "run.csv: writes an MCAP file, not a .csv file"])
+        .no_panic();
+    run([
+        "tune",
+        &ex1,
+        "--at",
+        "1:ux",
+        "--mass",
+        "0.05",
+        "--band",
+        "0.1:0.3",
+        "-o",
+        &p("c.json"),
+    ])
+    .refused(&[
+        "-o",
+        "c.json: writes a controller spec (TOML), not a .json file",
+    ])
+    .no_panic();
+    run(["modes", &ex1, "--json", &p("m.toml")])
+        .refused(&["--json", "m.toml: writes JSON"])
+        .no_panic();
+    run(["report", &ex1, "--controller", &ctrl, "-o", &p("r.md")])
+        .refused(&["-o", "r.md: writes an HTML report, not a .md file"])
+        .no_panic();
+    run([
+        "report",
+        &ex1,
+        "--controller",
+        &ctrl,
+        "-o",
+        &p("r.html"),
+        "--md",
+        &p("r.html2"),
+        "--json",
+        &p("r.json"),
+    ])
+    .ok();
+    assert_eq!(file_names(dir.path()), ["r.html", "r.html2", "r.json"]);
+}

@@ -86,6 +86,44 @@ pub fn check_dir(flag: &str, path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The extensions of the files dashpot reads or writes.
+const FORMATS: &[&str] = &[
+    "csv", "htm", "html", "inp", "json", "markdown", "mcap", "md", "mtx", "pvd", "toml", "vtu",
+];
+
+/// Refuses, before anything is computed, an output path whose extension
+/// names another of dashpot's formats than the one written: `frf --csv
+/// h.json --json h.csv` wrote each file in the other's format, `simulate
+/// -o run.csv` an MCAP file called `.csv`. `what` names the format,
+/// `expected` its extensions (the first one suggested); an unknown or no
+/// extension is accepted.
+pub fn check_format(flag: &str, path: &Path, what: &str, expected: &[&str]) -> anyhow::Result<()> {
+    let Some(ext) = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+    else {
+        return Ok(());
+    };
+    if FORMATS.contains(&ext.as_str()) && !expected.contains(&ext.as_str()) {
+        bail!(
+            "{flag} {}: writes {what}, not a .{ext} file; give it the extension .{}",
+            path.display(),
+            expected[0]
+        );
+    }
+    Ok(())
+}
+
+/// [`check_format`] of an optional path.
+pub fn check_format_opt(
+    flag: &str,
+    path: Option<&Path>,
+    what: &str,
+    expected: &[&str],
+) -> anyhow::Result<()> {
+    path.map_or(Ok(()), |p| check_format(flag, p, what, expected))
+}
+
 /// [`check_file`] of an optional path.
 pub fn check_file_opt(flag: &str, path: Option<&Path>) -> anyhow::Result<()> {
     path.map_or(Ok(()), |p| check_file(flag, p))

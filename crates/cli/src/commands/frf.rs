@@ -369,6 +369,8 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         ("--csv", args.csv.as_deref()),
         ("--json", args.json.as_deref()),
     ])?;
+    crate::output::check_format_opt("--csv", args.csv.as_deref(), "CSV", &["csv"])?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
         bail!(
             "--from {} --to {}: need 0 < from < to (Hz)",

@@ -81,6 +81,7 @@ pub struct ModesArgs {
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
     crate::output::check_file_opt("--json", args.json.as_deref())?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if args.damped {
         return super::damped::run(args);
     }

@@ -96,6 +96,14 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         ("--json", args.json.as_deref()),
         ("--md", args.md.as_deref()),
     ])?;
+    crate::output::check_format("-o", &args.output, "an HTML report", &["html", "htm"])?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
+    crate::output::check_format_opt(
+        "--md",
+        args.md.as_deref(),
+        "a Markdown report",
+        &["md", "markdown"],
+    )?;
     if args.modes == 0 {
         bail!("--modes must be at least 1");
     }

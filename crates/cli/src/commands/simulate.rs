@@ -622,6 +622,7 @@ fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
 fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
     let out = &args.output;
     crate::output::check_file("-o", out)?;
+    crate::output::check_format("-o", out, "an MCAP file", &["mcap"])?;
     if let Some(dir) = &args.csv {
         if crate::output::identity(out) == crate::output::identity(dir) {
             bail!(

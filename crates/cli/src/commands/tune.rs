@@ -235,6 +235,13 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         ("-o", args.output.as_deref()),
         ("--json", args.json.as_deref()),
     ])?;
+    crate::output::check_format_opt(
+        "-o",
+        args.output.as_deref(),
+        "a controller spec (TOML)",
+        &["toml"],
+    )?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if !(args.mass > 0.0 && args.mass.is_finite()) {
         bail!(
             "--mass {}: the absorber mass must be positive (kg)",
