@@ -467,3 +467,40 @@ fn an_output_named_as_another_format_is_refused_before_anything_runs() {
     .ok();
     assert_eq!(file_names(dir.path()), ["r.html", "r.html2", "r.json"]);
 }
+
+#[test]
+fn a_tuned_peak_on_the_band_edge_is_called_out() {
+    let model = workspace("models/station_small.toml");
+    let tune = |band: &str| {
+        run([
+            "-q",
+            "tune",
+            &model,
+            "--at",
+            "lab_end:uz",
+            "--mass",
+            "50",
+            "--band",
+            band,
+            "--topology",
+            "grounded",
+            "--modes",
+            "60",
+        ])
+        .ok()
+    };
+    // free-free: from 0.05 Hz the rigid-body mass line tops the band, at
+    // its lower edge, whatever the absorber does
+    let r = tune("0.05:0.5");
+    assert!(
+        r.stdout.contains("at 0.050000 Hz")
+            && r.stdout
+                .contains("note: the band peak lies on the band's lower edge"),
+        "{}",
+        r.stdout
+    );
+    // around the targeted mode (0.416 Hz) the peak is the mode's: no note
+    let r = tune("0.4:0.43");
+    assert!(!r.stdout.contains("band's lower edge"), "{}", r.stdout);
+    assert!(!r.stdout.contains("band's upper edge"), "{}", r.stdout);
+}

@@ -610,6 +610,23 @@ impl Summary<'_> {
                  optimum reached from Den Hartog's start; Den Hartog's optimum is for the relative dashpot"
             );
         }
+        // a peak on the band's edge is not the targeted mode's: the
+        // response there is set by what lies outside the band (the
+        // rigid-body mass line of a free-floating plant, a neighbouring
+        // mode), which no absorber on this mode lowers, so "x lower" and
+        // the design say little about the mode
+        let (lo, hi) = self.args_band();
+        let f_peak = hz(self.tuned.peak_omega);
+        if let Some(edge) = [("lower", lo), ("upper", hi)]
+            .into_iter()
+            .find(|(_, e)| (f_peak - e).abs() <= 1e-3 * e)
+            .map(|(name, _)| name)
+        {
+            println!(
+                "  note: the band peak lies on the band's {edge} edge ({f_peak:.6} Hz), not at the targeted mode:                  the response there comes from outside the band (rigid-body motion, a neighbouring mode) and the                  absorber cannot lower it; narrow --band around the mode ({:.6} Hz) to tune against the mode's own peak",
+                hz(t.omega)
+            );
+        }
         if self.resp.index != self.at.index {
             println!(
                 "  note: Den Hartog's reference is for the collocated response; this one is not"
