@@ -504,3 +504,23 @@ fn a_tuned_peak_on_the_band_edge_is_called_out() {
     assert!(!r.stdout.contains("band's lower edge"), "{}", r.stdout);
     assert!(!r.stdout.contains("band's upper edge"), "{}", r.stdout);
 }
+
+#[test]
+fn a_band_without_modes_is_named_as_typed() {
+    // `{}` of 1e-320 printed a 320-digit decimal in the message
+    let r = run([
+        "tune",
+        &workspace("models/paper_example1.toml"),
+        "--at",
+        "1:ux",
+        "--mass",
+        "0.1",
+        "--band",
+        "1e-320:1e-310",
+    ])
+    .refused(&[
+        "--band 1e-320:1e-310 Hz contains none of the 1 flexible modes computed (0.159155 Hz)",
+    ])
+    .no_panic();
+    assert!(r.stderr.len() < 300, "{}", r.stderr);
+}

@@ -291,10 +291,10 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let top = modes.modes.last().map_or(0.0, |m| m.omega);
     if !modes.complete && band.1 > top {
         bail!(
-            "--band {}:{} Hz reaches above the {} modes computed (highest {:.6} Hz): \
+            "--band {} Hz reaches above the {} modes computed (highest {:.6} Hz): \
              modes in the band would be missing; raise --modes",
-            band_hz.0,
-            band_hz.1,
+            // as typed: `{}` of 1e-320 is a 320-digit decimal
+            args.band.trim(),
             modes.modes.len(),
             top / (2.0 * PI)
         );
@@ -323,9 +323,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     );
     let target = target_mode(&modes, at.index, band, untreated.1).with_context(|| {
         format!(
-            "--band {}:{} Hz contains none of the {} flexible modes computed ({})",
-            band_hz.0,
-            band_hz.1,
+            "--band {} Hz contains none of the {} flexible modes computed ({})",
+            args.band.trim(),
             modes.modes.iter().filter(|m| !m.rigid_body).count(),
             mode_list(&modes)
         )
