@@ -137,6 +137,10 @@ pub struct FastResult {
     pub projection: ProjectionInfo,
     pub modal_seconds: f64,
     pub highest_mode_hz: f64,
+    /// The basis holds every finite mode of `(K, M)` (a model with fewer
+    /// DOF than `--modes`): the result is exact at every frequency, not
+    /// only below the highest mode.
+    pub all_modes: bool,
 }
 
 /// The fast FRF of `sys` on `params`: the `modes` lowest undamped modes
@@ -177,6 +181,7 @@ pub fn fast_response(
         projection: model.info.clone(),
         modal_seconds,
         highest_mode_hz: modal.modes.last().map_or(0.0, |m| m.frequency_hz),
+        all_modes: modal.modes.len() >= modal.info.rank_bound,
     })
 }
 
@@ -280,20 +285,45 @@ fn channel_index(what: &str, kind: &str, j: usize, count: usize) -> anyhow::Resu
     }
 }
 
+/// The channel labels a user can give, for an error message: `2
+/// sensors: m.d, m.v` (the first 12), or that there are none. Only the
+/// count was shown, and `simulate` writes the labels with `.` as `_`
+/// (`m_d`), so the label to type could not be found.
+fn labels_of<'a>(kind: &str, labels: impl ExactSizeIterator<Item = &'a str>) -> String {
+    let count = labels.len();
+    if count == 0 {
+        return format!("the model has no {kind}s; they come with --controller");
+    }
+    let shown: Vec<&str> = labels.take(12).collect();
+    format!(
+        "{count} {kind}{}: {}{}",
+        if count == 1 { "" } else { "s" },
+        shown.join(", "),
+        if count > shown.len() { ", …" } else { "" }
+    )
+}
+
 fn parse_input(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Result<Input> {
     let what = format!("--input {spec}");
     let parts: Vec<&str> = spec.split(':').collect();
     match parts.as_slice() {
         ["actuator", j] => {
-            let j: usize = j.parse().with_context(|| format!("{what}: '{j}' is not an index"))?;
-            Ok(Input::Actuator(channel_index(&what, "actuator", j, sys.p())?))
+            let j: usize = j
+                .parse()
+                .with_context(|| format!("{what}: '{j}' is not an index"))?;
+            Ok(Input::Actuator(channel_index(
+                &what,
+                "actuator",
+                j,
+                sys.p(),
+            )?))
         }
         [node, dir] => Ok(Input::Dof(node_dof(mesh, sys, node, dir, &what)?)),
         [label] => match sys.actuators.iter().position(|a| a.label == *label) {
             Some(j) => Ok(Input::Actuator(j)),
             None => bail!(
-                "{what}: no actuator is labelled '{label}' (write NODE:DIR for a unit force; {} actuators)",
-                sys.p()
+                "{what}: no actuator is labelled '{label}' (write NODE:DIR for a unit force; {})",
+                labels_of("actuator", sys.actuators.iter().map(|a| a.label.as_str()))
             ),
         },
         _ => bail!("{what}: expected NODE:DIR, actuator:J or an actuator label"),
@@ -324,8 +354,8 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
         [label] => match sys.sensors.iter().position(|s| s.label == *label) {
             Some(j) => Ok(Output::Sensor(j)),
             None => bail!(
-                "{what}: no sensor is labelled '{label}' (write NODE:DIR[:disp|vel|acc] for a DOF; {} sensors)",
-                sys.m()
+                "{what}: no sensor is labelled '{label}' (write NODE:DIR[:disp|vel|acc] for a DOF; {})",
+                labels_of("sensor", sys.sensors.iter().map(|s| s.label.as_str()))
             ),
         },
         _ => bail!("{what}: expected NODE:DIR[:disp|vel|acc], sensor:J or a sensor label"),
@@ -339,6 +369,8 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         ("--csv", args.csv.as_deref()),
         ("--json", args.json.as_deref()),
     ])?;
+    crate::output::check_format_opt("--csv", args.csv.as_deref(), "CSV", &["csv"])?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
         bail!(
             "--from {} --to {}: need 0 < from < to (Hz)",
@@ -460,7 +492,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             f.projection.dimension,
             f.projection.seconds
         );
-        if args.to > f.highest_mode_hz {
+        if args.to > f.highest_mode_hz && !f.all_modes {
             tracing::warn!(
                 "frf: the grid reaches {} Hz, above the highest kept mode ({:.4} Hz): the fast result is not accurate there (raise --modes, or check with --method both)",
                 args.to,

@@ -81,9 +81,11 @@ pub struct ModesArgs {
 pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
     crate::output::check_file_opt("--json", args.json.as_deref())?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if args.damped {
         return super::damped::run(args);
     }
+    check_request(args)?;
     // an unwritable --vtu fails here, not after the solve
     let shapes = args.vtu.as_deref().map(ShapeOutput::check).transpose()?;
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
@@ -127,11 +129,41 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         &sys.dofs,
         result.completeness.above_eigenvalue > 0.0,
     );
+    // from here on Ctrl-C (or SIGTERM, SIGHUP) stops the writes between
+    // two files and the shapes written are removed (crate::signals): a
+    // set of FILE-001.vtu, … without its FILE.pvd, and a temporary file of
+    // the shape being written, were left behind. The shapes go first, so
+    // an interrupted or failed set leaves no new JSON either.
+    let _catch = crate::signals::catch();
+    if let Some(out) = &shapes {
+        out.write(&mesh, &sys.dofs, &result)?;
+    }
     if let Some(path) = &args.json {
         write_json(path, &result, &part, &check, &sys.dofs)?;
     }
-    if let Some(out) = &shapes {
-        out.write(&mesh, &sys.dofs, &result)?;
+    Ok(())
+}
+
+/// Refuses, by its option and before the model is read, a request the
+/// modal solver would refuse after assembly ("MODEL: modal solve failed:
+/// invalid modal request: count must be at least 1", as if the model were
+/// at fault).
+fn check_request(args: &ModesArgs) -> anyhow::Result<()> {
+    if args.count == Some(0) {
+        bail!("--count 0: ask for at least 1 mode");
+    }
+    for (flag, f) in [("--min-freq", args.min_freq), ("--max-freq", args.max_freq)] {
+        if let Some(f) = f.filter(|f| !(f.is_finite() && *f >= 0.0)) {
+            bail!("{flag} {f}: must be a finite frequency ≥ 0 Hz");
+        }
+    }
+    if let (Some(lo), Some(hi)) = (args.min_freq, args.max_freq) {
+        if hi <= lo {
+            bail!("--min-freq {lo} --max-freq {hi}: empty band; need min-freq < max-freq (Hz)");
+        }
+    }
+    if args.block == 0 {
+        bail!("--block 0: the block size must be at least 1");
     }
     Ok(())
 }
@@ -443,6 +475,18 @@ impl ShapeOutput {
         result
     }
 
+    /// The error that stops the writes once a signal was caught, after
+    /// `done` of `total` shapes.
+    fn interrupted(&self, done: usize, total: usize) -> anyhow::Result<()> {
+        match crate::signals::received() {
+            Some(sig) => bail!(
+                "--vtu {}: interrupted by signal {sig} after {done} of {total} mode shapes: nothing written (the shapes written so far and the folders made are removed)",
+                self.path.display()
+            ),
+            None => Ok(()),
+        }
+    }
+
     fn write_into(
         &self,
         mesh: &dashpot_fem::Mesh,
@@ -468,6 +512,7 @@ impl ShapeOutput {
         }
         let mut entries = Vec::with_capacity(r.modes.len());
         for m in &r.modes {
+            self.interrupted(entries.len(), r.modes.len())?;
             let file = self.dir.join(format!("{}-{:03}.vtu", self.stem, m.index));
             let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
             dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
@@ -475,6 +520,7 @@ impl ShapeOutput {
             written.push(file.clone());
             entries.push((m.index as f64, file));
         }
+        self.interrupted(entries.len(), r.modes.len())?;
         let pvd = self.path.with_extension("pvd");
         dashpot_io::vtu::write_pvd_file(&entries, &pvd)
             .context("cannot write the mode-shape collection")?;

@@ -34,6 +34,24 @@ SCENARIO
   dissipated and input energy and the balance error (a check of the run).
   The MCAP file opens in Foxglove (plots, and the deformed structure in 3D).
 
+OUTPUT (SI units: s, m, rad, N, J)
+  stdout   per case the energy at the end: kinetic, strain, dissipated (the
+           damping's work; with --controller the controller's share in
+           parentheses), numerical (the scheme's algorithmic dissipation,
+           and in digital form the energy the sample-and-hold exchanges),
+           input (work of the loads; in digital form also of the
+           actuators), balance error (round-off size: a check of the run).
+  -o       MCAP, one topic per group: /nodes (ux, uy, uz of the recorded
+           nodes, m), /sensors, /actuators (N), /controller (controller
+           DOFs), /energy (J), /scene (the deformed structure, scaled by
+           scene_scale); with several cases /<case>/nodes, … .
+  --csv    the same histories as DIR/nodes.csv, DIR/energy.csv, … (with
+           several cases DIR/<case>_nodes.csv, …): a column t, then one per
+           label; the case and label names with other characters than
+           letters, digits and _ written with _ (sensor m.d: column m_d).
+  A run that fails or is interrupted (Ctrl-C, SIGTERM) leaves none of these
+  files, nor the folders it made.
+
 EXAMPLES
   dashpot simulate models/station_small.toml --controller models/controllers/station.toml \\
       --scenario models/scenarios/station_wing_impulse.toml -o run.mcap --csv histories")]
@@ -271,19 +289,34 @@ fn resolve(
         let set = mesh
             .node_sets
             .get(s.get_ref())
-            .ok_or_else(|| ctx.at(s.span(), format!("unknown node set `{}`", s.get_ref())))?;
+            .ok_or_else(|| ctx.at(s.span(), unknown_set(mesh, s.get_ref())))?;
         ids.extend(set.iter().map(|&i| (mesh.nodes[i].id, s.span())));
     }
     ids.into_iter()
         .map(|(id, span)| {
             sys.dofs.index_of(id, direction).ok_or_else(|| {
-                ctx.at(
-                    span,
-                    format!("node {id} has no free DOF {direction} (unknown or fixed)"),
-                )
+                let msg = if mesh.node_index(id).is_none() {
+                    format!("node {id} does not exist in the model")
+                } else {
+                    format!(
+                        "node {id} has no free DOF {direction} (fixed, or its elements have none)"
+                    )
+                };
+                ctx.at(span, msg)
             })
         })
         .collect()
+}
+
+/// The message of a node set the model does not define, with the ones it
+/// does (the scenario's author cannot guess the generator's names).
+fn unknown_set(mesh: &Mesh, name: &str) -> String {
+    let sets: Vec<&str> = mesh.node_sets.keys().map(String::as_str).collect();
+    if sets.is_empty() {
+        format!("unknown node set `{name}` (the model has no node sets)")
+    } else {
+        format!("unknown node set `{name}` (node sets: {})", sets.join(", "))
+    }
 }
 
 /// Refuses the first key given (`Some` span) that `owner` does not take,
@@ -404,10 +437,21 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
                     "function `table` needs `file` (a CSV of t, value)",
                 )
             })?;
+            // errors at the `file` key's line: a missing table named only
+            // the CSV, not the scenario that asks for it
             let path = base.join(file.get_ref());
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("{}: cannot read", path.display()))?;
-            TimeFunction::table_from_csv(&text, &path.display().to_string())?
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                ctx.at(
+                    file.span(),
+                    format!(
+                        "file = {:?}: cannot read {}: {e}",
+                        file.get_ref(),
+                        path.display()
+                    ),
+                )
+            })?;
+            TimeFunction::table_from_csv(&text, &path.display().to_string())
+                .map_err(|e| ctx.at(file.span(), e))?
         }
     })
 }
@@ -578,6 +622,7 @@ fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
 fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
     let out = &args.output;
     crate::output::check_file("-o", out)?;
+    crate::output::check_format("-o", out, "an MCAP file", &["mcap"])?;
     if let Some(dir) = &args.csv {
         if crate::output::identity(out) == crate::output::identity(dir) {
             bail!(
@@ -589,6 +634,9 @@ fn check_outputs(args: &SimulateArgs) -> anyhow::Result<()> {
         if dir.exists() && !dir.is_dir() {
             bail!("--csv {}: is a file, not a folder", dir.display());
         }
+        // a folder below a file cannot be made: `--csv out.txt/h` failed,
+        // once the model was built, with "out.txt/h: Not a directory"
+        crate::output::check_dir("--csv", dir)?;
     }
     Ok(())
 }
@@ -768,9 +816,15 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 .iter()
                 .position(|c| c.label == *name.get_ref())
                 .ok_or_else(|| {
+                    let known: Vec<&str> = sys.actuators.iter().map(|c| c.label.as_str()).collect();
+                    let list = if known.is_empty() {
+                        "the model has none; actuators come with --controller".to_string()
+                    } else {
+                        format!("actuators: {}", known.join(", "))
+                    };
                     ctx.at(
                         name.span(),
-                        format!("unknown actuator `{}`", name.get_ref()),
+                        format!("unknown actuator `{}` ({list})", name.get_ref()),
                     )
                 })?;
             case.actuators.push(ActuatorLoad {
@@ -849,7 +903,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         let set = mesh
             .node_sets
             .get(s.get_ref())
-            .ok_or_else(|| ctx.at(s.span(), format!("unknown node set `{}`", s.get_ref())))?;
+            .ok_or_else(|| ctx.at(s.span(), unknown_set(&mesh, s.get_ref())))?;
         node_ids.extend(set.iter().map(|&i| (mesh.nodes[i].id, s.span())));
     }
     let (mut labels, mut idx) = (Vec::new(), Vec::new());
@@ -863,7 +917,12 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         }
         if !any {
-            return Err(ctx.at(span.clone(), format!("node {id} has no free translation")));
+            let why = if mesh.node_index(*id).is_none() {
+                "does not exist in the model"
+            } else {
+                "has no free translation (ux, uy, uz all fixed, or none)"
+            };
+            return Err(ctx.at(span.clone(), format!("node {id} {why}")));
         }
     }
     if !idx.is_empty() {
@@ -1002,7 +1061,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         );
     }
-    let info = info?;
+    // the case by its name, not its index in the block
+    let info = info.map_err(|e| match e {
+        IntegrateError::Diverged { step, time, case } => anyhow!(
+            "the response became non-finite at step {step} (t = {time:e} s) in case `{}`",
+            stepper.case_name(case)
+        ),
+        e => e.into(),
+    })?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

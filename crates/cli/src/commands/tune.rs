@@ -235,6 +235,13 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         ("-o", args.output.as_deref()),
         ("--json", args.json.as_deref()),
     ])?;
+    crate::output::check_format_opt(
+        "-o",
+        args.output.as_deref(),
+        "a controller spec (TOML)",
+        &["toml"],
+    )?;
+    crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if !(args.mass > 0.0 && args.mass.is_finite()) {
         bail!(
             "--mass {}: the absorber mass must be positive (kg)",
@@ -284,10 +291,10 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let top = modes.modes.last().map_or(0.0, |m| m.omega);
     if !modes.complete && band.1 > top {
         bail!(
-            "--band {}:{} Hz reaches above the {} modes computed (highest {:.6} Hz): \
+            "--band {} Hz reaches above the {} modes computed (highest {:.6} Hz): \
              modes in the band would be missing; raise --modes",
-            band_hz.0,
-            band_hz.1,
+            // as typed: `{}` of 1e-320 is a 320-digit decimal
+            args.band.trim(),
             modes.modes.len(),
             top / (2.0 * PI)
         );
@@ -316,9 +323,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     );
     let target = target_mode(&modes, at.index, band, untreated.1).with_context(|| {
         format!(
-            "--band {}:{} Hz contains none of the {} flexible modes computed ({})",
-            band_hz.0,
-            band_hz.1,
+            "--band {} Hz contains none of the {} flexible modes computed ({})",
+            args.band.trim(),
             modes.modes.iter().filter(|m| !m.rigid_body).count(),
             mode_list(&modes)
         )
@@ -601,6 +607,23 @@ impl Summary<'_> {
                 "  note: with the dashpot to virtual ground the band peak has no positive lower bound \
                  (kc, dc -> infinity approach a skyhook damper on m + mc), so the design is the local \
                  optimum reached from Den Hartog's start; Den Hartog's optimum is for the relative dashpot"
+            );
+        }
+        // a peak on the band's edge is not the targeted mode's: the
+        // response there is set by what lies outside the band (the
+        // rigid-body mass line of a free-floating plant, a neighbouring
+        // mode), which no absorber on this mode lowers, so "x lower" and
+        // the design say little about the mode
+        let (lo, hi) = self.args_band();
+        let f_peak = hz(self.tuned.peak_omega);
+        if let Some(edge) = [("lower", lo), ("upper", hi)]
+            .into_iter()
+            .find(|(_, e)| (f_peak - e).abs() <= 1e-3 * e)
+            .map(|(name, _)| name)
+        {
+            println!(
+                "  note: the band peak lies on the band's {edge} edge ({f_peak:.6} Hz), not at the targeted mode:                  the response there comes from outside the band (rigid-body motion, a neighbouring mode) and the                  absorber cannot lower it; narrow --band around the mode ({:.6} Hz) to tune against the mode's own peak",
+                hz(t.omega)
             );
         }
         if self.resp.index != self.at.index {
