@@ -390,3 +390,46 @@ fn channel_numbers_are_checked_against_the_controller_given_or_its_absence() {
         r.stderr
     );
 }
+
+/// `--points 1` is `--from` alone, as its help says: `--from 20 --points
+/// 1` was refused with "need 0 < from < to" because of `--to`'s default
+/// of 10 Hz. The one point is the analytic receptance of paper Example 1
+/// (m = 1 kg, k = 1 N/m, undamped): H = 1 / (k − m ω²).
+#[test]
+fn one_point_is_the_from_frequency_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/paper_example1.toml");
+    let out = dashpot(
+        dir.path(),
+        &[
+            "frf", &model, "--input", "1:ux", "--output", "1:ux", "--from", "20", "--points", "1",
+            "--json", "h.json",
+        ],
+    )
+    .ok();
+    assert!(!out.stderr.contains("need 0 < from"), "{}", out.stderr);
+    let doc = read_json(&dir.path().join("h.json"));
+    let hz: Vec<f64> = doc["frequency_hz"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(hz, vec![20.0]);
+    let w = 2.0 * std::f64::consts::PI * 20.0;
+    let (re, im) = value(&doc, "direct", 0, 0, 0);
+    let exact = 1.0 / (1.0 - w * w);
+    assert!(
+        (re - exact).abs() <= 1e-12 * exact.abs() && im.abs() <= 1e-12 * exact.abs(),
+        "H = {re} + {im}i, exact {exact}"
+    );
+    // a bad --from is still refused, by name
+    dashpot(
+        dir.path(),
+        &[
+            "frf", &model, "--input", "1:ux", "--output", "1:ux", "--from", "0", "--points", "1",
+        ],
+    )
+    .refused(&["--from 0: need 0 < from"])
+    .no_panic();
+}

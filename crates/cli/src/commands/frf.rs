@@ -371,7 +371,14 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     ])?;
     crate::output::check_format_opt("--csv", args.csv.as_deref(), "CSV", &["csv"])?;
     crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
-    if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
+    // one frequency is --from alone (its help says so): --to, whose
+    // default is 10 Hz, refused `--from 20 --points 1`
+    let to = if args.points == 1 { args.from } else { args.to };
+    if args.points == 1 {
+        if !(args.from > 0.0 && args.from.is_finite()) {
+            bail!("--from {}: need 0 < from (Hz)", args.from);
+        }
+    } else if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
         bail!(
             "--from {} --to {}: need 0 < from < to (Hz)",
             args.from,
@@ -449,13 +456,13 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         outputs.len(),
         args.points,
         args.from,
-        args.to,
+        to,
         t.elapsed().as_secs_f64()
     );
     let params = FrfParams {
         inputs,
         outputs,
-        omegas: frf::log_grid_hz(args.from, args.to, args.points),
+        omegas: frf::log_grid_hz(args.from, to, args.points),
     };
     let direct = if matches!(args.method, Method::Direct | Method::Both) || args.compare {
         tracing::info!(
@@ -492,10 +499,10 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             f.projection.dimension,
             f.projection.seconds
         );
-        if args.to > f.highest_mode_hz && !f.all_modes {
+        if to > f.highest_mode_hz && !f.all_modes {
             tracing::warn!(
                 "frf: the grid reaches {} Hz, above the highest kept mode ({:.4} Hz): the fast result is not accurate there (raise --modes, or check with --method both)",
-                args.to,
+                to,
                 f.highest_mode_hz
             );
         }
