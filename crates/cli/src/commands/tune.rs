@@ -622,7 +622,9 @@ impl Summary<'_> {
             .map(|(name, _)| name)
         {
             println!(
-                "  note: the band peak lies on the band's {edge} edge ({f_peak:.6} Hz), not at the targeted mode:                  the response there comes from outside the band (rigid-body motion, a neighbouring mode) and the                  absorber cannot lower it; narrow --band around the mode ({:.6} Hz) to tune against the mode's own peak",
+                "  note: the band peak lies on the band's {edge} edge ({f_peak:.6} Hz), not at the targeted mode: \
+                 the response there comes from outside the band (rigid-body motion, a neighbouring mode) and the \
+                 absorber cannot lower it; narrow --band around the mode ({:.6} Hz) to tune against the mode's own peak",
                 hz(t.omega)
             );
         }
