@@ -146,21 +146,21 @@ fn cgroup_room_at(root: &Path, cgroups: &str) -> Option<u64> {
         let mut parts = line.splitn(3, ':');
         let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
         let path = path.trim_start_matches('/');
-        let room = if controllers.is_empty() {
-            let dir = root.join(path);
-            read(&dir, "memory.max")
-                .zip(read(&dir, "memory.current").or(Some(0)))
-                .map(|(max, cur)| max.saturating_sub(cur))
+        // v2: the unified hierarchy (no controller list); v1: the memory
+        // controller's own hierarchy
+        let (dir, limit, usage) = if controllers.is_empty() {
+            (root.join(path), "memory.max", "memory.current")
         } else if controllers.split(',').any(|c| c == "memory") {
-            let dir = root.join("memory").join(path);
-            read(&dir, "memory.limit_in_bytes")
-                .zip(read(&dir, "memory.usage_in_bytes").or(Some(0)))
-                .map(|(max, cur)| max.saturating_sub(cur))
+            (
+                root.join("memory").join(path),
+                "memory.limit_in_bytes",
+                "memory.usage_in_bytes",
+            )
         } else {
-            None
+            continue;
         };
-        if room.is_some() {
-            return room;
+        if let Some(max) = read(&dir, limit) {
+            return Some(max.saturating_sub(read(&dir, usage).unwrap_or(0)));
         }
     }
     None

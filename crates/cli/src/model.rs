@@ -120,9 +120,10 @@ pub fn node_dof(
     let dir = Direction::parse(dir)
         .with_context(|| format!("'{dir}' is not a direction (ux, uy, uz, rx, ry, rz)"))?;
     let Some(index) = sys.dofs.index_of(id, dir) else {
-        let free: Vec<String> = Direction::ALL
+        let free: Vec<String> = sys
+            .dofs
+            .free_directions(id)
             .iter()
-            .filter(|d| sys.dofs.index_of(id, **d).is_some())
             .map(|d| d.to_string())
             .collect();
         bail!(

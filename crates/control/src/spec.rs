@@ -183,6 +183,8 @@ struct PartSpec {
 #[derive(Clone, Debug)]
 pub struct ControllerSpec {
     form: Form,
+    /// The spec's origin (its file), for the errors of [`build`](Self::build).
+    file: String,
     /// Every plant DOF the spec names, with where: checked against the
     /// plant by [`build`](Self::build), so a DOF the model does not have
     /// is an error at its line.
@@ -203,12 +205,11 @@ enum Form {
 }
 
 /// A plant DOF named by the spec: what named it (`port `m``), and the
-/// file position of that table.
+/// position of that table in the spec.
 #[derive(Clone, Debug)]
 struct Located {
     dof: DofRef,
     what: String,
-    file: String,
     line: usize,
     col: usize,
 }
@@ -246,9 +247,10 @@ impl ControllerSpec {
             }
             let message = match &l.dof {
                 DofRef::Node { node, dir } => {
-                    let free: Vec<String> = Direction::ALL
+                    let free: Vec<String> = plant
+                        .dofs
+                        .free_directions(*node)
                         .iter()
-                        .filter(|d| plant.dofs.index_of(*node, **d).is_some())
                         .map(|d| d.to_string())
                         .collect();
                     if free.is_empty() {
@@ -267,7 +269,7 @@ impl ControllerSpec {
                 other => format!("{}: DOF {other} is not in the model", l.what),
             };
             return Err(ControlError::Spec {
-                file: l.file.clone(),
+                file: self.file.clone(),
                 line: l.line,
                 col: l.col,
                 message,
@@ -400,7 +402,6 @@ impl Ctx<'_> {
             .extend(dofs.iter().map(|(_, dof)| Located {
                 dof: dof.clone(),
                 what: what.to_string(),
-                file: self.file.to_string(),
                 line,
                 col,
             }));
@@ -519,6 +520,7 @@ pub fn parse_controller(text: &str, origin: &str, sets: &NodeSets) -> Result<Con
     }?;
     Ok(ControllerSpec {
         form,
+        file: origin.to_string(),
         located: ctx.located.into_inner(),
     })
 }

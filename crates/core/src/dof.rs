@@ -148,6 +148,16 @@ impl DofMap {
         self.index.get(&Dof::Node { node, dir }).copied()
     }
 
+    /// The directions in which `node` has a DOF here (none for a node the
+    /// map does not hold, or one whose DOFs are all constrained): what a
+    /// message about a missing DOF of that node lists.
+    pub fn free_directions(&self, node: NodeId) -> Vec<Direction> {
+        Direction::ALL
+            .into_iter()
+            .filter(|&d| self.index_of(node, d).is_some())
+            .collect()
+    }
+
     /// Global index of any DOF.
     pub fn index(&self, dof: &Dof) -> Option<usize> {
         self.index.get(dof).copied()

@@ -350,11 +350,12 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         .unwrap_or(1);
     // more jobs than the shard has cases never run: the header said "64
     // jobs × 1 threads" for 2 cases, and each case got a 64th of the cores
-    let jobs = args.jobs.min(shard.size(spec.case_count()).max(1));
+    let shard_cases = shard.size(spec.case_count());
+    let jobs = args.jobs.min(shard_cases.max(1));
     // a job array with more tasks than the study has cases: the spare
     // tasks end at once (status 0, so the array does not count them as
     // failed), and say why
-    if shard.size(spec.case_count()) == 0 {
+    if shard_cases == 0 {
         tracing::warn!(
             "shard {} has no cases: the study has {} case(s), fewer than its {} shards; this task has nothing to do (use at most {} shards)",
             shard.label(),
