@@ -32,6 +32,7 @@ pub mod dof;
 pub mod error;
 pub mod factor;
 pub mod ordering;
+pub mod random;
 pub mod sparse;
 pub mod system;
 pub mod tall;

@@ -15,6 +15,8 @@ use rayon::prelude::*;
 
 use crate::error::{CoreError, Result};
 
+pub mod block;
+
 /// The sparse matrix type used everywhere in dashpot.
 pub type SparseMat = SparseColMat<usize, f64>;
 

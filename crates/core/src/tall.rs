@@ -22,6 +22,32 @@ use rayon::prelude::*;
 /// Rows per chunk of the tall-skinny products (one parallel task).
 pub const ROW_CHUNK: usize = 8192;
 
+/// Below this many rows the tall-skinny and block sparse products run
+/// sequentially.
+pub const PAR_MIN_ROWS: usize = 4096;
+
+/// Column-major view of the first `cols` columns of an `n`-row buffer.
+#[inline]
+pub fn view(buf: &[f64], n: usize, cols: usize) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice(&buf[..n * cols], n, cols)
+}
+
+/// Mutable column-major view.
+#[inline]
+pub fn view_mut(buf: &mut [f64], n: usize, cols: usize) -> MatMut<'_, f64> {
+    MatMut::from_column_major_slice_mut(&mut buf[..n * cols], n, cols)
+}
+
+/// The parallelism used for tall-skinny dense products: rayon for long
+/// vectors, sequential for small ones.
+pub fn par_for(n: usize) -> Par {
+    if n >= PAR_MIN_ROWS {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    }
+}
+
 /// `H = Vᵀ W` (`V: n × k`, `W: n × b`, `H: k × b`) for tall-skinny
 /// operands: rows are split into chunks, each chunk accumulates its own
 /// `k × b` partial sum, and the partial sums are added (no
