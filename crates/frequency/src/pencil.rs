@@ -49,18 +49,23 @@ impl Pencil {
     /// Scatters the system matrices onto their union pattern.
     pub fn new(sys: &SecondOrderSystem) -> Pencil {
         let n = sys.n();
-        let pattern =
-            if sparse::same_pattern(&sys.M, &sys.K) && sparse::same_pattern(&sys.M, &sys.D) {
-                Pattern::of(&sys.K)
-            } else {
-                Pattern::from_entries(
-                    n,
-                    [&sys.M, &sys.D, &sys.K]
-                        .into_iter()
-                        .flat_map(|a| sparse::entries(a).map(|(i, j, _)| (i, j))),
-                )
-            };
+        let shared = sparse::same_pattern(&sys.M, &sys.K) && sparse::same_pattern(&sys.M, &sys.D);
+        let pattern = if shared {
+            Pattern::of(&sys.K)
+        } else {
+            Pattern::from_entries(
+                n,
+                [&sys.M, &sys.D, &sys.K]
+                    .into_iter()
+                    .flat_map(|a| sparse::entries(a).map(|(i, j, _)| (i, j))),
+            )
+        };
         let scatter = |a: &SparseMat| {
+            if shared {
+                // the union is the one pattern all three have: their
+                // values as they are, no look-up per entry
+                return a.val().to_vec();
+            }
             let mut v = vec![0.0; pattern.nnz()];
             for (i, j, x) in sparse::entries(a) {
                 v[pattern

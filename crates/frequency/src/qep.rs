@@ -110,7 +110,9 @@
 use std::time::Instant;
 
 use dashpot_core::factor::{SymbolicFactor, SymmetricFactor};
+use dashpot_core::sparse::block::{sym_matmat, NodeRuns, Operand};
 use dashpot_core::sparse::sym_matvec;
+use dashpot_core::tall::{inner, par_for, view};
 use dashpot_core::{CoreError, SecondOrderSystem};
 use faer::linalg::matmul::matmul;
 use faer::reborrow::{Reborrow, ReborrowMut};
@@ -343,12 +345,13 @@ pub struct QepResult {
 /// The shift-invert operator of the scaled linearization, owning the LDLᵀ
 /// of `P(σ)` (module docs for the formula).
 struct ShiftInvert<'a> {
-    sys: &'a SecondOrderSystem,
+    ops: &'a Operands<'a>,
     factor: SymmetricFactor,
     sigma: f64,
     gamma: f64,
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
+    scratch: Vec<f64>,
 }
 
 impl ShiftInvert<'_> {
@@ -358,12 +361,32 @@ impl ShiftInvert<'_> {
         for ((t, ai), bi) in self.tmp.iter_mut().zip(a).zip(b) {
             *t = g * bi + s * ai;
         }
-        sym_matvec(self.sys.M.as_ref(), &self.tmp, x);
-        sym_matvec(self.sys.D.as_ref(), a, &mut self.tmp2);
+        sym_matmat(&self.ops.m, &self.tmp, x, 1, &mut self.scratch);
+        sym_matmat(&self.ops.d, a, &mut self.tmp2, 1, &mut self.scratch);
         for (xi, di) in x.iter_mut().zip(&self.tmp2) {
             *xi = -g * (*xi + di);
         }
         self.factor.solve_vec(x);
+    }
+}
+
+/// `M`, `D`, `K` as the block products read them: with their node runs
+/// (one `u32` row per run of a node's DOFs instead of a `usize` per
+/// entry; the products of every step and of the residuals are bound by
+/// memory bandwidth), found once per solve.
+struct Operands<'a> {
+    m: NodeRuns<'a>,
+    d: NodeRuns<'a>,
+    k: NodeRuns<'a>,
+}
+
+impl<'a> Operands<'a> {
+    fn new(sys: &'a SecondOrderSystem) -> Self {
+        Operands {
+            m: NodeRuns::new(&sys.M),
+            d: NodeRuns::new(&sys.D),
+            k: NodeRuns::new(&sys.K),
+        }
     }
 }
 
@@ -415,34 +438,61 @@ pub fn qep_residual(sys: &SecondOrderSystem, lambda: c64, phi: &[c64]) -> f64 {
     Products::of(sys, phi).residual(lambda)
 }
 
-/// `Mφ, Dφ, Kφ` of a complex `φ` (six real sparse products) and the
-/// unconjugated quadratic forms `φᵀMφ, φᵀDφ, φᵀKφ`.
+/// `Mφ, Dφ, Kφ` of a complex `φ` and the unconjugated quadratic forms
+/// `φᵀMφ, φᵀDφ, φᵀKφ`.
 struct Products {
     av: [Vec<c64>; 3],
     quad: [c64; 3],
 }
 
+/// Vectors per pass of [`Products::of_many`]: their real and imaginary
+/// parts are the eight columns the block product takes in one pass.
+const PRODUCT_VECTORS: usize = 4;
+
 impl Products {
     fn of(sys: &SecondOrderSystem, phi: &[c64]) -> Products {
-        let n = sys.n();
-        let re: Vec<f64> = phi.iter().map(|z| z.re).collect();
-        let im: Vec<f64> = phi.iter().map(|z| z.im).collect();
-        let mut yr = vec![0.0; n];
-        let mut yi = vec![0.0; n];
-        let mut one = |a: &dashpot_core::SparseMat| {
-            sym_matvec(a.as_ref(), &re, &mut yr);
-            sym_matvec(a.as_ref(), &im, &mut yi);
-            let v: Vec<c64> = yr.iter().zip(&yi).map(|(r, i)| c64::new(*r, *i)).collect();
-            let q = v.iter().zip(phi).map(|(a, p)| a * p).sum();
-            (v, q)
-        };
-        let (m, qm) = one(&sys.M);
-        let (d, qd) = one(&sys.D);
-        let (k, qk) = one(&sys.K);
-        Products {
-            av: [m, d, k],
-            quad: [qm, qd, qk],
+        let ops: [&dyn Operand; 3] = [&sys.M, &sys.D, &sys.K];
+        Self::of_many(ops, &[phi]).pop().expect("one vector")
+    }
+
+    /// [`Products`] of each vector of `phis` (all of length `n`), from
+    /// one pass over each of `M`, `D`, `K` for every [`PRODUCT_VECTORS`]
+    /// of them (the real and imaginary parts as the columns of a block).
+    fn of_many(ops: [&dyn Operand; 3], phis: &[&[c64]]) -> Vec<Products> {
+        let mut out = Vec::with_capacity(phis.len());
+        let mut scratch = Vec::new();
+        for group in phis.chunks(PRODUCT_VECTORS) {
+            let n = group[0].len();
+            let cols = 2 * group.len();
+            let mut x = vec![0.0; n * cols];
+            for (v, phi) in group.iter().enumerate() {
+                let (re, im) = x[2 * v * n..(2 * v + 2) * n].split_at_mut(n);
+                for ((r, i), z) in re.iter_mut().zip(im.iter_mut()).zip(phi.iter()) {
+                    (*r, *i) = (z.re, z.im);
+                }
+            }
+            let mut y = vec![0.0; n * cols];
+            let mut parts: Vec<[(Vec<c64>, c64); 3]> = Vec::with_capacity(group.len());
+            parts.resize_with(group.len(), Default::default);
+            for (a, op) in ops.iter().enumerate() {
+                sym_matmat(*op, &x, &mut y, cols, &mut scratch);
+                for (v, phi) in group.iter().enumerate() {
+                    let (yr, yi) = y[2 * v * n..(2 * v + 2) * n].split_at(n);
+                    let av: Vec<c64> = yr.iter().zip(yi).map(|(r, i)| c64::new(*r, *i)).collect();
+                    let q = av.iter().zip(phi.iter()).map(|(a, p)| a * p).sum();
+                    parts[v][a] = (av, q);
+                }
+            }
+            out.extend(
+                parts
+                    .into_iter()
+                    .map(|[(m, qm), (d, qd), (k, qk)]| Products {
+                        av: [m, d, k],
+                        quad: [qm, qd, qk],
+                    }),
+            );
         }
+        out
     }
 
     /// `‖(λ²M + λD + K)φ‖₂`.
@@ -877,7 +927,8 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     }
     let t0 = Instant::now();
     let pencil = Pencil::new(sys);
-    let mut rigid = Rigid::prepare(sys, &pencil, &params.rigid_body)?;
+    let operands = Operands::new(sys);
+    let mut rigid = Rigid::prepare(sys, &operands, &pencil, &params.rigid_body)?;
     let sym = SymbolicFactor::analyze(&pencil.real(0.0))?;
     let (sigma, factor) = match params.shift {
         Some(s) if !s.is_finite() => {
@@ -887,9 +938,13 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
             })
         }
         Some(s) => (s, factor_at(&pencil, &sym, s)?),
-        None => match factor_at(&pencil, &sym, 0.0) {
-            Ok(f) if pivot_ratio(&f) > 1e-14 => (0.0, f),
-            _ => {
+        // given rigid motions make K singular: no factorization at 0
+        None => match (rigid.len() == 0)
+            .then(|| factor_at(&pencil, &sym, 0.0))
+            .and_then(|f| f.ok().filter(|f| pivot_ratio(f) > 1e-14))
+        {
+            Some(f) => (0.0, f),
+            None => {
                 let s = place_shift(sys, &pencil, &sym, params.n_modes);
                 (s, factor_at(&pencil, &sym, s)?)
             }
@@ -897,7 +952,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     };
     let factor_seconds = t0.elapsed().as_secs_f64();
     let mut op = ShiftInvert {
-        sys,
+        ops: &operands,
         // one right-hand side per step: the sequential triangular solves
         // beat the parallel ones on a shared machine
         factor: factor.sequential(),
@@ -905,6 +960,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         gamma: 1.0,
         tmp: vec![0.0; n],
         tmp2: vec![0.0; n],
+        scratch: Vec::new(),
     };
     let gamma = match params.scale {
         Some(g) if g > 0.0 && g.is_finite() => g,
@@ -1047,16 +1103,46 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         });
     }
     let vectors = candidate_vectors(&toar, &cands);
+    let ops: [&dyn Operand; 3] = [&operands.m, &operands.d, &operands.k];
     let mut modes = Vec::new();
-    for (cand, mut vector) in cands.iter().zip(vectors) {
+    // in groups (one pass over M, D, K per group for all its products;
+    // the products of a group are held until its modes are made)
+    let groups = cands
+        .chunks(PRODUCT_VECTORS)
+        .zip(vectors.chunks(PRODUCT_VECTORS));
+    let mut group_products = groups.map(|(cands, vectors)| {
+        let mut vectors = vectors.to_vec();
+        if rigid.len() > 0 {
+            let refs: Vec<&[c64]> = vectors.iter().map(|v| &v[..]).collect();
+            let deflated = Products::of_many(ops, &refs);
+            for ((cand, v), p) in cands.iter().zip(&mut vectors).zip(&deflated) {
+                rigid.complete(p, cand.lambda, v);
+            }
+        }
+        for (cand, v) in cands.iter().zip(&mut vectors) {
+            normalise(v, cand.is_real);
+        }
+        let refs: Vec<&[c64]> = vectors.iter().map(|v| &v[..]).collect();
+        let products = Products::of_many(ops, &refs);
+        vectors.into_iter().zip(products).collect::<Vec<_>>()
+    });
+    let mut pending = Vec::new().into_iter();
+    for cand in &cands {
+        let (vector, products) = match pending.next() {
+            Some(vp) => vp,
+            None => {
+                pending = group_products
+                    .next()
+                    .expect("a group per candidate")
+                    .into_iter();
+                pending.next().expect("a vector per candidate")
+            }
+        };
         let (lambda, is_real) = (cand.lambda, cand.is_real);
-        rigid.complete(sys, lambda, &mut vector);
-        normalise(&mut vector, is_real);
         // the Ritz value and the Rayleigh functional of the Ritz vector: two
         // estimates of λ from one pair; the functional is reported, their
         // difference is the error estimate (large where the pair is not
         // resolved in double precision, e.g. rigid-body clusters)
-        let products = Products::of(sys, &vector);
         let ritz_lambda = lambda;
         let lambda = match products.rayleigh_functional(lambda, is_real) {
             Some(l) if is_real => c64::new(l.re, 0.0),
@@ -1585,7 +1671,12 @@ impl Rigid {
         }
     }
 
-    fn prepare(sys: &SecondOrderSystem, pencil: &Pencil, given: &[Vec<f64>]) -> Result<Rigid> {
+    fn prepare(
+        sys: &SecondOrderSystem,
+        ops: &Operands<'_>,
+        pencil: &Pencil,
+        given: &[Vec<f64>],
+    ) -> Result<Rigid> {
         let n = sys.n();
         if given.is_empty() {
             return Ok(Rigid::none());
@@ -1615,20 +1706,41 @@ impl Rigid {
                 r.push(x);
             }
         }
-        let apply = |a: &dashpot_core::SparseMat| -> Vec<Vec<f64>> {
-            r.iter()
-                .map(|v| {
-                    let mut y = vec![0.0; n];
-                    sym_matvec(a.as_ref(), v, &mut y);
-                    y
-                })
+        // M R, D R, K R as the column blocks of one n × 3q buffer (a
+        // block product each), then their Gram matrix and Rᵀ M R as tall
+        // inner products
+        let q = r.len();
+        let rb: Vec<f64> = r.concat();
+        let mut images = vec![0.0; 3 * q * n];
+        let mut scratch = Vec::new();
+        for (a, op) in [&ops.m, &ops.d, &ops.k].into_iter().enumerate() {
+            sym_matmat(
+                op,
+                &rb,
+                &mut images[a * q * n..(a + 1) * q * n],
+                q,
+                &mut scratch,
+            );
+        }
+        let par = par_for(n);
+        let mut g = Mat::<f64>::zeros(3 * q, 3 * q);
+        inner(
+            view(&images, n, 3 * q),
+            view(&images, n, 3 * q),
+            g.as_mut(),
+            par,
+        );
+        let gram = DMatrix::from_fn(3 * q, 3 * q, |i, j| g[(i, j)]);
+        let mut h = Mat::<f64>::zeros(q, q);
+        inner(view(&rb, n, q), view(&images, n, q), h.as_mut(), par);
+        let rtmr = DMatrix::from_fn(q, q, |i, j| h[(i, j)]);
+        let cols = |a: usize| -> Vec<Vec<f64>> {
+            images[a * q * n..(a + 1) * q * n]
+                .chunks(n)
+                .map(<[f64]>::to_vec)
                 .collect()
         };
-        let (mr, dr, kr) = (apply(&sys.M), apply(&sys.D), apply(&sys.K));
-        let q = r.len();
-        let all: Vec<&Vec<f64>> = mr.iter().chain(&dr).chain(&kr).collect();
-        let gram = DMatrix::from_fn(3 * q, 3 * q, |i, j| dot(all[i], all[j]));
-        let rtmr = DMatrix::from_fn(q, q, |i, j| dot(&r[i], &mr[j]));
+        let (mr, dr, kr) = (cols(0), cols(1), cols(2));
         let l = rtmr
             .clone()
             .cholesky()
@@ -1716,12 +1828,11 @@ impl Rigid {
     /// `phi` is orthogonal to `R`: `a = argmin ‖P(λ)(φ + R a)‖₂` (normal
     /// equations with the Gram matrix of `[MR, DR, KR]`; exact for the
     /// exact `λ` and Krylov part, see the module docs).
-    fn complete(&self, sys: &SecondOrderSystem, lambda: c64, phi: &mut [c64]) {
+    fn complete(&self, p: &Products, lambda: c64, phi: &mut [c64]) {
         let q = self.len();
         if q == 0 {
             return;
         }
-        let p = Products::of(sys, phi);
         let l2 = lambda * lambda;
         let coef = [l2, lambda, c64::new(1.0, 0.0)];
         let b: Vec<c64> = (0..phi.len())
