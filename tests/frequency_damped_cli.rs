@@ -170,3 +170,64 @@ fn an_undamped_mode_has_a_damping_ratio_of_plus_zero_and_one_mode_is_singular() 
     let zeta = doc["modes"][0]["damping_ratio"].as_f64().unwrap();
     assert!(zeta == 0.0 && zeta.is_sign_positive(), "ζ = {zeta:?}");
 }
+
+/// `dashpot modes MODEL [--damped] --count N --json` on a bundled model;
+/// the JSON.
+fn modes_json(model: &str, count: usize, damped: bool) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("modes.json");
+    let mut cmd = dashpot().args(["modes", &root(model), "--count", &count.to_string()]);
+    if damped {
+        cmd = cmd.arg("--damped");
+    }
+    cmd.arg("--json").arg(&json).run().ok();
+    read_json(&json)
+}
+
+/// The medium station (99,534 DOF, free-floating) has Rayleigh damping
+/// `D = βK` only, so every underdamped root of `λ² + βω²λ + ω² = 0` has
+/// `|λ| = ω` exactly: the damped solver's frequencies must be the
+/// undamped solver's (Sturm-proven, residuals ≤ 1e-8). With the
+/// linearization scaled by γ = 80 rad/s (a floor meant for rigid motions
+/// that are not deflated; the wanted |λ| are 0.27–1.8 rad/s) the lowest
+/// flexible frequency was off by 2.5·10⁻³; scaled by σ it is within
+/// 2·10⁻⁴. And whatever the accuracy, each mode's reported error estimate
+/// (the distance of the Ritz value from the Rayleigh functional, an
+/// estimate, not a bound) must be the size of its actual error: within a
+/// factor 2 of covering it.
+#[test]
+fn medium_station_damped_frequencies_are_the_undamped_ones() {
+    let model = "models/station_medium.toml";
+    let undamped = modes_json(model, 20, false);
+    let damped = modes_json(model, 20, true);
+    let modes = |d: &serde_json::Value| -> Vec<serde_json::Value> {
+        d["modes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| m["rigid_body"] == false)
+            .cloned()
+            .collect()
+    };
+    let (u, d) = (modes(&undamped), modes(&damped));
+    assert_eq!(u.len(), 14, "14 flexible undamped modes");
+    assert_eq!(d.len(), 14, "14 flexible damped modes");
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let mut worst = 0.0f64;
+    for (i, (mu, md)) in u.iter().zip(&d).enumerate() {
+        let fu = mu["frequency_hz"].as_f64().unwrap();
+        let fd = md["frequency_hz"].as_f64().unwrap();
+        let estimate = md["error_estimate"].as_f64().unwrap();
+        let err = (fd - fu).abs() * two_pi;
+        assert!(
+            // (+ 1e-7 ω: the undamped reference's own relative error)
+            err <= 2.0 * estimate + 1e-7 * fu * two_pi,
+            "mode {i}: |ω_damped − ω| = {err:.3e} rad/s, estimate {estimate:.3e}"
+        );
+        worst = worst.max((fd - fu).abs() / fu);
+    }
+    assert!(
+        worst < 1e-3,
+        "damped frequencies off the undamped ones by up to {worst:.2e}"
+    );
+}

@@ -116,7 +116,7 @@ use dashpot_core::tall::{inner, par_for, view};
 use dashpot_core::{CoreError, SecondOrderSystem};
 use faer::linalg::matmul::matmul;
 use faer::reborrow::{Reborrow, ReborrowMut};
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Accum, Mat, Par};
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64 as c64;
 use serde::Serialize;
@@ -545,7 +545,6 @@ struct Toar {
     /// `[a; b]`, the expanded current basis vector (2n).
     a: Vec<f64>,
     x: Vec<f64>,
-    coef: Mat<f64>,
     solve_seconds: f64,
     orth_seconds: f64,
     /// The first `locked` columns of `Q` are the deflated rigid motions
@@ -600,7 +599,6 @@ impl Toar {
             max_rank: 1,
             a: vec![0.0; 2 * n],
             x: vec![0.0; n],
-            coef: Mat::zeros(rmax, 1),
             solve_seconds: 0.0,
             orth_seconds: 0.0,
         }
@@ -612,6 +610,19 @@ impl Toar {
         } else {
             Par::Seq
         }
+    }
+
+    /// The first `r` columns of `Q` as slices.
+    fn columns(&self, r: usize) -> Vec<&[f64]> {
+        (0..r)
+            .map(|j| {
+                self.q
+                    .col(j)
+                    .try_as_col_major()
+                    .expect("contiguous column")
+                    .as_slice()
+            })
+            .collect()
     }
 
     /// `[a, b] = Q[:, :r] [c1, c2]` in one pass over `Q` (the step is
@@ -670,30 +681,29 @@ impl Toar {
         }
         let t1 = Instant::now();
         self.solve_seconds += (t1 - t0).as_secs_f64();
-        let x_norm = norm(&x);
         // orthogonalise x against Q: classical Gram–Schmidt, repeated
-        // when the norm drops below 1/√2 of what it was (DGKS criterion;
-        // each pass reads Q twice, the dominant cost of a step)
-        let par = self.par();
+        // when the norm drops below 1/√2 of what it was (DGKS criterion).
+        // Q is read once for the first projection, then once per pass:
+        // each pass's update is fused with the next pass's projection
+        // (`update_project`), which is discarded when no pass follows
+        let cols = self.columns(r);
+        let par = n >= 4096;
         let mut s = vec![0.0; r + 1];
-        let mut before = x_norm;
+        let (mut c, x2) = project(&cols, &mut x, par);
+        let x_norm = x2.sqrt();
+        let (mut before, mut alpha) = (x_norm, x_norm);
         for _ in 0..3 {
-            let qr = self.q.as_ref().subcols(0, r);
-            let xm = MatRef::from_column_major_slice(&x, n, 1);
-            let mut cm = self.coef.as_mut().subrows_mut(0, r);
-            matmul(cm.rb_mut(), Accum::Replace, qr.transpose(), xm, 1.0, par);
-            let xmm = faer::MatMut::from_column_major_slice_mut(&mut x, n, 1);
-            matmul(xmm, Accum::Add, qr, cm.rb(), -1.0, par);
-            for (i, si) in s.iter_mut().enumerate().take(r) {
-                *si += self.coef[(i, 0)];
+            let (next, a2) = update_project(&cols, &c, &mut x, par);
+            for (si, ci) in s.iter_mut().zip(&c) {
+                *si += ci;
             }
-            let after = norm(&x);
-            if after > std::f64::consts::FRAC_1_SQRT_2 * before {
+            alpha = a2.sqrt();
+            if alpha > std::f64::consts::FRAC_1_SQRT_2 * before {
                 break;
             }
-            before = after;
+            before = alpha;
+            c = next;
         }
-        let alpha = norm(&x);
         self.orth_seconds += t1.elapsed().as_secs_f64();
         let mut r_new = r;
         if alpha > 1e-13 * x_norm && r < self.q.ncols() {
@@ -825,6 +835,112 @@ impl Toar {
         self.k = p;
         self.r = rn;
     }
+}
+
+/// Rows per cache block of [`project`] and [`update_project`]: a block of
+/// `Q` (`r` columns of 1024 rows: 0.7 MB at `r` = 90) stays in L2 between
+/// the update of `x` and its projection.
+const ORTH_ROWS: usize = 1024;
+
+/// Rows per parallel task of the Gram–Schmidt kernels.
+const ORTH_TASK_ROWS: usize = 16 * ORTH_ROWS;
+
+/// `xᵀ y`, eight partial sums (vectorised; a fixed order, so the same
+/// bits on every run).
+fn dot8(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (xc, yc) = (x.chunks_exact(8), y.chunks_exact(8));
+    let tail: f64 = xc
+        .remainder()
+        .iter()
+        .zip(yc.remainder())
+        .map(|(a, b)| a * b)
+        .sum();
+    for (a, b) in xc.zip(yc) {
+        for l in 0..8 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Runs `task(first_row, rows)` on the row tasks of `x` (in parallel when
+/// `par`) and sums their `len`-value results in task order (the same bits
+/// whatever the thread count).
+fn row_tasks<F>(x: &mut [f64], len: usize, par: bool, task: F) -> Vec<f64>
+where
+    F: Fn(usize, &mut [f64]) -> Vec<f64> + Sync,
+{
+    use rayon::prelude::*;
+    let parts: Vec<Vec<f64>> = if par {
+        x.par_chunks_mut(ORTH_TASK_ROWS)
+            .enumerate()
+            .map(|(t, xs)| task(t * ORTH_TASK_ROWS, xs))
+            .collect()
+    } else {
+        x.chunks_mut(ORTH_TASK_ROWS)
+            .enumerate()
+            .map(|(t, xs)| task(t * ORTH_TASK_ROWS, xs))
+            .collect()
+    };
+    parts.into_iter().fold(vec![0.0; len], |mut acc, p| {
+        acc.iter_mut().zip(p).for_each(|(a, v)| *a += v);
+        acc
+    })
+}
+
+/// `(Qᵀ x, ‖x‖²)` for the columns `q` of `Q` (`x` is only read).
+fn project(q: &[&[f64]], x: &mut [f64], par: bool) -> (Vec<f64>, f64) {
+    let r = q.len();
+    let mut h = row_tasks(x, r + 1, par, |start, xt| {
+        let mut part = vec![0.0; r + 1];
+        for (b, xb) in xt.chunks(ORTH_ROWS).enumerate() {
+            let s0 = start + b * ORTH_ROWS;
+            for (p, qj) in part.iter_mut().zip(q) {
+                *p += dot8(&qj[s0..s0 + xb.len()], xb);
+            }
+            part[r] += dot8(xb, xb);
+        }
+        part
+    });
+    let x2 = h.pop().expect("norm");
+    (h, x2)
+}
+
+/// `x ← x − Q c`, and `(Qᵀ x, ‖x‖²)` of the updated `x` from the same pass
+/// over `Q`: each row block of `Q` is read from memory for the update and
+/// again from cache for the projection (one read of `Q` for what two
+/// Gram–Schmidt passes would read twice).
+fn update_project(q: &[&[f64]], c: &[f64], x: &mut [f64], par: bool) -> (Vec<f64>, f64) {
+    let r = q.len();
+    let mut h = row_tasks(x, r + 1, par, |start, xt| {
+        let mut part = vec![0.0; r + 1];
+        for (b, xb) in xt.chunks_mut(ORTH_ROWS).enumerate() {
+            let (s0, len) = (start + b * ORTH_ROWS, xb.len());
+            let col = |j: usize| &q[j][s0..s0 + len];
+            let mut j = 0;
+            while j + 4 <= r {
+                let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
+                let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
+                for i in 0..len {
+                    xb[i] -= c0 * q0[i] + c1 * q1[i] + c2 * q2[i] + c3 * q3[i];
+                }
+                j += 4;
+            }
+            for (qj, &cj) in q[j..].iter().zip(&c[j..]) {
+                for (xi, qi) in xb.iter_mut().zip(&qj[s0..s0 + len]) {
+                    *xi -= cj * qi;
+                }
+            }
+            for (p, qj) in part.iter_mut().zip(q) {
+                *p += dot8(&qj[s0..s0 + len], xb);
+            }
+            part[r] += dot8(xb, xb);
+        }
+        part
+    });
+    let x2 = h.pop().expect("norm");
+    (h, x2)
 }
 
 /// Ritz values of the projected matrix, sorted by decreasing `|θ|`.
@@ -1578,14 +1694,22 @@ fn place_shift(
     r.max(floor)
 }
 
-/// γ from two steps of inverse iteration `x ← P(σ)⁻¹ M x`:
-/// `γ = max(sqrt(xᵀKx / xᵀMx), σ, γ₀)`, `γ₀ = 10⁻³ sqrt(median_i K_ii/M_ii)`.
+/// γ from two steps of inverse iteration `x ← P(σ)⁻¹ M x` (with the given
+/// rigid motions projected out): `γ = max(sqrt(xᵀKx / xᵀMx), σ, γ₀)`.
 ///
-/// The floor γ₀ matters for a free-floating structure: there the inverse
-/// iteration converges to the rigid-body motions (`xᵀKx ≈ 0`) and σ is
-/// tiny, and a γ far *below* the wanted `|λ|` unbalances the two halves
-/// `[φ; (λ/γ) φ]` of the linearized vectors and costs accuracy; a γ above
-/// them is harmless (the second half is merely small).
+/// The floor `γ₀ = 10⁻³ sqrt(median_i K_ii/M_ii)` serves a free-floating
+/// structure whose rigid motions are *not* given: there the inverse
+/// iteration converges to them (`xᵀKx ≈ 0`) and σ is tiny, and a γ far
+/// below the wanted `|λ|` unbalances the two halves `[φ; (λ/γ) φ]` of the
+/// linearized vectors. With the motions given and deflated the iteration
+/// converges to the lowest flexible modes, and `γ₀ = 0`: a γ far *above*
+/// the wanted `|λ|` costs accuracy too. Medium station (wanted
+/// `|λ|` 0.27–1.8 rad/s): with γ = γ₀ = 80 rad/s the four lowest
+/// flexible frequencies were off the undamped ones by up to 2.5·10⁻³,
+/// their error estimates up to 8·10⁻⁴ rad/s, and a change in the rounding
+/// of the Gram–Schmidt sums moved the lowest by 5 %; with γ = σ =
+/// 0.80 rad/s they agree with the undamped ones to 2·10⁻⁴ and with each
+/// other across that change to 10⁻⁴ (error estimates ≤ 3·10⁻⁴ rad/s).
 fn estimate_scale(
     op: &mut ShiftInvert<'_>,
     sys: &SecondOrderSystem,
@@ -1612,10 +1736,12 @@ fn estimate_scale(
     sym_matvec(sys.M.as_ref(), &x, &mut y);
     let xmx: f64 = x.iter().zip(&y).map(|(a, b)| a * b).sum();
     let g2 = if xmx > 0.0 { (xkx / xmx).max(0.0) } else { 0.0 };
-    let g = g2
-        .max(op.sigma * op.sigma)
-        .sqrt()
-        .max(typical_frequency(sys) * 1e-3);
+    let floor = if rigid.is_empty() {
+        typical_frequency(sys) * 1e-3
+    } else {
+        0.0
+    };
+    let g = g2.max(op.sigma * op.sigma).sqrt().max(floor);
     if g > 0.0 && g.is_finite() {
         g
     } else {
