@@ -170,3 +170,62 @@ fn an_undamped_mode_has_a_damping_ratio_of_plus_zero_and_one_mode_is_singular() 
     let zeta = doc["modes"][0]["damping_ratio"].as_f64().unwrap();
     assert!(zeta == 0.0 && zeta.is_sign_positive(), "ζ = {zeta:?}");
 }
+
+/// A solve that fails writes no JSON: exit 1, the reason on stderr, and
+/// neither a new file nor a replaced one. Before, `modes --damped --json F`
+/// wrote the document of the modes that had converged, then exited 1 (an
+/// earlier good F was replaced by it). The small station's 10 lowest
+/// damped modes need a restart, so `--max-restarts 0` makes TOAR give up;
+/// the undamped solve fails the same way (Lanczos needs restarts too).
+#[test]
+fn a_solve_that_does_not_converge_writes_no_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("modes.json");
+    let model = root("models/station_small.toml");
+    let solve = |damped: bool| {
+        let mut args = vec!["-q", "modes", model.as_str(), "--count", "10"];
+        if damped {
+            args.push("--damped");
+        }
+        dashpot()
+            .args(args)
+            .args(["--max-restarts", "0", "--json"])
+            .arg(&json)
+            .run()
+    };
+    solve(true)
+        .refused(&[
+            "the damped-mode solve did not converge within 0 restarts (--max-restarts)",
+            "modes.json not written",
+        ])
+        .no_panic();
+    assert_eq!(cli_common::file_names(dir.path()), Vec::<String>::new());
+    // an earlier result stays as it was
+    std::fs::write(&json, "{\"earlier\": true}\n").unwrap();
+    for damped in [true, false] {
+        solve(damped)
+            .refused(&["did not converge", "0 restarts"])
+            .no_panic();
+        assert_eq!(
+            std::fs::read_to_string(&json).unwrap(),
+            "{\"earlier\": true}\n",
+            "damped: {damped}"
+        );
+        assert_eq!(cli_common::file_names(dir.path()), vec!["modes.json"]);
+    }
+    // with the default budget the same request succeeds and writes it
+    dashpot()
+        .args([
+            "-q",
+            "modes",
+            model.as_str(),
+            "--count",
+            "10",
+            "--damped",
+            "--json",
+        ])
+        .arg(&json)
+        .run()
+        .ok();
+    assert_eq!(read_json(&json)["modes"].as_array().unwrap().len(), 10);
+}

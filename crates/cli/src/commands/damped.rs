@@ -80,20 +80,32 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         &QepParams {
             n_modes: count,
             rigid_body,
+            max_restarts: args
+                .max_restarts
+                .unwrap_or(QepParams::default().max_restarts),
             ..Default::default()
         },
     )
     .with_context(|| format!("{}: damped-mode solve failed", args.model.display()))?;
     print_table(&result);
-    if let Some(path) = &args.json {
-        write_json(path, &result, controller_dof)?;
-    }
+    // a solve that ran out of restarts is a failure: no JSON at all (a
+    // document of the modes that did converge replaced the last good one
+    // and looked like a result to whoever read it without the exit code)
     if result.info.status == QepStatus::MaxRestarts {
         bail!(
-            "the damped-mode solve did not converge: only {} of {} modes met the tolerance",
+            "{}: the damped-mode solve did not converge within {} restarts (--max-restarts): only {} of {} modes met the tolerance{}",
+            args.model.display(),
+            result.info.restarts,
             result.modes.len(),
-            count
+            count,
+            match &args.json {
+                Some(path) => format!("; {} not written", path.display()),
+                None => String::new(),
+            }
         );
+    }
+    if let Some(path) = &args.json {
+        write_json(path, &result, controller_dof)?;
     }
     Ok(())
 }

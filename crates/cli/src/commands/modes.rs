@@ -68,6 +68,11 @@ pub struct ModesArgs {
     /// Lanczos block size.
     #[arg(long, value_name = "B", default_value_t = ModalParams::default().block)]
     pub block: usize,
+    /// Restart budget of the solver (default 100 per Lanczos run; 200 with
+    /// --damped): a solve that has not converged within it fails, and
+    /// writes no file.
+    #[arg(long, value_name = "N")]
+    pub max_restarts: Option<usize>,
     /// Close the loop with this controller spec (needs --damped).
     #[arg(long, value_name = "CTRL.toml", requires = "damped")]
     pub controller: Option<PathBuf>,
@@ -111,6 +116,9 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         min_freq: args.min_freq,
         max_freq: args.max_freq,
         block: args.block,
+        max_restarts: args
+            .max_restarts
+            .unwrap_or(ModalParams::default().max_restarts),
         progress: spinner.as_ref().map(spinner_progress),
         ..Default::default()
     };
