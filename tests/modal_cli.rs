@@ -406,3 +406,71 @@ fn the_first_flexible_eigenvalue_printed_is_a_true_one_or_none() {
         }
     }
 }
+
+/// `modes --vtu` stopped by a signal while it writes the new shapes
+/// leaves the set an earlier run wrote as it was, and no temporary file.
+/// Before, each new shape replaced the old one as soon as it was written
+/// and the interrupted run then removed what it had written: the old
+/// `mode-001.vtu`, … were gone, and `mode.pvd` named missing files. The
+/// process is stopped (SIGSTOP) as soon as its first shape is being
+/// written, sent SIGTERM, and continued, so the signal lands mid-set.
+#[cfg(unix)]
+#[test]
+fn an_interrupted_shape_export_keeps_the_earlier_set() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let shapes = dir.path().join("shapes");
+    std::fs::create_dir(&shapes).unwrap();
+    // the earlier run's set, marked so that a replacement shows
+    let earlier: Vec<String> = (1..=3)
+        .map(|k| format!("mode-{k:03}.vtu"))
+        .chain(["mode.pvd".to_string(), "modes.json".to_string()])
+        .collect();
+    for name in &earlier {
+        cli_common::write(&shapes, name, &format!("earlier {name}\n"));
+    }
+    let mut child = dashpot()
+        .current_dir(&shapes)
+        .args(["-q", "modes", &model(), "--count", "60"])
+        .args(["--vtu", "mode", "--json", "modes.json"])
+        .spawn_quiet();
+    let pid = child.id().to_string();
+    let first = shapes.join(format!(".mode-001.vtu.tmp-{pid}"));
+    let replaced = || {
+        std::fs::read_to_string(shapes.join("mode-001.vtu")).ok()
+            != Some("earlier mode-001.vtu\n".to_string())
+    };
+    let t0 = Instant::now();
+    while !first.exists() && !replaced() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no {first:?}");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let signal = |sig: &str| {
+        let sent = std::process::Command::new("kill")
+            .args([sig, &pid])
+            .status()
+            .unwrap();
+        assert!(sent.success(), "kill {sig}");
+    };
+    signal("-STOP");
+    signal("-TERM");
+    signal("-CONT");
+    let status = child.wait().unwrap();
+    assert_eq!(status.signal(), Some(15), "{status:?}");
+    let mut want = earlier.clone();
+    want.sort();
+    assert_eq!(
+        cli_common::file_names(&shapes),
+        want,
+        "the earlier set, and no temporary"
+    );
+    for name in &earlier {
+        assert_eq!(
+            std::fs::read_to_string(shapes.join(name)).unwrap(),
+            format!("earlier {name}\n"),
+            "{name} was replaced"
+        );
+    }
+}

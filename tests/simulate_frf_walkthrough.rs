@@ -176,34 +176,42 @@ fn a_terminated_mode_shape_export_leaves_nothing_behind() {
     use std::os::unix::process::ExitStatusExt;
     use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
-    // 20 shapes of the medium station (~2 MB each, written and synced one
-    // by one): the signal lands once the first is there
+    // 60 shapes of the small station, written to temporary names and
+    // renamed into place together: the run is stopped (SIGSTOP) once the
+    // first is there, sent SIGTERM and continued, so the signal lands
+    // mid-set
     let mut child = cli_common::dashpot()
         .current_dir(dir.path())
         .args([
             "-q",
             "modes",
-            &workspace("models/station_medium.toml"),
+            &workspace("models/station_small.toml"),
             "--count",
-            "20",
+            "60",
             "--vtu",
             "shapes/mode",
             "--json",
             "modes.json",
         ])
         .spawn_quiet();
-    let first = dir.path().join("shapes").join("mode-001.vtu");
+    let pid = child.id().to_string();
+    let first = dir
+        .path()
+        .join("shapes")
+        .join(format!(".mode-001.vtu.tmp-{pid}"));
     let t0 = Instant::now();
     while !first.exists() {
         assert!(t0.elapsed() < Duration::from_secs(300), "no {first:?}");
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(Duration::from_millis(1));
     }
-    let killed = std::process::Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    for sig in ["-STOP", "-TERM", "-CONT"] {
+        let sent = std::process::Command::new("kill")
+            .args([sig, &pid])
+            .status()
+            .unwrap();
+        assert!(sent.success(), "kill {sig}");
+    }
     let status = child.wait().unwrap();
     assert_eq!(status.signal(), Some(15), "{status:?}");
     let left = file_names(dir.path());

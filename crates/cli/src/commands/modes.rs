@@ -138,18 +138,86 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         result.completeness.above_eigenvalue > 0.0,
     );
     // from here on Ctrl-C (or SIGTERM, SIGHUP) stops the writes between
-    // two files and the shapes written are removed (crate::signals): a
-    // set of FILE-001.vtu, … without its FILE.pvd, and a temporary file of
-    // the shape being written, were left behind. The shapes go first, so
-    // an interrupted or failed set leaves no new JSON either.
+    // two files (crate::signals). Every file goes to a temporary name
+    // first (the shapes, the .pvd, the JSON) and only when all are
+    // complete, with no signal caught, are they renamed into place: an
+    // interrupted or failed run removes its temporaries and leaves the
+    // files of an earlier run as they were (it used to replace them one by
+    // one and then remove the replacements, losing the old set).
     let _catch = crate::signals::catch();
-    if let Some(out) = &shapes {
-        out.write(&mesh, &sys.dofs, &result)?;
-    }
-    if let Some(path) = &args.json {
-        write_json(path, &result, &part, &check, &sys.dofs)?;
+    let mut staged = Staged::default();
+    let prepared = (|| {
+        let mut shape_count = None;
+        if let Some(out) = &shapes {
+            out.stage(&mesh, &sys.dofs, &result, &mut staged)?;
+            shape_count = Some(result.modes.len());
+        }
+        if let Some(path) = &args.json {
+            let tmp = dashpot_core::atomic::temp_path(path);
+            staged.files.push((tmp.clone(), path.clone()));
+            write_json(&tmp, path, &result, &part, &check, &sys.dofs)?;
+        }
+        if let Some(sig) = crate::signals::received() {
+            bail!(
+                "interrupted by signal {sig} before the output was complete: nothing written (the files of an earlier run are as they were)"
+            );
+        }
+        Ok(shape_count)
+    })();
+    let shape_count = match prepared {
+        Ok(n) => n,
+        Err(e) => {
+            staged.discard();
+            return Err(e);
+        }
+    };
+    staged.commit()?;
+    if let (Some(out), Some(n)) = (&shapes, shape_count) {
+        eprintln!(
+            "wrote {n} mode shape(s) and {}",
+            out.path.with_extension("pvd").display()
+        );
     }
     Ok(())
+}
+
+/// Files written under temporary names, to be renamed into place together
+/// ([`Staged::commit`]) or removed ([`Staged::discard`]), and the folders
+/// made for them.
+#[derive(Default)]
+struct Staged {
+    /// `(temporary, final)` in the order of writing.
+    files: Vec<(PathBuf, PathBuf)>,
+    /// Folders made, outermost first.
+    made: Vec<PathBuf>,
+}
+
+impl Staged {
+    /// Removes the temporaries and the folders made (innermost first;
+    /// `remove_dir` leaves a folder someone filled).
+    fn discard(&self) {
+        for (tmp, _) in &self.files {
+            let _ = std::fs::remove_file(tmp);
+        }
+        for d in self.made.iter().rev() {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+
+    /// Renames every temporary into place (signals are not checked any
+    /// more: the output is complete). A rename that fails removes the
+    /// temporaries not yet renamed.
+    fn commit(self) -> anyhow::Result<()> {
+        for (i, (tmp, path)) in self.files.iter().enumerate() {
+            if let Err(e) = std::fs::rename(tmp, path) {
+                for (rest, _) in &self.files[i..] {
+                    let _ = std::fs::remove_file(rest);
+                }
+                bail!("{}: cannot write: {e}", path.display());
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Refuses, by its option and before the model is read, a request the
@@ -328,7 +396,10 @@ fn report_mechanisms(check: &RigidBodyCheck, map: &DofMap, above_zero: bool) {
     }
 }
 
+/// Writes the modal JSON to `dest` (a temporary name of `path`, which
+/// the messages name).
 fn write_json(
+    dest: &Path,
     path: &Path,
     r: &ModalResult,
     part: &Participation,
@@ -380,7 +451,7 @@ fn write_json(
             "mechanisms": mechanisms,
         },
     });
-    dashpot_core::atomic::write_atomic(path, |w| {
+    dashpot_core::atomic::write_atomic(dest, |w| {
         serde_json::to_writer_pretty(&mut *w, &doc)?;
         std::io::Write::write_all(w, b"\n")
     })
@@ -465,43 +536,15 @@ impl ShapeOutput {
         })
     }
 
-    /// Makes the missing folders and writes the shapes and the `.pvd`; on
-    /// any error the files written and the folders made are removed.
-    fn write(&self, mesh: &dashpot_fem::Mesh, map: &DofMap, r: &ModalResult) -> anyhow::Result<()> {
-        let mut made: Vec<PathBuf> = Vec::new();
-        let mut written: Vec<PathBuf> = Vec::new();
-        let result = self.write_into(mesh, map, r, &mut made, &mut written);
-        if result.is_err() {
-            for f in &written {
-                let _ = std::fs::remove_file(f);
-            }
-            // innermost first; remove_dir leaves a folder someone filled
-            for d in made.iter().rev() {
-                let _ = std::fs::remove_dir(d);
-            }
-        }
-        result
-    }
-
-    /// The error that stops the writes once a signal was caught, after
-    /// `done` of `total` shapes.
-    fn interrupted(&self, done: usize, total: usize) -> anyhow::Result<()> {
-        match crate::signals::received() {
-            Some(sig) => bail!(
-                "--vtu {}: interrupted by signal {sig} after {done} of {total} mode shapes: nothing written (the shapes written so far and the folders made are removed)",
-                self.path.display()
-            ),
-            None => Ok(()),
-        }
-    }
-
-    fn write_into(
+    /// Makes the missing folders and writes the shapes and the `.pvd`
+    /// under temporary names, recorded in `staged` (the caller renames
+    /// them into place, or removes them and the folders made).
+    fn stage(
         &self,
         mesh: &dashpot_fem::Mesh,
         map: &DofMap,
         r: &ModalResult,
-        made: &mut Vec<PathBuf>,
-        written: &mut Vec<PathBuf>,
+        staged: &mut Staged,
     ) -> anyhow::Result<()> {
         let missing: Vec<&Path> = self
             .dir
@@ -516,27 +559,40 @@ impl ShapeOutput {
                     d.display()
                 )
             })?;
-            made.push(d.to_path_buf());
+            staged.made.push(d.to_path_buf());
         }
         let mut entries = Vec::with_capacity(r.modes.len());
         for m in &r.modes {
             self.interrupted(entries.len(), r.modes.len())?;
             let file = self.dir.join(format!("{}-{:03}.vtu", self.stem, m.index));
+            let tmp = dashpot_core::atomic::temp_path(&file);
+            staged.files.push((tmp.clone(), file.clone()));
             let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
-            dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &file)
-                .context("cannot write a mode shape")?;
-            written.push(file.clone());
+            dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &tmp)
+                .with_context(|| format!("{}: cannot write a mode shape", file.display()))?;
             entries.push((m.index as f64, file));
         }
         self.interrupted(entries.len(), r.modes.len())?;
+        // the collection names the final files (relative to its folder,
+        // which its temporary shares)
         let pvd = self.path.with_extension("pvd");
-        dashpot_io::vtu::write_pvd_file(&entries, &pvd)
-            .context("cannot write the mode-shape collection")?;
-        eprintln!(
-            "wrote {} mode shape(s) and {}",
-            entries.len(),
-            pvd.display()
-        );
+        let tmp = dashpot_core::atomic::temp_path(&pvd);
+        staged.files.push((tmp.clone(), pvd.clone()));
+        dashpot_io::vtu::write_pvd_file(&entries, &tmp).with_context(|| {
+            format!("{}: cannot write the mode-shape collection", pvd.display())
+        })?;
         Ok(())
+    }
+
+    /// The error that stops the writes once a signal was caught, after
+    /// `done` of `total` shapes.
+    fn interrupted(&self, done: usize, total: usize) -> anyhow::Result<()> {
+        match crate::signals::received() {
+            Some(sig) => bail!(
+                "--vtu {}: interrupted by signal {sig} after {done} of {total} mode shapes: nothing written (the shapes written so far and the folders made are removed; the files of an earlier run are as they were)",
+                self.path.display()
+            ),
+            None => Ok(()),
+        }
     }
 }
