@@ -433,3 +433,60 @@ fn one_point_is_the_from_frequency_alone() {
     .refused(&["--from 0: need 0 < from"])
     .no_panic();
 }
+
+/// A grid reaching above 10¹⁵ Hz is refused by the option that sets its
+/// top, with the accepted range, before the model is read (the model
+/// here does not exist). Before, `--to 1e300` made ω² infinite and the
+/// first factorization called the model "numerically singular"; 10¹⁵ Hz
+/// itself is still accepted.
+#[test]
+fn a_frequency_whose_dynamic_stiffness_overflows_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = [
+        "frf",
+        "nowhere.toml",
+        "--input",
+        "1:ux",
+        "--output",
+        "1:ux",
+        "--json",
+        "h.json",
+    ];
+    for (extra, says) in [
+        (
+            &["--to", "1e300"][..],
+            "--to 1e300: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &["--to", "2e15"][..],
+            "--to 2e15: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &["--from", "1e200", "--points", "1"][..],
+            "--from 1e200: frequencies up to 1e15 Hz are accepted",
+        ),
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        let out = dashpot(dir.path(), &args).refused(&[says, "ω²"]).no_panic();
+        assert!(!out.stderr.contains("singular"), "{}", out.stderr);
+        assert!(
+            !out.stderr.contains("nowhere.toml"),
+            "model read: {}",
+            out.stderr
+        );
+        assert!(
+            !dir.path().join("h.json").exists(),
+            "{extra:?} wrote h.json"
+        );
+    }
+    // the bound itself is a valid grid top
+    let model = workspace("models/paper_example1.toml");
+    dashpot(
+        dir.path(),
+        &[
+            "frf", &model, "--input", "1:ux", "--output", "1:ux", "--from", "1e14", "--to", "1e15",
+            "--points", "3",
+        ],
+    )
+    .ok();
+}

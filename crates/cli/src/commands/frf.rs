@@ -39,6 +39,18 @@ pub enum Method {
 /// `report --frf-points` and `tune --check-points`).
 const MAX_POINTS: usize = 100_000;
 
+/// Highest frequency of the grid (Hz). At `--to 1e300` ω² overflowed to
+/// infinity and the first LDLᵀ of `K − ω²M + jωD` reported the model as
+/// "numerically singular". ω² itself is finite up to about 2·10¹⁵³ Hz,
+/// but `ω²·M`, the products of the factorization and the squared norms
+/// of its error estimate overflow long before, by the size of the mass
+/// entries. 10¹⁵ Hz keeps ω² ≈ 4·10³¹: its square (≈ 1.6·10⁶³) and its
+/// products with any mass or stiffness entry of a physical model in any
+/// unit system leave more than 200 decades below overflow; and it lies
+/// beyond every vibration a continuum structural model describes (optical
+/// frequencies), so no meaningful grid is refused.
+const MAX_HZ: f64 = 1e15;
+
 /// Arguments of `dashpot frf`.
 #[derive(Debug, Args)]
 #[command(after_long_help = "\
@@ -99,7 +111,7 @@ pub struct FrfArgs {
     /// Lowest frequency of the log grid (Hz).
     #[arg(long, value_name = "HZ", default_value_t = 0.01)]
     pub from: f64,
-    /// Highest frequency of the log grid (Hz).
+    /// Highest frequency of the log grid (Hz), at most 1e15.
     #[arg(long, value_name = "HZ", default_value_t = 10.0)]
     pub to: f64,
     /// Number of frequencies, 1 to 100000 (1: --from alone).
@@ -383,6 +395,20 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             "--from {} --to {}: need 0 < from < to (Hz)",
             args.from,
             args.to
+        );
+    }
+    // the grid's top (--from alone with one point), checked before the model
+    // is read, by the option that set it
+    let (flag, top) = if args.points == 1 {
+        ("--from", args.from)
+    } else {
+        ("--to", args.to)
+    };
+    if top > MAX_HZ {
+        bail!(
+            "{flag} {top:e}: frequencies up to {MAX_HZ:e} Hz are accepted; above that ω² (ω = 2π·f) \
+             overflows double precision or ω²M swamps K in K − ω²M + jωD, and the response is \
+             meaningless"
         );
     }
     if !(1..=MAX_POINTS).contains(&args.points) {
