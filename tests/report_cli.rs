@@ -88,6 +88,10 @@ fn report_on_the_small_station_writes_a_consistent_self_contained_page() {
         .map(|r| r["damping_ratio"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
     let closed = data["closed_loop"]["rows"].as_array().unwrap();
+    // --modes 12 (the default): the free body's six rigid-body modes and
+    // exactly twelve flexible ones
+    assert_eq!(kinds(open), (6, 12), "open loop");
+    assert_eq!(kinds(closed).1, 12, "closed loop");
     for r in closed.iter().filter(|r| r["kind"] == "elastic") {
         assert!(r["damping_ratio"].as_f64().unwrap() >= 0.5 * min_open);
     }
@@ -136,4 +140,58 @@ fn a_report_whose_markdown_path_fails_writes_no_file() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// The rigid-body rows and the others (flexible: elastic or overdamped)
+/// of a report's mode table.
+fn kinds(rows: &[serde_json::Value]) -> (usize, usize) {
+    let rigid = rows.iter().filter(|r| r["kind"] == "rigid_body").count();
+    (rigid, rows.len() - rigid)
+}
+
+/// `--modes N` tabulates exactly N flexible modes whatever the number of
+/// zero-frequency modes: none for a chain held to the ground, one for a
+/// free chain (its translation). Before, the solve asked for N + 6 modes
+/// (the six of a free body): the clamped chain's tables held N + 6
+/// flexible modes, the free chain's N + 5.
+#[test]
+fn the_tables_hold_exactly_the_flexible_modes_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let ctrl = workspace("models/controllers/paper_example2.toml");
+    for (name, ground, zero) in [("clamped", true, 0), ("free", false, 1)] {
+        let mut spec = String::from("[chain]\nmasses = [1.0, 2.0, 1.0, 3.0, 1.0, 2.0, 1.0, 1.5]\n");
+        if ground {
+            spec.push_str("[[chain.link]]\na = 1\nk = 1.0\n");
+        }
+        for i in 1..8 {
+            spec.push_str(&format!(
+                "[[chain.link]]\na = {i}\nb = {}\nk = {}\nc = 0.01\n",
+                i + 1,
+                1.0 + 0.5 * i as f64
+            ));
+        }
+        let model = cli_common::write(dir.path(), &format!("{name}.toml"), &spec);
+        let json = dir.path().join(format!("{name}.json"));
+        dashpot()
+            .current_dir(dir.path())
+            .args(["--quiet", "report"])
+            .arg(&model)
+            .args(["--controller", &ctrl, "--modes", "3", "--json"])
+            .arg(&json)
+            .args(["-o", &format!("{name}.html")])
+            .run()
+            .ok()
+            .no_panic();
+        let data = cli_common::read_json(&json);
+        let open = data["open_loop"]["rows"].as_array().unwrap();
+        assert_eq!(kinds(open), (zero, 3), "{name}: open loop {open:?}");
+        let closed = data["closed_loop"]["rows"].as_array().unwrap();
+        assert_eq!(kinds(closed).1, 3, "{name}: closed loop {closed:?}");
+        // the Sturm proof covers exactly the rows shown
+        let completeness = data["open_loop"]["completeness"].as_str().unwrap();
+        assert!(
+            completeness.contains(&format!("found {} of {} ", zero + 3, zero + 3)),
+            "{name}: {completeness}"
+        );
+    }
 }

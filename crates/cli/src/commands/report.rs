@@ -158,13 +158,14 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     // open loop: undamped modes K φ = λ M φ with the Sturm proof; modal
     // damping ratios ζ = φᵀDφ / (2ω) (exact for proportional damping)
     let t = Instant::now();
-    let rigid_expected = 6usize;
-    let open = dashpot_modal::solve(
-        &plant.K,
-        &plant.M,
-        &ModalParams::lowest(args.modes + rigid_expected),
-    )
-    .context("open-loop modal solve")?;
+    // --modes counts flexible modes, so the solve asks for them plus the
+    // model's zero-frequency modes: the geometric rigid motions its
+    // stiffness annihilates (none when clamped, six for a free body), and,
+    // when the solve finds more zero modes than those (a mechanism), once
+    // more with the count it found. A fixed six (the free body's) put six
+    // flexible modes too many in the tables of a clamped model.
+    let free_motions = super::damped::rigid_null_vectors(&mesh, &plant.dofs, &plant)?.len();
+    let open = open_loop_modes(&plant, args.modes, free_motions)?;
     timings.push(("open-loop modes".into(), t.elapsed().as_secs_f64()));
     let mut dphi = vec![0.0; plant.n()];
     let open_rows: Vec<ModeRow> = open
@@ -207,15 +208,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     // the rigid motions the controller leaves free, deflated exactly (as
     // `dashpot modes --damped` does): their poles come out at λ = 0
     let rigid_body = super::damped::rigid_null_vectors(&mesh, &plant.dofs, &closed)?;
-    let qep = damped_modes(
-        &closed,
-        &QepParams {
-            n_modes: args.modes + rigid_expected,
-            rigid_body,
-            ..Default::default()
-        },
-    )
-    .context("closed-loop damped modes")?;
+    let qep = closed_loop_modes(&closed, args.modes, rigid_body)?;
     timings.push(("closed-loop damped modes".into(), t.elapsed().as_secs_f64()));
     let flexible_open: Vec<&ModeRow> = open_table
         .rows
@@ -232,7 +225,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         // resolved in double precision), is a rigid-body motion the
         // controller does not hold; a real pole is an overdamped
         // (controller) mode
-        let kind = if m.rigid_body || m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate {
+        let kind = if is_rigid_pole(m) {
             ModeKind::RigidBody
         } else if m.kind == QepModeKind::Real {
             ModeKind::Overdamped
@@ -405,6 +398,80 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         args.output.display()
     );
     Ok(())
+}
+
+/// The lowest `flexible` flexible modes of the plant and every zero mode
+/// below them: `flexible + zero` modes, `zero` the zero-frequency modes
+/// expected (`free_motions`), raised to the count the solve finds when
+/// that is more (a mechanism).
+fn open_loop_modes(
+    plant: &SecondOrderSystem,
+    flexible: usize,
+    free_motions: usize,
+) -> anyhow::Result<dashpot_modal::ModalResult> {
+    let mut zero = free_motions;
+    loop {
+        let open = dashpot_modal::solve(&plant.K, &plant.M, &ModalParams::lowest(flexible + zero))
+            .context("open-loop modal solve")?;
+        // the wanted flexible modes, or every mode of the model; otherwise
+        // `rigid_body_modes > zero` (a mechanism): ask again for more
+        let found = open.modes.len();
+        if found - open.rigid_body_modes >= flexible
+            || found < flexible + zero
+            || found >= open.info.rank_bound
+        {
+            return Ok(open);
+        }
+        zero = open.rigid_body_modes;
+    }
+}
+
+/// A closed-loop pole at λ = 0: a deflated rigid motion, `|λ|` below
+/// 1 mHz, or within its error estimate of 0 (not resolved in double
+/// precision): a rigid-body motion the controller does not hold.
+fn is_rigid_pole(m: &dashpot_frequency::DampedMode) -> bool {
+    m.rigid_body || m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate
+}
+
+/// The lowest `flexible` closed-loop modes that are not rigid-body poles
+/// ([`is_rigid_pole`]) and the rigid-body poles below them: the deflated
+/// rigid motions `rigid_body` come out as that many poles at λ = 0, and
+/// when other poles are rigid too (a mechanism the controller leaves
+/// free), the solve is repeated for as many more.
+fn closed_loop_modes(
+    closed: &SecondOrderSystem,
+    flexible: usize,
+    rigid_body: Vec<Vec<f64>>,
+) -> anyhow::Result<dashpot_frequency::qep::QepResult> {
+    let mut zero = rigid_body.len();
+    loop {
+        let mut qep = damped_modes(
+            closed,
+            &QepParams {
+                n_modes: flexible + zero,
+                rigid_body: rigid_body.clone(),
+                ..Default::default()
+            },
+        )
+        .context("closed-loop damped modes")?;
+        let rigid = qep.modes.iter().filter(|m| is_rigid_pole(m)).count();
+        // enough flexible modes, or no more to be had; otherwise `rigid >
+        // zero`: ask again for more
+        if qep.modes.len() - rigid >= flexible || qep.modes.len() < flexible + zero {
+            // at most `flexible` modes that are not rigid (a conjugate
+            // pair counts once already)
+            let mut kept = 0;
+            qep.modes.retain(|m| {
+                if is_rigid_pole(m) {
+                    return true;
+                }
+                kept += 1;
+                kept <= flexible
+            });
+            return Ok(qep);
+        }
+        zero = rigid;
+    }
 }
 
 /// The closed loop with the plant's actuator and sensor matrices padded by
