@@ -100,6 +100,25 @@ fn damped_option_combinations_are_refused_with_a_message() {
     ])
     .refused(&["--count"])
     .no_panic();
+    // --block sizes the undamped Lanczos blocks; TOAR has none (it was
+    // ignored in silence), refused before the model is read
+    let r = run(["modes", "nowhere.toml", "--damped", "--block", "4"])
+        .refused(&[
+            "--block 4: applies to the undamped Lanczos solver",
+            "--damped uses TOAR",
+        ])
+        .no_panic();
+    assert!(!r.stderr.contains("nowhere.toml"), "{}", r.stderr);
+    // its default is no option given
+    run([
+        "-q",
+        "modes",
+        &root("models/paper_example1.toml"),
+        "--damped",
+        "--count",
+        "1",
+    ])
+    .ok();
 }
 
 /// The free-floating small station closed with the bundled controller

@@ -490,3 +490,111 @@ fn a_frequency_whose_dynamic_stiffness_overflows_is_refused_by_name() {
     )
     .ok();
 }
+
+/// An option the chosen method does not use is refused when given,
+/// naming the option, the method it applies to and the method chosen,
+/// before the model is read (the model here does not exist). Before,
+/// `--tol`, `--max-points` and `--modes` were ignored in silence by the
+/// direct method (the default), `--tol` and `--max-points` by fast and
+/// both, `--modes` by krylov. Their defaults, and each option with its
+/// own method, are accepted.
+#[test]
+fn an_option_the_method_does_not_use_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = [
+        "frf",
+        "nowhere.toml",
+        "--input",
+        "1:ux",
+        "--output",
+        "1:ux",
+        "--json",
+        "h.json",
+    ];
+    for (extra, says) in [
+        (
+            &["--tol", "1e-3"][..],
+            &[
+                "--tol 0.001: applies to --method krylov",
+                "--method direct (the default)",
+            ][..],
+        ),
+        (
+            &["--max-points", "5"][..],
+            &[
+                "--max-points 5: applies to --method krylov",
+                "--method direct (the default)",
+            ],
+        ),
+        (
+            &["--modes", "3"][..],
+            &[
+                "--modes 3: applies to --method fast and both",
+                "--method direct (the default)",
+            ],
+        ),
+        (
+            &["--method", "direct", "--modes", "3"][..],
+            &[
+                "--modes 3: applies to --method fast and both",
+                "--method direct factors",
+            ],
+        ),
+        (
+            &["--method", "fast", "--tol", "1e-3"][..],
+            &[
+                "--tol 0.001: applies to --method krylov",
+                "--method fast projects",
+            ],
+        ),
+        (
+            &["--method", "both", "--max-points", "5"][..],
+            &[
+                "--max-points 5: applies to --method krylov",
+                "--method both runs",
+            ],
+        ),
+        (
+            &["--method", "krylov", "--modes", "3"][..],
+            &[
+                "--modes 3: applies to --method fast and both",
+                "--method krylov builds",
+            ],
+        ),
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        let out = dashpot(dir.path(), &args).refused(says).no_panic();
+        assert!(
+            !out.stderr.contains("nowhere.toml"),
+            "model read: {}",
+            out.stderr
+        );
+        assert!(
+            !dir.path().join("h.json").exists(),
+            "{extra:?} wrote h.json"
+        );
+    }
+    // each with its own method gets as far as reading the model
+    for extra in [
+        &["--method", "krylov", "--tol", "1e-3", "--max-points", "5"][..],
+        &["--method", "fast", "--modes", "3"],
+        &["--method", "both", "--modes", "3"],
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        dashpot(dir.path(), &args)
+            .refused(&["nowhere.toml: cannot read"])
+            .no_panic();
+    }
+    // and the defaults never count as given
+    let model = workspace("models/paper_example1.toml");
+    for method in ["direct", "fast", "krylov", "both"] {
+        dashpot(
+            dir.path(),
+            &[
+                "frf", &model, "--input", "1:ux", "--output", "1:ux", "--points", "3", "--method",
+                method,
+            ],
+        )
+        .ok();
+    }
+}

@@ -3,6 +3,7 @@
 use clap::{CommandFactory, FromArgMatches};
 
 pub mod commands;
+pub mod given;
 pub mod memory;
 pub mod model;
 pub mod output;
@@ -13,6 +14,7 @@ pub mod signals;
 pub fn run() -> anyhow::Result<()> {
     signals::default_sigpipe();
     let matches = command().get_matches();
+    given::record(&matches);
     let cli = commands::Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     init_logging(cli.global.verbose, cli.global.quiet);
     if let Some(threads) = cli.global.threads {

@@ -120,13 +120,14 @@ pub struct FrfArgs {
     /// How to compute the response.
     #[arg(long, value_enum, default_value_t = Method::Direct)]
     pub method: Method,
-    /// Undamped modes in the fast method's basis (rigid-body modes count).
+    /// With --method fast or both: the undamped modes in the fast method's
+    /// basis (rigid-body modes count).
     #[arg(long, value_name = "N", default_value_t = 40)]
     pub modes: usize,
-    /// Krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
+    /// With --method krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
     #[arg(long, value_name = "T", default_value_t = 1e-6)]
     pub tol: f64,
-    /// Krylov: cap on the number of expansion points (factorizations), 1 to
+    /// With --method krylov: cap on the number of expansion points (factorizations), 1 to
     /// 100000.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub max_points: usize,
@@ -374,6 +375,59 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
     }
 }
 
+/// Refuses an option given on the command line that the chosen method
+/// does not use (it was ignored silently: `--tol 1e-9` with the default
+/// direct method looked like a tighter result); defaults are not options
+/// given.
+fn refuse_unused_options(args: &FrfArgs) -> anyhow::Result<()> {
+    use crate::given::given;
+    let name = args.method.to_possible_value().map_or_else(
+        || format!("{:?}", args.method),
+        |v| v.get_name().to_string(),
+    );
+    let chosen = if given("method") {
+        format!("--method {name}")
+    } else {
+        format!("--method {name} (the default)")
+    };
+    let does = match args.method {
+        Method::Direct => "factors P(jω) at each frequency: no tolerance, expansion points or modal basis",
+        Method::Fast => "projects on a fixed basis of --modes modes and residual vectors: no tolerance or expansion points",
+        Method::Both => "runs direct and fast: no tolerance or expansion points",
+        Method::Krylov => "builds its basis from expansion points, not from modes",
+    };
+    let krylov = args.method == Method::Krylov;
+    let modal = matches!(args.method, Method::Fast | Method::Both);
+    for (id, flag, value, applies, used) in [
+        (
+            "tol",
+            "--tol",
+            args.tol.to_string(),
+            "--method krylov (its residual target)",
+            krylov,
+        ),
+        (
+            "max_points",
+            "--max-points",
+            args.max_points.to_string(),
+            "--method krylov (its cap on expansion points)",
+            krylov,
+        ),
+        (
+            "modes",
+            "--modes",
+            args.modes.to_string(),
+            "--method fast and both (the modes in the basis)",
+            modal,
+        ),
+    ] {
+        if given(id) && !used {
+            bail!("{flag} {value}: applies to {applies}; {chosen} {does}");
+        }
+    }
+    Ok(())
+}
+
 /// Runs `dashpot frf`.
 pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
@@ -429,6 +483,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             args.max_points
         );
     }
+    refuse_unused_options(args)?;
     if args.compare && args.method == Method::Direct {
         bail!(
             "--compare with --method direct: --compare checks an approximate method \

@@ -65,7 +65,7 @@ pub struct ModesArgs {
     /// cannot be written is refused before the solve.
     #[arg(long, value_name = "FILE")]
     pub vtu: Option<PathBuf>,
-    /// Lanczos block size.
+    /// Lanczos block size (undamped modes; not with --damped).
     #[arg(long, value_name = "B", default_value_t = ModalParams::default().block)]
     pub block: usize,
     /// Restart budget of the solver (default 100 per Lanczos run; 200 with
@@ -88,6 +88,12 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     crate::output::check_file_opt("--json", args.json.as_deref())?;
     crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
     if args.damped {
+        if crate::given::given("block") {
+            bail!(
+                "--block {}: applies to the undamped Lanczos solver (its block size); --damped uses TOAR, one vector per step",
+                args.block
+            );
+        }
         return super::damped::run(args);
     }
     check_request(args)?;
