@@ -13,7 +13,12 @@ pub enum ModalError {
     /// A factorization, dimension or structure error from the core crate.
     #[error(transparent)]
     Core(#[from] CoreError),
-    /// The request itself is inconsistent (negative count, empty band, …).
+    /// The request itself is inconsistent (a count of 0, an empty band,
+    /// …): [`crate::params::check_params`], with the field it refused.
+    #[error("invalid modal request: {0}")]
+    Request(#[from] crate::params::ParamError),
+    /// The request cannot be served for this model (a shift above the
+    /// spectrum), or an internal inconsistency.
     #[error("invalid modal request: {0}")]
     Params(String),
     /// `M` has no mass at all.

@@ -53,6 +53,9 @@ pub use analysis::{
 };
 pub use error::{ModalError, Result};
 pub use operator::{ShiftInvert, ShiftedPencil};
-pub use params::{Completeness, Conditioning, ModalInfo, ModalParams, ModalResult, Mode, Timing};
+pub use params::{
+    check_params, Completeness, Conditioning, ModalInfo, ModalParams, ModalResult, Mode,
+    ParamError, ParamField, Timing,
+};
 pub use progress::{ModalEvent, Progress};
 pub use solve::solve;

@@ -105,6 +105,110 @@ impl ModalParams {
     }
 }
 
+/// A field of [`ModalParams`] that [`check_params`] refused.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ParamField {
+    /// [`ModalParams::count`].
+    Count,
+    /// [`ModalParams::min_freq`].
+    MinFreq,
+    /// [`ModalParams::max_freq`].
+    MaxFreq,
+    /// `min_freq` and `max_freq` together (an empty band).
+    Band,
+    /// [`ModalParams::tol`].
+    Tol,
+    /// [`ModalParams::block`].
+    Block,
+    /// [`ModalParams::slice_modes`].
+    SliceModes,
+    /// [`ModalParams::shift`].
+    Shift,
+}
+
+impl ParamField {
+    /// The field's name in messages (`min-freq`, `block`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ParamField::Count => "count",
+            ParamField::MinFreq => "min-freq",
+            ParamField::MaxFreq => "max-freq",
+            ParamField::Band => "min-freq/max-freq",
+            ParamField::Tol => "tol",
+            ParamField::Block => "block",
+            ParamField::SliceModes => "slice_modes",
+            ParamField::Shift => "shift",
+        }
+    }
+}
+
+/// What [`check_params`] found wrong with a request: the field, its
+/// value(s) as the solver names them, and the reason, which names
+/// neither, so that a caller with its own names for the fields (the CLI's
+/// options) can say `--count 0: ask for at least 1 mode`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{shown}: {reason}")]
+pub struct ParamError {
+    pub field: ParamField,
+    /// The field and its value: `count 0`, `min-freq 1 Hz, max-freq 0.5 Hz`.
+    pub shown: String,
+    /// Why it is refused: `ask for at least 1 mode`.
+    pub reason: String,
+}
+
+/// Refuses a request the solver cannot serve, naming the field
+/// ([`ParamError::field`]): a count of 0, a band edge that is negative or
+/// not finite, an empty band, a tolerance outside (0, 1e-2), a block size
+/// or slice size of 0, a shift that is not finite. [`crate::solve`] calls
+/// it first; a caller may call it before assembling a model.
+pub fn check_params(p: &ModalParams) -> Result<(), ParamError> {
+    let bad = |field: ParamField, value: String, reason: &str| {
+        Err(ParamError {
+            field,
+            shown: format!("{} {value}", field.name()),
+            reason: reason.to_string(),
+        })
+    };
+    if p.count == Some(0) {
+        return bad(ParamField::Count, "0".into(), "ask for at least 1 mode");
+    }
+    for (field, f) in [
+        (ParamField::MinFreq, p.min_freq),
+        (ParamField::MaxFreq, p.max_freq),
+    ] {
+        if let Some(f) = f.filter(|f| !(f.is_finite() && *f >= 0.0)) {
+            return bad(field, f.to_string(), "must be a finite frequency ≥ 0 Hz");
+        }
+    }
+    if let (Some(lo), Some(hi)) = (p.min_freq, p.max_freq) {
+        if hi <= lo {
+            return Err(ParamError {
+                field: ParamField::Band,
+                shown: format!("min-freq {lo} Hz, max-freq {hi} Hz"),
+                reason: "empty band; need min-freq < max-freq (Hz)".into(),
+            });
+        }
+    }
+    if !(p.tol > 0.0 && p.tol < 1e-2) {
+        return bad(ParamField::Tol, p.tol.to_string(), "must be in (0, 1e-2)");
+    }
+    if p.block == 0 {
+        return bad(
+            ParamField::Block,
+            "0".into(),
+            "the block size must be at least 1",
+        );
+    }
+    if p.slice_modes == 0 {
+        return bad(ParamField::SliceModes, "0".into(), "must be at least 1");
+    }
+    if let Some(s) = p.shift.filter(|s| !s.is_finite()) {
+        return bad(ParamField::Shift, s.to_string(), "must be finite");
+    }
+    Ok(())
+}
+
 /// One eigenpair `K φ = λ M φ`, `φᵀ M φ = 1`.
 #[derive(Clone, Debug, Serialize)]
 pub struct Mode {

@@ -87,7 +87,7 @@ const ILL_CONDITIONED_RATIO: f64 = 10.0;
 /// tall-skinny dense products with the `n × O(N)` basis.
 pub fn solve(K: &SparseMat, M: &SparseMat, params: &ModalParams) -> Result<ModalResult> {
     let t_total = Instant::now();
-    check_params(params)?;
+    crate::params::check_params(params).map_err(ModalError::Request)?;
     let sink = Sink::new(params.progress.clone());
     let n = K.nrows();
     // K and M with their node runs found once, for every block product
@@ -1021,40 +1021,6 @@ fn band_edges(params: &ModalParams, K: &SparseMat, M: &SparseMat) -> (Option<f64
         }
     });
     (lam_lo, lam_hi)
-}
-
-fn check_params(p: &ModalParams) -> Result<()> {
-    let bad = |m: String| Err(ModalError::Params(m));
-    if p.count == Some(0) && p.max_freq.is_none() {
-        return bad("count must be at least 1".into());
-    }
-    for (name, f) in [("min-freq", p.min_freq), ("max-freq", p.max_freq)] {
-        if let Some(f) = f {
-            if !f.is_finite() || f < 0.0 {
-                return bad(format!("{name} must be a finite frequency ≥ 0 Hz, got {f}"));
-            }
-        }
-    }
-    if let (Some(lo), Some(hi)) = (p.min_freq, p.max_freq) {
-        if hi <= lo {
-            return bad(format!("empty band: max-freq {hi} Hz ≤ min-freq {lo} Hz"));
-        }
-    }
-    if !(p.tol > 0.0 && p.tol < 1e-2) {
-        return bad(format!("tol must be in (0, 1e-2), got {}", p.tol));
-    }
-    if p.block == 0 {
-        return bad("the block size must be at least 1".into());
-    }
-    if p.slice_modes == 0 {
-        return bad("slice_modes must be at least 1".into());
-    }
-    if let Some(s) = p.shift {
-        if !s.is_finite() {
-            return bad(format!("shift must be finite, got {s}"));
-        }
-    }
-    Ok(())
 }
 
 /// Sturm counts at most this many times per shift placement.

@@ -3,7 +3,7 @@
 #![allow(non_snake_case)]
 mod common;
 use common::*;
-use dashpot_modal::{solve, ModalError, ModalParams};
+use dashpot_modal::{check_params, solve, ModalError, ModalParams, ParamField};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
@@ -474,4 +474,97 @@ fn a_block_wider_than_the_model_is_cut_to_the_model() {
     for (mode, ex) in r.modes.iter().zip(&exact) {
         assert!(rel(mode.eigenvalue, *ex) < 1e-10);
     }
+}
+
+/// A request the solver refuses names the field at fault
+/// (`ParamError::field`), so that a caller can name it its own way (the
+/// CLI's options) from the one check; `solve` returns the same error.
+/// Before, the check returned a message only, which the CLI repeated
+/// check by check to name its options.
+#[test]
+fn a_refused_request_names_its_field() {
+    let lowest = ModalParams::lowest;
+    for (params, field, message) in [
+        (
+            lowest(0),
+            ParamField::Count,
+            "count 0: ask for at least 1 mode",
+        ),
+        (
+            ModalParams {
+                count: Some(0),
+                max_freq: Some(1.0),
+                ..Default::default()
+            },
+            ParamField::Count,
+            "count 0: ask for at least 1 mode",
+        ),
+        (
+            ModalParams {
+                min_freq: Some(-1.0),
+                ..lowest(3)
+            },
+            ParamField::MinFreq,
+            "min-freq -1: must be a finite frequency ≥ 0 Hz",
+        ),
+        (
+            ModalParams {
+                max_freq: Some(f64::NAN),
+                ..Default::default()
+            },
+            ParamField::MaxFreq,
+            "max-freq NaN: must be a finite frequency ≥ 0 Hz",
+        ),
+        (
+            ModalParams {
+                min_freq: Some(1.0),
+                max_freq: Some(0.5),
+                ..Default::default()
+            },
+            ParamField::Band,
+            "min-freq 1 Hz, max-freq 0.5 Hz: empty band; need min-freq < max-freq (Hz)",
+        ),
+        (
+            ModalParams {
+                tol: 0.1,
+                ..lowest(3)
+            },
+            ParamField::Tol,
+            "tol 0.1: must be in (0, 1e-2)",
+        ),
+        (
+            ModalParams {
+                block: 0,
+                ..lowest(3)
+            },
+            ParamField::Block,
+            "block 0: the block size must be at least 1",
+        ),
+        (
+            ModalParams {
+                slice_modes: 0,
+                ..lowest(3)
+            },
+            ParamField::SliceModes,
+            "slice_modes 0: must be at least 1",
+        ),
+        (
+            ModalParams {
+                shift: Some(f64::INFINITY),
+                ..lowest(3)
+            },
+            ParamField::Shift,
+            "shift inf: must be finite",
+        ),
+    ] {
+        let e = check_params(&params).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert_eq!(e.to_string(), message);
+        let (K, M) = chain(5, 1.0, 1.0, true);
+        match solve(&K, &M, &params) {
+            Err(ModalError::Request(r)) => assert_eq!(r, e),
+            other => panic!("{message}: expected ModalError::Request, got {other:?}"),
+        }
+    }
+    check_params(&lowest(3)).unwrap();
 }

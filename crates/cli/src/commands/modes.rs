@@ -11,7 +11,8 @@ use anyhow::{bail, Context};
 use clap::Args;
 use dashpot_core::{Dof, DofMap};
 use dashpot_modal::{
-    ModalEvent, ModalParams, ModalResult, Participation, Progress, RigidBodyCheck, DIRECTIONS,
+    ModalEvent, ModalParams, ModalResult, ParamField, Participation, Progress, RigidBodyCheck,
+    DIRECTIONS,
 };
 use serde_json::json;
 
@@ -96,7 +97,21 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
         }
         return super::damped::run(args);
     }
-    check_request(args)?;
+    let mut params = ModalParams {
+        count: args.count.or(if args.max_freq.is_none() {
+            Some(10)
+        } else {
+            None
+        }),
+        min_freq: args.min_freq,
+        max_freq: args.max_freq,
+        block: args.block,
+        max_restarts: args
+            .max_restarts
+            .unwrap_or(ModalParams::default().max_restarts),
+        ..Default::default()
+    };
+    check_request(args, &params)?;
     // an unwritable --vtu fails here, not after the solve
     let shapes = args.vtu.as_deref().map(ShapeOutput::check).transpose()?;
     let (mesh, sys) = crate::model::load_system(&args.model, args.mass.map(Into::into))?;
@@ -113,21 +128,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
             b.enable_steady_tick(std::time::Duration::from_millis(120));
             b
         });
-    let params = ModalParams {
-        count: args.count.or(if args.max_freq.is_none() {
-            Some(10)
-        } else {
-            None
-        }),
-        min_freq: args.min_freq,
-        max_freq: args.max_freq,
-        block: args.block,
-        max_restarts: args
-            .max_restarts
-            .unwrap_or(ModalParams::default().max_restarts),
-        progress: spinner.as_ref().map(spinner_progress),
-        ..Default::default()
-    };
+    params.progress = spinner.as_ref().map(spinner_progress);
     let solved = dashpot_modal::solve(&sys.K, &sys.M, &params);
     if let Some(b) = &spinner {
         b.finish_and_clear();
@@ -229,25 +230,26 @@ impl Staged {
 /// Refuses, by its option and before the model is read, a request the
 /// modal solver would refuse after assembly ("MODEL: modal solve failed:
 /// invalid modal request: count must be at least 1", as if the model were
-/// at fault).
-fn check_request(args: &ModesArgs) -> anyhow::Result<()> {
-    if args.count == Some(0) {
-        bail!("--count 0: ask for at least 1 mode");
-    }
-    for (flag, f) in [("--min-freq", args.min_freq), ("--max-freq", args.max_freq)] {
-        if let Some(f) = f.filter(|f| !(f.is_finite() && *f >= 0.0)) {
-            bail!("{flag} {f}: must be a finite frequency ≥ 0 Hz");
-        }
-    }
-    if let (Some(lo), Some(hi)) = (args.min_freq, args.max_freq) {
-        if hi <= lo {
-            bail!("--min-freq {lo} --max-freq {hi}: empty band; need min-freq < max-freq (Hz)");
-        }
-    }
-    if args.block == 0 {
-        bail!("--block 0: the block size must be at least 1");
-    }
-    Ok(())
+/// at fault): the solver's own check, its field named as the option.
+fn check_request(args: &ModesArgs, params: &ModalParams) -> anyhow::Result<()> {
+    let Err(e) = dashpot_modal::check_params(params) else {
+        return Ok(());
+    };
+    let shown = |v: Option<f64>| v.map_or_else(String::new, |f| f.to_string());
+    let option = match e.field {
+        ParamField::Count => format!("--count {}", args.count.unwrap_or(0)),
+        ParamField::MinFreq => format!("--min-freq {}", shown(args.min_freq)),
+        ParamField::MaxFreq => format!("--max-freq {}", shown(args.max_freq)),
+        ParamField::Band => format!(
+            "--min-freq {} --max-freq {}",
+            shown(args.min_freq),
+            shown(args.max_freq)
+        ),
+        ParamField::Block => format!("--block {}", args.block),
+        // no option sets the others: the solver's own words
+        _ => bail!("invalid modal request: {e}"),
+    };
+    bail!("{option}: {}", e.reason)
 }
 
 /// Spinner updates from the solver's events: milestones are printed
