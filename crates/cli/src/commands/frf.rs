@@ -39,6 +39,18 @@ pub enum Method {
 /// `report --frf-points` and `tune --check-points`).
 const MAX_POINTS: usize = 100_000;
 
+/// Highest frequency of the grid (Hz). At `--to 1e300` ω² overflowed to
+/// infinity and the first LDLᵀ of `K − ω²M + jωD` reported the model as
+/// "numerically singular". ω² itself is finite up to about 2·10¹⁵³ Hz,
+/// but `ω²·M`, the products of the factorization and the squared norms
+/// of its error estimate overflow long before, by the size of the mass
+/// entries. 10¹⁵ Hz keeps ω² ≈ 4·10³¹: its square (≈ 1.6·10⁶³) and its
+/// products with any mass or stiffness entry of a physical model in any
+/// unit system leave more than 200 decades below overflow; and it lies
+/// beyond every vibration a continuum structural model describes (optical
+/// frequencies), so no meaningful grid is refused.
+const MAX_HZ: f64 = 1e15;
+
 /// Arguments of `dashpot frf`.
 #[derive(Debug, Args)]
 #[command(after_long_help = "\
@@ -99,7 +111,7 @@ pub struct FrfArgs {
     /// Lowest frequency of the log grid (Hz).
     #[arg(long, value_name = "HZ", default_value_t = 0.01)]
     pub from: f64,
-    /// Highest frequency of the log grid (Hz).
+    /// Highest frequency of the log grid (Hz), at most 1e15.
     #[arg(long, value_name = "HZ", default_value_t = 10.0)]
     pub to: f64,
     /// Number of frequencies, 1 to 100000 (1: --from alone).
@@ -108,13 +120,14 @@ pub struct FrfArgs {
     /// How to compute the response.
     #[arg(long, value_enum, default_value_t = Method::Direct)]
     pub method: Method,
-    /// Undamped modes in the fast method's basis (rigid-body modes count).
+    /// With --method fast or both: the undamped modes in the fast method's
+    /// basis (rigid-body modes count).
     #[arg(long, value_name = "N", default_value_t = 40)]
     pub modes: usize,
-    /// Krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
+    /// With --method krylov: stop when every relative residual ‖P(jω)x̂ − b‖/‖b‖ is at most this.
     #[arg(long, value_name = "T", default_value_t = 1e-6)]
     pub tol: f64,
-    /// Krylov: cap on the number of expansion points (factorizations), 1 to
+    /// With --method krylov: cap on the number of expansion points (factorizations), 1 to
     /// 100000.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub max_points: usize,
@@ -362,6 +375,59 @@ fn parse_output(spec: &str, mesh: &Mesh, sys: &SecondOrderSystem) -> anyhow::Res
     }
 }
 
+/// Refuses an option given on the command line that the chosen method
+/// does not use (it was ignored silently: `--tol 1e-9` with the default
+/// direct method looked like a tighter result); defaults are not options
+/// given.
+fn refuse_unused_options(args: &FrfArgs) -> anyhow::Result<()> {
+    use crate::given::given;
+    let name = args.method.to_possible_value().map_or_else(
+        || format!("{:?}", args.method),
+        |v| v.get_name().to_string(),
+    );
+    let chosen = if given("method") {
+        format!("--method {name}")
+    } else {
+        format!("--method {name} (the default)")
+    };
+    let does = match args.method {
+        Method::Direct => "factors P(jω) at each frequency: no tolerance, expansion points or modal basis",
+        Method::Fast => "projects on a fixed basis of --modes modes and residual vectors: no tolerance or expansion points",
+        Method::Both => "runs direct and fast: no tolerance or expansion points",
+        Method::Krylov => "builds its basis from expansion points, not from modes",
+    };
+    let krylov = args.method == Method::Krylov;
+    let modal = matches!(args.method, Method::Fast | Method::Both);
+    for (id, flag, value, applies, used) in [
+        (
+            "tol",
+            "--tol",
+            args.tol.to_string(),
+            "--method krylov (its residual target)",
+            krylov,
+        ),
+        (
+            "max_points",
+            "--max-points",
+            args.max_points.to_string(),
+            "--method krylov (its cap on expansion points)",
+            krylov,
+        ),
+        (
+            "modes",
+            "--modes",
+            args.modes.to_string(),
+            "--method fast and both (the modes in the basis)",
+            modal,
+        ),
+    ] {
+        if given(id) && !used {
+            bail!("{flag} {value}: applies to {applies}; {chosen} {does}");
+        }
+    }
+    Ok(())
+}
+
 /// Runs `dashpot frf`.
 pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     crate::output::reads([Some(args.model.as_path()), args.controller.as_deref()]);
@@ -385,6 +451,20 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             args.to
         );
     }
+    // the grid's top (--from alone with one point), checked before the model
+    // is read, by the option that set it
+    let (flag, top) = if args.points == 1 {
+        ("--from", args.from)
+    } else {
+        ("--to", args.to)
+    };
+    if top > MAX_HZ {
+        bail!(
+            "{flag} {top:e}: frequencies up to {MAX_HZ:e} Hz are accepted; above that ω² (ω = 2π·f) \
+             overflows double precision or ω²M swamps K in K − ω²M + jωD, and the response is \
+             meaningless"
+        );
+    }
     if !(1..=MAX_POINTS).contains(&args.points) {
         bail!(
             "--points {}: must be 1 to {MAX_POINTS} (the direct method factors once per frequency)",
@@ -403,6 +483,7 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
             args.max_points
         );
     }
+    refuse_unused_options(args)?;
     if args.compare && args.method == Method::Direct {
         bail!(
             "--compare with --method direct: --compare checks an approximate method \
