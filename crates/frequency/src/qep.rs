@@ -366,7 +366,7 @@ impl ShiftInvert<'_> {
         for (xi, di) in x.iter_mut().zip(&self.tmp2) {
             *xi = -g * (*xi + di);
         }
-        self.factor.solve_vec(x);
+        self.factor.solve_block_in_place(x, 1);
     }
 }
 
@@ -1045,7 +1045,11 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let pencil = Pencil::new(sys);
     let operands = Operands::new(sys);
     let mut rigid = Rigid::prepare(sys, &operands, &pencil, &params.rigid_body)?;
-    let sym = SymbolicFactor::analyze(&pencil.real(0.0))?;
+    // fundamental supernodes: the block sweeps of core's solve, on the
+    // subtrees of the elimination tree in parallel (medium station, idle
+    // machine, alternating runs: the 91 solves 0.90 -> 0.75 s against
+    // the relaxed analysis with faer's sequential solve)
+    let sym = SymbolicFactor::analyze_supernodal(&pencil.real(0.0))?;
     let (sigma, factor) = match params.shift {
         Some(s) if !s.is_finite() => {
             return Err(FrequencyError::Parameter {
@@ -1069,9 +1073,7 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
     let factor_seconds = t0.elapsed().as_secs_f64();
     let mut op = ShiftInvert {
         ops: &operands,
-        // one right-hand side per step: the sequential triangular solves
-        // beat the parallel ones on a shared machine
-        factor: factor.sequential(),
+        factor,
         sigma,
         gamma: 1.0,
         tmp: vec![0.0; n],
@@ -1721,7 +1723,7 @@ fn estimate_scale(
     let mut y = vec![0.0; n];
     for _ in 0..2 {
         sym_matvec(sys.M.as_ref(), &x, &mut y);
-        op.factor.solve_vec(&mut y);
+        op.factor.solve_block_in_place(&mut y, 1);
         for v in rigid {
             let c = dot(v, &y);
             y.iter_mut().zip(v).for_each(|(yi, vi)| *yi -= c * vi);
