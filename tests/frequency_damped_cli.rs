@@ -222,8 +222,9 @@ fn a_solve_that_does_not_converge_writes_no_json() {
     // an earlier result stays as it was
     std::fs::write(&json, "{\"earlier\": true}\n").unwrap();
     for damped in [true, false] {
+        // both name the option that raises the budget
         solve(damped)
-            .refused(&["did not converge", "0 restarts"])
+            .refused(&["did not converge", "0 restarts", "--max-restarts"])
             .no_panic();
         assert_eq!(
             std::fs::read_to_string(&json).unwrap(),

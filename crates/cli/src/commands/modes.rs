@@ -133,7 +133,16 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     if let Some(b) = &spinner {
         b.finish_and_clear();
     }
-    let result = solved.with_context(|| format!("{}: modal solve failed", args.model.display()))?;
+    let result = solved.map_err(|e| {
+        // the budget is the user's: say which option raises it
+        let hint = matches!(e, dashpot_modal::ModalError::NoConvergence { .. })
+            .then_some(" (raise --max-restarts)")
+            .unwrap_or_default();
+        anyhow::Error::new(e).context(format!(
+            "{}: modal solve failed{hint}",
+            args.model.display()
+        ))
+    })?;
     let rigid = dashpot_fem::rigid::rigid_body_vectors(&mesh, &sys.dofs);
     let part = dashpot_modal::participation(&sys.M, &result.modes, &rigid);
     let check =
