@@ -434,6 +434,19 @@ fn one_point_is_the_from_frequency_alone() {
     .no_panic();
 }
 
+/// An `frf` command line on a model that does not exist: options refused
+/// by name are refused before the model is read.
+const REFUSED_BEFORE_READING: [&str; 8] = [
+    "frf",
+    "nowhere.toml",
+    "--input",
+    "1:ux",
+    "--output",
+    "1:ux",
+    "--json",
+    "h.json",
+];
+
 /// A grid reaching above 10¹⁵ Hz is refused by the option that sets its
 /// top, with the accepted range, before the model is read (the model
 /// here does not exist). Before, `--to 1e300` made ω² infinite and the
@@ -442,16 +455,7 @@ fn one_point_is_the_from_frequency_alone() {
 #[test]
 fn a_frequency_whose_dynamic_stiffness_overflows_is_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
-    let base = [
-        "frf",
-        "nowhere.toml",
-        "--input",
-        "1:ux",
-        "--output",
-        "1:ux",
-        "--json",
-        "h.json",
-    ];
+    let base = REFUSED_BEFORE_READING;
     for (extra, says) in [
         (
             &["--to", "1e300"][..],
@@ -501,16 +505,7 @@ fn a_frequency_whose_dynamic_stiffness_overflows_is_refused_by_name() {
 #[test]
 fn an_option_the_method_does_not_use_is_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
-    let base = [
-        "frf",
-        "nowhere.toml",
-        "--input",
-        "1:ux",
-        "--output",
-        "1:ux",
-        "--json",
-        "h.json",
-    ];
+    let base = REFUSED_BEFORE_READING;
     for (extra, says) in [
         (
             &["--tol", "1e-3"][..],
