@@ -474,3 +474,40 @@ fn an_interrupted_shape_export_keeps_the_earlier_set() {
         );
     }
 }
+
+/// A `--vtu` set smaller than an earlier one with the same prefix: the
+/// earlier run's extra shapes stay (they are the user's files) and a
+/// warning names them, since the new `.pvd` lists only the new ones and
+/// ParaView shows a folder's files all the same. Before, nothing was said.
+#[test]
+fn shapes_an_earlier_run_left_beside_a_smaller_set_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = workspace("models/station_small.toml");
+    let shapes = |count: &str| {
+        dashpot()
+            .current_dir(dir.path())
+            .args(["modes", &model, "--count", count, "--vtu", "mode"])
+            .run()
+            .ok()
+    };
+    let first = shapes("9");
+    assert!(!first.stderr.contains("earlier run"), "{}", first.stderr);
+    let second = shapes("7");
+    assert!(
+        second
+            .stderr
+            .contains("2 mode shape(s) of an earlier run remain")
+            && second.stderr.contains("(mode-008.vtu, mode-009.vtu)")
+            && second.stderr.contains("lists only this run's 7"),
+        "{}",
+        second.stderr
+    );
+    for k in 1..=9 {
+        assert!(dir.path().join(format!("mode-{k:03}.vtu")).is_file());
+    }
+    let pvd = std::fs::read_to_string(dir.path().join("mode.pvd")).unwrap();
+    assert!(pvd.contains("mode-007.vtu") && !pvd.contains("mode-008.vtu"));
+    // the full set again: nothing stale
+    let third = shapes("9");
+    assert!(!third.stderr.contains("earlier run"), "{}", third.stderr);
+}

@@ -193,6 +193,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
             "wrote {n} mode shape(s) and {}",
             out.path.with_extension("pvd").display()
         );
+        out.note_stale_shapes(&result);
     }
     Ok(())
 }
@@ -599,6 +600,52 @@ impl ShapeOutput {
             format!("{}: cannot write the mode-shape collection", pvd.display())
         })?;
         Ok(())
+    }
+
+    /// Warns about the shapes of an earlier run with this prefix that the
+    /// new set did not replace (`PREFIX-NNN.vtu` of modes it does not
+    /// hold): the `.pvd` names only the new ones, but a folder opened in
+    /// ParaView shows them all. They are left as they are (the user's
+    /// files; removing them is not what `--vtu` asks for).
+    fn note_stale_shapes(&self, r: &ModalResult) {
+        let dir = if self.dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            self.dir.as_path()
+        };
+        let ours: std::collections::HashSet<String> = r
+            .modes
+            .iter()
+            .map(|m| format!("{}-{:03}.vtu", self.stem, m.index))
+            .collect();
+        let prefix = format!("{}-", self.stem);
+        let mut stale: Vec<String> = std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| e.file_name().into_string().ok())
+            .filter(|name| {
+                name.strip_prefix(&prefix)
+                    .and_then(|rest| rest.strip_suffix(".vtu"))
+                    .is_some_and(|k| k.len() >= 3 && k.bytes().all(|b| b.is_ascii_digit()))
+                    && !ours.contains(name)
+            })
+            .collect();
+        if stale.is_empty() {
+            return;
+        }
+        stale.sort();
+        let shown = match stale.len() {
+            1..=3 => stale.join(", "),
+            _ => format!("{}, … {}", stale[..2].join(", "), stale[stale.len() - 1]),
+        };
+        tracing::warn!(
+            "{} mode shape(s) of an earlier run remain in {} ({shown}): {} lists only this run's {}; remove them or use another prefix",
+            stale.len(),
+            dir.display(),
+            self.path.with_extension("pvd").display(),
+            r.modes.len()
+        );
     }
 
     /// The error that stops the writes once a signal was caught, after
