@@ -26,27 +26,62 @@ pub fn write_atomic<T>(
 /// three reports) leaves none of them new. On error the path that failed
 /// comes with the error.
 pub fn write_files_atomic(files: &[(&Path, &[u8])]) -> Result<(), (PathBuf, io::Error)> {
-    let mut done: Vec<(PathBuf, &Path)> = Vec::with_capacity(files.len());
-    let clean = |done: &[(PathBuf, &Path)]| {
-        for (tmp, _) in done {
+    let mut staged = Staged::default();
+    for (path, bytes) in files {
+        if let Err(e) = staged.write(path, |w| w.write_all(bytes)) {
+            staged.discard();
+            return Err((path.to_path_buf(), e));
+        }
+    }
+    staged.commit()
+}
+
+/// Files written as one output through writers (what
+/// [`write_files_atomic`] does for byte buffers): each
+/// [`write`](Self::write) goes to the file's temporary name;
+/// [`commit`](Self::commit) renames them all into place, in the order
+/// written, and [`discard`](Self::discard) removes them, leaving the files
+/// of an earlier run as they were.
+#[derive(Debug, Default)]
+pub struct Staged {
+    /// `(temporary, final)` in the order of writing.
+    files: Vec<(PathBuf, PathBuf)>,
+}
+
+impl Staged {
+    /// Writes `path`'s temporary file through `write` (removed again on
+    /// error, and nothing recorded).
+    pub fn write<T>(
+        &mut self,
+        path: &Path,
+        write: impl FnOnce(&mut BufWriter<File>) -> io::Result<T>,
+    ) -> io::Result<T> {
+        let tmp = temp_path(path);
+        let out = write_temp(&tmp, write)?;
+        self.files.push((tmp, path.to_path_buf()));
+        Ok(out)
+    }
+
+    /// Removes the temporaries written.
+    pub fn discard(self) {
+        for (tmp, _) in &self.files {
             let _ = std::fs::remove_file(tmp);
         }
-    };
-    for (path, bytes) in files {
-        let tmp = temp_path(path);
-        if let Err(e) = write_temp(&tmp, |w| w.write_all(bytes)) {
-            clean(&done);
-            return Err((path.to_path_buf(), e));
-        }
-        done.push((tmp, path));
     }
-    for (i, (tmp, path)) in done.iter().enumerate() {
-        if let Err(e) = std::fs::rename(tmp, path) {
-            clean(&done[i..]);
-            return Err((path.to_path_buf(), e));
+
+    /// Renames every temporary into place. A rename that fails removes
+    /// the temporaries not yet renamed and names its path.
+    pub fn commit(self) -> Result<(), (PathBuf, io::Error)> {
+        for (i, (tmp, path)) in self.files.iter().enumerate() {
+            if let Err(e) = std::fs::rename(tmp, path) {
+                for (rest, _) in &self.files[i..] {
+                    let _ = std::fs::remove_file(rest);
+                }
+                return Err((path.clone(), e));
+            }
         }
+        Ok(())
     }
-    Ok(())
 }
 
 /// Writes the temporary file `tmp` through `write`, flushed and synced;

@@ -40,6 +40,17 @@ pub fn write_vtu_file(
     point_fields: &[(&str, Vec<[f64; 3]>)],
     path: &Path,
 ) -> Result<(), IoError> {
+    check_point_fields(mesh, point_fields, path)?;
+    write_atomic(path, |w| write_vtu(w, mesh, point_fields)).map_err(|e| IoError::io(path, e))
+}
+
+/// Refuses, naming the field and `path` (the file it is for), a point
+/// field without one value per node.
+pub fn check_point_fields(
+    mesh: &Mesh,
+    point_fields: &[(&str, Vec<[f64; 3]>)],
+    path: &Path,
+) -> Result<(), IoError> {
     let n = mesh.nodes.len();
     for (name, f) in point_fields {
         if f.len() != n {
@@ -52,138 +63,169 @@ pub fn write_vtu_file(
             });
         }
     }
+    Ok(())
+}
+
+/// The `.vtu` document of [`write_vtu_file`] into `w` (the fields checked
+/// by [`check_point_fields`]): for a file that is one of several written
+/// as one output (`dashpot_core::atomic::Staged`).
+pub fn write_vtu(
+    w: &mut impl Write,
+    mesh: &Mesh,
+    point_fields: &[(&str, Vec<[f64; 3]>)],
+) -> std::io::Result<()> {
+    let n = mesh.nodes.len();
     let ncells = mesh.elements.len() + mesh.point_masses.len();
-    write_atomic(path, |w| {
-        writeln!(w, r#"<?xml version="1.0"?>"#)?;
+    writeln!(w, r#"<?xml version="1.0"?>"#)?;
+    writeln!(
+        w,
+        r#"<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">"#
+    )?;
+    writeln!(w, "<UnstructuredGrid>")?;
+    writeln!(
+        w,
+        r#"<Piece NumberOfPoints="{n}" NumberOfCells="{ncells}">"#
+    )?;
+    writeln!(w, "<PointData>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Int64" Name="node_id" format="ascii">"#
+    )?;
+    for node in &mesh.nodes {
+        writeln!(w, "{}", node.id)?;
+    }
+    writeln!(w, "</DataArray>")?;
+    for (name, f) in point_fields {
         writeln!(
             w,
-            r#"<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">"#
+            r#"<DataArray type="Float64" Name="{}" NumberOfComponents="3" format="ascii">"#,
+            xml_escape(name)
         )?;
-        writeln!(w, "<UnstructuredGrid>")?;
-        writeln!(
-            w,
-            r#"<Piece NumberOfPoints="{n}" NumberOfCells="{ncells}">"#
-        )?;
-        writeln!(w, "<PointData>")?;
-        writeln!(w, r#"<DataArray type="Int64" Name="node_id" format="ascii">"#)?;
-        for node in &mesh.nodes {
-            writeln!(w, "{}", node.id)?;
+        for v in f {
+            writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
         }
         writeln!(w, "</DataArray>")?;
-        for (name, f) in point_fields {
-            writeln!(
-                w,
-                r#"<DataArray type="Float64" Name="{}" NumberOfComponents="3" format="ascii">"#,
-                xml_escape(name)
-            )?;
-            for v in f {
-                writeln!(w, "{:e} {:e} {:e}", v[0], v[1], v[2])?;
-            }
-            writeln!(w, "</DataArray>")?;
-        }
-        writeln!(w, "</PointData>")?;
-        writeln!(w, "<CellData>")?;
-        writeln!(w, r#"<DataArray type="Int64" Name="element_id" format="ascii">"#)?;
-        for e in &mesh.elements {
-            writeln!(w, "{}", e.id)?;
-        }
-        for k in 0..mesh.point_masses.len() {
-            writeln!(w, "{k}")?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="Int32" Name="kind" format="ascii">"#)?;
-        for e in &mesh.elements {
-            let k = match e.kind {
-                ElementKind::Truss3d2 => 0,
-                ElementKind::Frame3d2 => 1,
-            };
-            writeln!(w, "{k}")?;
-        }
-        for _ in &mesh.point_masses {
-            writeln!(w, "2")?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="Int32" Name="section" format="ascii">"#)?;
-        for e in &mesh.elements {
-            writeln!(w, "{}", e.section)?;
-        }
-        for _ in &mesh.point_masses {
-            writeln!(w, "-1")?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, "</CellData>")?;
-        writeln!(w, "<Points>")?;
-        writeln!(
-            w,
-            r#"<DataArray type="Float64" Name="Points" NumberOfComponents="3" format="ascii">"#
-        )?;
-        for node in &mesh.nodes {
-            writeln!(w, "{:e} {:e} {:e}", node.x[0], node.x[1], node.x[2])?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, "</Points>")?;
-        writeln!(w, "<Cells>")?;
-        writeln!(w, r#"<DataArray type="Int64" Name="connectivity" format="ascii">"#)?;
-        for e in &mesh.elements {
-            writeln!(w, "{} {}", e.nodes[0], e.nodes[1])?;
-        }
-        for pm in &mesh.point_masses {
-            writeln!(w, "{}", pm.node)?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="Int64" Name="offsets" format="ascii">"#)?;
-        let mut off = 0usize;
-        for _ in &mesh.elements {
-            off += 2;
-            writeln!(w, "{off}")?;
-        }
-        for _ in &mesh.point_masses {
-            off += 1;
-            writeln!(w, "{off}")?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="UInt8" Name="types" format="ascii">"#)?;
-        for _ in &mesh.elements {
-            writeln!(w, "{VTK_LINE}")?;
-        }
-        for _ in &mesh.point_masses {
-            writeln!(w, "{VTK_VERTEX}")?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, "</Cells>")?;
-        writeln!(w, "</Piece>")?;
-        writeln!(w, "</UnstructuredGrid>")?;
-        writeln!(w, "</VTKFile>")?;
-        Ok(())
-    })
-    .map_err(|e| IoError::io(path, e))
+    }
+    writeln!(w, "</PointData>")?;
+    writeln!(w, "<CellData>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Int64" Name="element_id" format="ascii">"#
+    )?;
+    for e in &mesh.elements {
+        writeln!(w, "{}", e.id)?;
+    }
+    for k in 0..mesh.point_masses.len() {
+        writeln!(w, "{k}")?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(w, r#"<DataArray type="Int32" Name="kind" format="ascii">"#)?;
+    for e in &mesh.elements {
+        let k = match e.kind {
+            ElementKind::Truss3d2 => 0,
+            ElementKind::Frame3d2 => 1,
+        };
+        writeln!(w, "{k}")?;
+    }
+    for _ in &mesh.point_masses {
+        writeln!(w, "2")?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Int32" Name="section" format="ascii">"#
+    )?;
+    for e in &mesh.elements {
+        writeln!(w, "{}", e.section)?;
+    }
+    for _ in &mesh.point_masses {
+        writeln!(w, "-1")?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(w, "</CellData>")?;
+    writeln!(w, "<Points>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Float64" Name="Points" NumberOfComponents="3" format="ascii">"#
+    )?;
+    for node in &mesh.nodes {
+        writeln!(w, "{:e} {:e} {:e}", node.x[0], node.x[1], node.x[2])?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(w, "</Points>")?;
+    writeln!(w, "<Cells>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Int64" Name="connectivity" format="ascii">"#
+    )?;
+    for e in &mesh.elements {
+        writeln!(w, "{} {}", e.nodes[0], e.nodes[1])?;
+    }
+    for pm in &mesh.point_masses {
+        writeln!(w, "{}", pm.node)?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(
+        w,
+        r#"<DataArray type="Int64" Name="offsets" format="ascii">"#
+    )?;
+    let mut off = 0usize;
+    for _ in &mesh.elements {
+        off += 2;
+        writeln!(w, "{off}")?;
+    }
+    for _ in &mesh.point_masses {
+        off += 1;
+        writeln!(w, "{off}")?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(w, r#"<DataArray type="UInt8" Name="types" format="ascii">"#)?;
+    for _ in &mesh.elements {
+        writeln!(w, "{VTK_LINE}")?;
+    }
+    for _ in &mesh.point_masses {
+        writeln!(w, "{VTK_VERTEX}")?;
+    }
+    writeln!(w, "</DataArray>")?;
+    writeln!(w, "</Cells>")?;
+    writeln!(w, "</Piece>")?;
+    writeln!(w, "</UnstructuredGrid>")?;
+    writeln!(w, "</VTKFile>")?;
+    Ok(())
 }
 
 /// Writes a ParaView collection (`.pvd`) listing `(index, file)` pairs, the
 /// index being a time, a mode number or a frequency. Files inside the
 /// `.pvd`'s folder are written relative to it, so the set can be moved.
 pub fn write_pvd_file(entries: &[(f64, PathBuf)], path: &Path) -> Result<(), IoError> {
+    write_atomic(path, |w| write_pvd(w, entries, path)).map_err(|e| IoError::io(path, e))
+}
+
+/// The `.pvd` document of [`write_pvd_file`] for the collection file
+/// `path` (the entries' files are named relative to its folder) into `w`.
+pub fn write_pvd(
+    w: &mut impl Write,
+    entries: &[(f64, PathBuf)],
+    path: &Path,
+) -> std::io::Result<()> {
     let base = path.parent().unwrap_or(Path::new(""));
-    write_atomic(path, |w| {
-        writeln!(w, r#"<?xml version="1.0"?>"#)?;
+    writeln!(w, r#"<?xml version="1.0"?>"#)?;
+    writeln!(
+        w,
+        r#"<VTKFile type="Collection" version="1.0" byte_order="LittleEndian">"#
+    )?;
+    writeln!(w, "<Collection>")?;
+    for (t, file) in entries {
+        let rel = file.strip_prefix(base).unwrap_or(file);
         writeln!(
             w,
-            r#"<VTKFile type="Collection" version="1.0" byte_order="LittleEndian">"#
+            r#"<DataSet timestep="{t:e}" group="" part="0" file="{}"/>"#,
+            xml_escape(&rel.to_string_lossy())
         )?;
-        writeln!(w, "<Collection>")?;
-        for (t, file) in entries {
-            let rel = file.strip_prefix(base).unwrap_or(file);
-            writeln!(
-                w,
-                r#"<DataSet timestep="{t:e}" group="" part="0" file="{}"/>"#,
-                xml_escape(&rel.to_string_lossy())
-            )?;
-        }
-        writeln!(w, "</Collection>")?;
-        writeln!(w, "</VTKFile>")?;
-        Ok(())
-    })
-    .map_err(|e| IoError::io(path, e))
+    }
+    writeln!(w, "</Collection>")?;
+    writeln!(w, "</VTKFile>")?;
+    Ok(())
 }
 
 /// The nodal translations `(ux, uy, uz)` of a DOF vector, one per node of

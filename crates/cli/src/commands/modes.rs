@@ -169,9 +169,7 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
             shape_count = Some(result.modes.len());
         }
         if let Some(path) = &args.json {
-            let tmp = dashpot_core::atomic::temp_path(path);
-            staged.files.push((tmp.clone(), path.clone()));
-            write_json(&tmp, path, &result, &part, &check, &sys.dofs)?;
+            write_json(&mut staged.files, path, &result, &part, &check, &sys.dofs)?;
         }
         if let Some(sig) = crate::signals::received() {
             bail!(
@@ -198,13 +196,11 @@ pub fn run(args: &ModesArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Files written under temporary names, to be renamed into place together
-/// ([`Staged::commit`]) or removed ([`Staged::discard`]), and the folders
-/// made for them.
+/// The output of a run: its files under temporary names
+/// ([`dashpot_core::atomic::Staged`]) and the folders made for them.
 #[derive(Default)]
 struct Staged {
-    /// `(temporary, final)` in the order of writing.
-    files: Vec<(PathBuf, PathBuf)>,
+    files: dashpot_core::atomic::Staged,
     /// Folders made, outermost first.
     made: Vec<PathBuf>,
 }
@@ -212,28 +208,19 @@ struct Staged {
 impl Staged {
     /// Removes the temporaries and the folders made (innermost first;
     /// `remove_dir` leaves a folder someone filled).
-    fn discard(&self) {
-        for (tmp, _) in &self.files {
-            let _ = std::fs::remove_file(tmp);
-        }
+    fn discard(self) {
+        self.files.discard();
         for d in self.made.iter().rev() {
             let _ = std::fs::remove_dir(d);
         }
     }
 
     /// Renames every temporary into place (signals are not checked any
-    /// more: the output is complete). A rename that fails removes the
-    /// temporaries not yet renamed.
+    /// more: the output is complete).
     fn commit(self) -> anyhow::Result<()> {
-        for (i, (tmp, path)) in self.files.iter().enumerate() {
-            if let Err(e) = std::fs::rename(tmp, path) {
-                for (rest, _) in &self.files[i..] {
-                    let _ = std::fs::remove_file(rest);
-                }
-                bail!("{}: cannot write: {e}", path.display());
-            }
-        }
-        Ok(())
+        self.files
+            .commit()
+            .map_err(|(path, e)| anyhow::anyhow!("{}: cannot write: {e}", path.display()))
     }
 }
 
@@ -414,10 +401,9 @@ fn report_mechanisms(check: &RigidBodyCheck, map: &DofMap, above_zero: bool) {
     }
 }
 
-/// Writes the modal JSON to `dest` (a temporary name of `path`, which
-/// the messages name).
+/// Writes the modal JSON to `path`'s temporary name in `staged`.
 fn write_json(
-    dest: &Path,
+    staged: &mut dashpot_core::atomic::Staged,
     path: &Path,
     r: &ModalResult,
     part: &Participation,
@@ -469,11 +455,12 @@ fn write_json(
             "mechanisms": mechanisms,
         },
     });
-    dashpot_core::atomic::write_atomic(dest, |w| {
-        serde_json::to_writer_pretty(&mut *w, &doc)?;
-        std::io::Write::write_all(w, b"\n")
-    })
-    .with_context(|| format!("{}: cannot write JSON", path.display()))?;
+    staged
+        .write(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &doc)?;
+            std::io::Write::write_all(w, b"\n")
+        })
+        .with_context(|| format!("{}: cannot write JSON", path.display()))?;
     Ok(())
 }
 
@@ -583,10 +570,14 @@ impl ShapeOutput {
         for m in &r.modes {
             self.interrupted(entries.len(), r.modes.len())?;
             let file = self.dir.join(format!("{}-{:03}.vtu", self.stem, m.index));
-            let tmp = dashpot_core::atomic::temp_path(&file);
-            staged.files.push((tmp.clone(), file.clone()));
-            let field = dashpot_io::vtu::nodal_field(mesh, map, &m.vector);
-            dashpot_io::vtu::write_vtu_file(mesh, &[("mode_shape", field)], &tmp)
+            let fields = [(
+                "mode_shape",
+                dashpot_io::vtu::nodal_field(mesh, map, &m.vector),
+            )];
+            dashpot_io::vtu::check_point_fields(mesh, &fields, &file)?;
+            staged
+                .files
+                .write(&file, |w| dashpot_io::vtu::write_vtu(w, mesh, &fields))
                 .with_context(|| format!("{}: cannot write a mode shape", file.display()))?;
             entries.push((m.index as f64, file));
         }
@@ -594,11 +585,12 @@ impl ShapeOutput {
         // the collection names the final files (relative to its folder,
         // which its temporary shares)
         let pvd = self.path.with_extension("pvd");
-        let tmp = dashpot_core::atomic::temp_path(&pvd);
-        staged.files.push((tmp.clone(), pvd.clone()));
-        dashpot_io::vtu::write_pvd_file(&entries, &tmp).with_context(|| {
-            format!("{}: cannot write the mode-shape collection", pvd.display())
-        })?;
+        staged
+            .files
+            .write(&pvd, |w| dashpot_io::vtu::write_pvd(w, &entries, &pvd))
+            .with_context(|| {
+                format!("{}: cannot write the mode-shape collection", pvd.display())
+            })?;
         Ok(())
     }
 
