@@ -1301,11 +1301,19 @@ pub fn damped_modes(sys: &SecondOrderSystem, params: &QepParams) -> Result<QepRe
         });
     }
     // the rigid-body poles of span(R)
-    for (lambda, v) in &rigid_poles {
-        let mut vector: Vec<c64> = v.iter().map(|x| c64::new(*x, 0.0)).collect();
-        normalise(&mut vector, true);
+    let pole_vectors: Vec<Vec<c64>> = rigid_poles
+        .iter()
+        .map(|(_, v)| {
+            let mut vector: Vec<c64> = v.iter().map(|x| c64::new(*x, 0.0)).collect();
+            normalise(&mut vector, true);
+            vector
+        })
+        .collect();
+    let refs: Vec<&[c64]> = pole_vectors.iter().map(|v| &v[..]).collect();
+    let pole_products = Products::of_many(ops, &refs);
+    for (((lambda, _), vector), products) in rigid_poles.iter().zip(pole_vectors).zip(pole_products)
+    {
         let lambda = c64::new(*lambda, 0.0);
-        let products = Products::of(sys, &vector);
         let residual_norm = products.residual(lambda);
         let omega = lambda.norm();
         modes.push(DampedMode {
