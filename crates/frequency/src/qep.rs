@@ -553,6 +553,24 @@ struct Toar {
     /// `[0; R]` too when `lock_bottom`.
     locked: usize,
     lock_bottom: bool,
+    /// `a` already holds `[Q U₁[:, k]; Q U₂[:, k]]`, the expansion of the
+    /// current Krylov vector (formed by the last step's final
+    /// Gram–Schmidt pass), so the next step needs no pass over `Q` of its
+    /// own; cleared by a restart.
+    expanded: bool,
+}
+
+/// The second-level (coefficient) orthogonalization of a new Krylov
+/// vector, formed before the final Gram–Schmidt pass over `Q` knows the
+/// norm α of the new column of `Q`: the coefficients `t₁, t₂` on the old
+/// columns of `Q` (the new column's are α and σ̃α, untouched by it: the
+/// new row of `U` is zero), their squared norm before it, and its
+/// coefficients `h` on the earlier Krylov vectors.
+struct Level2 {
+    t1: Vec<f64>,
+    t2: Vec<f64>,
+    before2: f64,
+    h: Vec<f64>,
 }
 
 enum Step {
@@ -601,6 +619,7 @@ impl Toar {
             x: vec![0.0; n],
             solve_seconds: 0.0,
             orth_seconds: 0.0,
+            expanded: false,
         }
     }
 
@@ -664,15 +683,51 @@ impl Toar {
         }
     }
 
+    /// [`Level2`] of the new vector whose coefficients on the first `r`
+    /// columns of `Q` are `s` (the Gram–Schmidt sums), for the current
+    /// vector's bottom coefficients `c1`: top `s`, bottom `c1 + σ̃ s`, made
+    /// orthogonal to the exactly invariant `[R; 0]` (and `[0; R]`) by
+    /// zeroing their coefficients on the locked columns, then to the
+    /// Krylov vectors `0..=k` (classical Gram–Schmidt, twice).
+    fn level2(&self, s: &[f64], c1: &[f64], sigma_s: f64) -> Level2 {
+        let (r, k) = (s.len(), self.k);
+        let mut t1 = DVector::from_column_slice(s);
+        let mut t2 = DVector::from_fn(r, |i, _| c1[i] + sigma_s * s[i]);
+        for i in 0..self.locked {
+            t1[i] = 0.0;
+            if self.lock_bottom {
+                t2[i] = 0.0;
+            }
+        }
+        let before2 = t1.norm_squared() + t2.norm_squared();
+        let mut h = DVector::<f64>::zeros(k + 1);
+        let u1 = self.u1.view((0, 0), (r, k + 1));
+        let u2 = self.u2.view((0, 0), (r, k + 1));
+        for _ in 0..2 {
+            let c = u1.transpose() * &t1 + u2.transpose() * &t2;
+            t1 -= u1 * &c;
+            t2 -= u2 * &c;
+            h += c;
+        }
+        Level2 {
+            t1: t1.as_slice().to_vec(),
+            t2: t2.as_slice().to_vec(),
+            before2,
+            h: h.as_slice().to_vec(),
+        }
+    }
+
     /// One Arnoldi step: appends basis vector `k + 1`.
     fn step(&mut self, op: &mut ShiftInvert<'_>, sigma_s: f64) -> Step {
         let (n, r, k) = (self.n, self.r, self.k);
         let c1: Vec<f64> = (0..r).map(|i| self.u1[(i, k)]).collect();
-        let c2: Vec<f64> = (0..r).map(|i| self.u2[(i, k)]).collect();
         let mut ab = std::mem::take(&mut self.a);
         let mut x = std::mem::take(&mut self.x);
         let te = Instant::now();
-        self.expand2(&c1, &c2, &mut ab);
+        if !std::mem::take(&mut self.expanded) {
+            let c2: Vec<f64> = (0..r).map(|i| self.u2[(i, k)]).collect();
+            self.expand2(&c1, &c2, &mut ab);
+        }
         let t0 = Instant::now();
         self.orth_seconds += (t0 - te).as_secs_f64();
         {
@@ -684,19 +739,25 @@ impl Toar {
         // orthogonalise x against Q: classical Gram–Schmidt, repeated
         // when the norm drops below 1/√2 of what it was (DGKS criterion).
         // Q is read once for the first projection, then once per pass:
-        // each pass's update is fused with the next pass's projection
-        // (`update_project`), which is discarded when no pass follows
+        // each pass's update is fused with the next pass's projection,
+        // discarded when no pass follows, and with the expansion of the
+        // next Krylov vector should this pass be the last (`Level2`: its
+        // coefficients on the old columns of Q are known before the pass)
         let cols = self.columns(r);
         let par = n >= 4096;
-        let mut s = vec![0.0; r + 1];
-        let (mut c, x2) = project(&cols, &mut x, par);
+        let mut s = vec![0.0; r];
+        let (mut c, x2) = project(&cols, &x, par);
         let x_norm = x2.sqrt();
         let (mut before, mut alpha) = (x_norm, x_norm);
+        let mut l2 = None;
         for _ in 0..3 {
-            let (next, a2) = update_project(&cols, &c, &mut x, par);
             for (si, ci) in s.iter_mut().zip(&c) {
                 *si += ci;
             }
+            let next_l2 = self.level2(&s, &c1, sigma_s);
+            let (a, b) = ab.split_at_mut(n);
+            let (next, a2) = update_project(&cols, &c, &mut x, (&next_l2, a, b), par);
+            l2 = Some(next_l2);
             alpha = a2.sqrt();
             if alpha > std::f64::consts::FRAC_1_SQRT_2 * before {
                 break;
@@ -704,59 +765,52 @@ impl Toar {
             before = alpha;
             c = next;
         }
-        self.orth_seconds += t1.elapsed().as_secs_f64();
-        let mut r_new = r;
-        if alpha > 1e-13 * x_norm && r < self.q.ncols() {
+        let l2 = l2.expect("at least one pass");
+        // the new column of Q, and its coefficient α in the new vector
+        let new_col = alpha > 1e-13 * x_norm && r < self.q.ncols();
+        let a_r = if new_col { alpha } else { 0.0 };
+        if new_col {
             for (qi, xi) in self.q.col_as_slice_mut(r).iter_mut().zip(&x) {
                 *qi = xi / alpha;
             }
-            s[r] = alpha;
-            r_new = r + 1;
             for j in 0..=self.kmax {
                 self.u1[(r, j)] = 0.0;
                 self.u2[(r, j)] = 0.0;
             }
         }
-        self.a = ab;
-        self.x = x;
+        let r_new = r + usize::from(new_col);
         self.r = r_new;
         self.max_rank = self.max_rank.max(r_new);
-        // the new vector in coefficients: top s, bottom c1 + σ̃ s
-        let mut t1 = DVector::from_iterator(r_new, s.iter().copied().take(r_new));
-        let mut t2 = DVector::from_fn(r_new, |i, _| if i < r { c1[i] } else { 0.0 });
-        t2 += &t1 * sigma_s;
-        // deflation: the 2n-vector [Q t1; Q t2] made orthogonal to the
-        // exactly invariant [R; 0] (and [0; R]): zero its coefficients on
-        // the locked columns of Q
-        for i in 0..self.locked {
-            t1[i] = 0.0;
-            if self.lock_bottom {
-                t2[i] = 0.0;
-            }
-        }
-        let tn0 = (t1.norm_squared() + t2.norm_squared()).sqrt();
-        let mut h = DVector::<f64>::zeros(k + 1);
-        for _ in 0..2 {
-            let u1 = self.u1.view((0, 0), (r_new, k + 1));
-            let u2 = self.u2.view((0, 0), (r_new, k + 1));
-            let c = u1.transpose() * &t1 + u2.transpose() * &t2;
-            t1 -= u1 * &c;
-            t2 -= u2 * &c;
-            h += c;
-        }
-        let beta = (t1.norm_squared() + t2.norm_squared()).sqrt();
-        for i in 0..=k {
-            self.g[(i, k)] = h[i];
+        let tail2 = a_r * a_r * (1.0 + sigma_s * sigma_s);
+        let tn0 = (l2.before2 + tail2).sqrt();
+        let beta = (l2.t1.iter().chain(&l2.t2).map(|t| t * t).sum::<f64>() + tail2).sqrt();
+        for (i, &hi) in l2.h.iter().enumerate() {
+            self.g[(i, k)] = hi;
         }
         self.g[(k + 1, k)] = beta;
         self.k = k + 1;
         if beta <= 1e-14 * tn0 {
+            self.a = ab;
+            self.x = x;
+            self.orth_seconds += t1.elapsed().as_secs_f64();
             return Step::Invariant;
         }
-        for i in 0..r_new {
-            self.u1[(i, k + 1)] = t1[i] / beta;
-            self.u2[(i, k + 1)] = t2[i] / beta;
+        for i in 0..r {
+            self.u1[(i, k + 1)] = l2.t1[i] / beta;
+            self.u2[(i, k + 1)] = l2.t2[i] / beta;
         }
+        if new_col {
+            self.u1[(r, k + 1)] = a_r / beta;
+            self.u2[(r, k + 1)] = sigma_s * a_r / beta;
+        }
+        // the next vector [Q U₁[:, k+1]; Q U₂[:, k+1]]: the final pass
+        // left Q t₁, Q t₂ (old columns) in `ab`; the new column adds
+        // α q_r = x (top) and σ̃ x (bottom)
+        finish_expansion(&mut ab, &x, new_col, sigma_s, beta, par);
+        self.expanded = true;
+        self.a = ab;
+        self.x = x;
+        self.orth_seconds += t1.elapsed().as_secs_f64();
         Step::Ok
     }
 
@@ -834,6 +888,7 @@ impl Toar {
         }
         self.k = p;
         self.r = rn;
+        self.expanded = false;
     }
 }
 
@@ -864,45 +919,47 @@ fn dot8(x: &[f64], y: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
-/// Runs `task(first_row, rows)` on the row tasks of `x` (in parallel when
-/// `par`) and sums their `len`-value results in task order (the same bits
-/// whatever the thread count).
-fn row_tasks<F>(x: &mut [f64], len: usize, par: bool, task: F) -> Vec<f64>
-where
-    F: Fn(usize, &mut [f64]) -> Vec<f64> + Sync,
-{
-    use rayon::prelude::*;
-    let parts: Vec<Vec<f64>> = if par {
-        x.par_chunks_mut(ORTH_TASK_ROWS)
-            .enumerate()
-            .map(|(t, xs)| task(t * ORTH_TASK_ROWS, xs))
-            .collect()
-    } else {
-        x.chunks_mut(ORTH_TASK_ROWS)
-            .enumerate()
-            .map(|(t, xs)| task(t * ORTH_TASK_ROWS, xs))
-            .collect()
-    };
+/// Sums the `len`-value results of the row tasks in task order (the same
+/// bits whatever the thread count).
+fn sum_parts(parts: Vec<Vec<f64>>, len: usize) -> Vec<f64> {
     parts.into_iter().fold(vec![0.0; len], |mut acc, p| {
         acc.iter_mut().zip(p).for_each(|(a, v)| *a += v);
         acc
     })
 }
 
-/// `(Qᵀ x, ‖x‖²)` for the columns `q` of `Q` (`x` is only read).
-fn project(q: &[&[f64]], x: &mut [f64], par: bool) -> (Vec<f64>, f64) {
+/// The smallest number of row tasks one thread takes: all of them unless
+/// `par`.
+fn min_tasks(par: bool) -> usize {
+    if par {
+        1
+    } else {
+        usize::MAX
+    }
+}
+
+/// `(Qᵀ x, ‖x‖²)` for the columns `q` of `Q`.
+fn project(q: &[&[f64]], x: &[f64], par: bool) -> (Vec<f64>, f64) {
+    use rayon::prelude::*;
     let r = q.len();
-    let mut h = row_tasks(x, r + 1, par, |start, xt| {
-        let mut part = vec![0.0; r + 1];
-        for (b, xb) in xt.chunks(ORTH_ROWS).enumerate() {
-            let s0 = start + b * ORTH_ROWS;
-            for (p, qj) in part.iter_mut().zip(q) {
-                *p += dot8(&qj[s0..s0 + xb.len()], xb);
+    let parts = x
+        .par_chunks(ORTH_TASK_ROWS)
+        .with_min_len(min_tasks(par))
+        .enumerate()
+        .map(|(t, xt)| {
+            let start = t * ORTH_TASK_ROWS;
+            let mut part = vec![0.0; r + 1];
+            for (b, xb) in xt.chunks(ORTH_ROWS).enumerate() {
+                let s0 = start + b * ORTH_ROWS;
+                for (p, qj) in part.iter_mut().zip(q) {
+                    *p += dot8(&qj[s0..s0 + xb.len()], xb);
+                }
+                part[r] += dot8(xb, xb);
             }
-            part[r] += dot8(xb, xb);
-        }
-        part
-    });
+            part
+        })
+        .collect();
+    let mut h = sum_parts(parts, r + 1);
     let x2 = h.pop().expect("norm");
     (h, x2)
 }
@@ -910,37 +967,98 @@ fn project(q: &[&[f64]], x: &mut [f64], par: bool) -> (Vec<f64>, f64) {
 /// `x ← x − Q c`, and `(Qᵀ x, ‖x‖²)` of the updated `x` from the same pass
 /// over `Q`: each row block of `Q` is read from memory for the update and
 /// again from cache for the projection (one read of `Q` for what two
-/// Gram–Schmidt passes would read twice).
-fn update_project(q: &[&[f64]], c: &[f64], x: &mut [f64], par: bool) -> (Vec<f64>, f64) {
+/// Gram–Schmidt passes would read twice). The same read also forms
+/// `a = Q t₁`, `b = Q t₂` of the coefficients `l2` the new Krylov vector
+/// has on these columns should this pass be the last ([`Level2`]).
+fn update_project(
+    q: &[&[f64]],
+    c: &[f64],
+    x: &mut [f64],
+    (l2, a, b): (&Level2, &mut [f64], &mut [f64]),
+    par: bool,
+) -> (Vec<f64>, f64) {
+    use rayon::prelude::*;
     let r = q.len();
-    let mut h = row_tasks(x, r + 1, par, |start, xt| {
-        let mut part = vec![0.0; r + 1];
-        for (b, xb) in xt.chunks_mut(ORTH_ROWS).enumerate() {
-            let (s0, len) = (start + b * ORTH_ROWS, xb.len());
-            let col = |j: usize| &q[j][s0..s0 + len];
-            let mut j = 0;
-            while j + 4 <= r {
-                let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
-                let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
-                for i in 0..len {
-                    xb[i] -= c0 * q0[i] + c1 * q1[i] + c2 * q2[i] + c3 * q3[i];
+    let (e1, e2) = (&l2.t1, &l2.t2);
+    let parts = x
+        .par_chunks_mut(ORTH_TASK_ROWS)
+        .zip(a.par_chunks_mut(ORTH_TASK_ROWS))
+        .zip(b.par_chunks_mut(ORTH_TASK_ROWS))
+        .with_min_len(min_tasks(par))
+        .enumerate()
+        .map(|(t, ((xt, at), bt))| {
+            let start = t * ORTH_TASK_ROWS;
+            let mut part = vec![0.0; r + 1];
+            let blocks = xt
+                .chunks_mut(ORTH_ROWS)
+                .zip(at.chunks_mut(ORTH_ROWS))
+                .zip(bt.chunks_mut(ORTH_ROWS));
+            for (blk, ((xb, ab), bb)) in blocks.enumerate() {
+                let (s0, len) = (start + blk * ORTH_ROWS, xb.len());
+                let col = |j: usize| &q[j][s0..s0 + len];
+                ab.fill(0.0);
+                bb.fill(0.0);
+                let mut j = 0;
+                while j + 4 <= r {
+                    let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
+                    let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
+                    let (f0, f1, f2, f3) = (e1[j], e1[j + 1], e1[j + 2], e1[j + 3]);
+                    let (g0, g1, g2, g3) = (e2[j], e2[j + 1], e2[j + 2], e2[j + 3]);
+                    for i in 0..len {
+                        let (v0, v1, v2, v3) = (q0[i], q1[i], q2[i], q3[i]);
+                        xb[i] -= c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3;
+                        ab[i] += f0 * v0 + f1 * v1 + f2 * v2 + f3 * v3;
+                        bb[i] += g0 * v0 + g1 * v1 + g2 * v2 + g3 * v3;
+                    }
+                    j += 4;
                 }
-                j += 4;
-            }
-            for (qj, &cj) in q[j..].iter().zip(&c[j..]) {
-                for (xi, qi) in xb.iter_mut().zip(&qj[s0..s0 + len]) {
-                    *xi -= cj * qi;
+                for jj in j..r {
+                    let (cj, fj, gj) = (c[jj], e1[jj], e2[jj]);
+                    for (((xi, ai), bi), qi) in xb
+                        .iter_mut()
+                        .zip(ab.iter_mut())
+                        .zip(bb.iter_mut())
+                        .zip(col(jj))
+                    {
+                        *xi -= cj * qi;
+                        *ai += fj * qi;
+                        *bi += gj * qi;
+                    }
                 }
+                for (p, qj) in part.iter_mut().zip(q) {
+                    *p += dot8(&qj[s0..s0 + len], xb);
+                }
+                part[r] += dot8(xb, xb);
             }
-            for (p, qj) in part.iter_mut().zip(q) {
-                *p += dot8(&qj[s0..s0 + len], xb);
-            }
-            part[r] += dot8(xb, xb);
-        }
-        part
-    });
+            part
+        })
+        .collect();
+    let mut h = sum_parts(parts, r + 1);
     let x2 = h.pop().expect("norm");
     (h, x2)
+}
+
+/// `[a; b] ← ([a; b] + [x; σ̃ x]) / β` (the new column's part, when there
+/// is one), or `[a; b] / β`: the next Krylov vector expanded.
+fn finish_expansion(ab: &mut [f64], x: &[f64], new_col: bool, sigma_s: f64, beta: f64, par: bool) {
+    use rayon::prelude::*;
+    let n = x.len();
+    let (a, b) = ab.split_at_mut(n);
+    let inv = 1.0 / beta;
+    a.par_chunks_mut(ORTH_TASK_ROWS)
+        .zip(b.par_chunks_mut(ORTH_TASK_ROWS))
+        .zip(x.par_chunks(ORTH_TASK_ROWS))
+        .with_min_len(min_tasks(par))
+        .for_each(|((at, bt), xt)| {
+            if new_col {
+                for ((ai, bi), xi) in at.iter_mut().zip(bt.iter_mut()).zip(xt) {
+                    *ai = (*ai + xi) * inv;
+                    *bi = (*bi + sigma_s * xi) * inv;
+                }
+            } else {
+                at.iter_mut().chain(bt.iter_mut()).for_each(|v| *v *= inv);
+            }
+        });
 }
 
 /// Ritz values of the projected matrix, sorted by decreasing `|θ|`.
@@ -2027,7 +2145,88 @@ impl Rigid {
 
 #[cfg(test)]
 mod tests {
-    use super::CrossCheck;
+    use super::*;
+    use dashpot_core::{sparse::Pattern, DofMap};
+
+    /// A spring–mass chain fixed at one end, `n` DOFs, with consistent-
+    /// mass coupling and Rayleigh damping plus a grounded dashpot.
+    fn chain(n: usize) -> SecondOrderSystem {
+        let blocks: Vec<[usize; 2]> = (0..n - 1).map(|i| [i, i + 1]).collect();
+        let p = Pattern::from_blocks(n, blocks.iter().map(|b| &b[..]));
+        let element = |a: f64, b: f64| {
+            let mut t = vec![(0, 0, a)];
+            for (i, bl) in blocks.iter().enumerate() {
+                let s = 1.0 + 0.1 * (i % 7) as f64;
+                let (j, l) = (bl[0], bl[1]);
+                t.extend([(j, j, s * a), (l, l, s * a), (j, l, s * b), (l, j, s * b)]);
+            }
+            t
+        };
+        let k = p.assemble(element(1.0, -1.0));
+        let m = p.assemble(element(1.0 / 3.0, 1.0 / 6.0));
+        let mut d_triplets = element(0.01, -0.01);
+        d_triplets.push((n / 2, n / 2, 0.3));
+        let d = p.assemble(d_triplets);
+        SecondOrderSystem::new(DofMap::scalar_chain(n), m, d, k)
+    }
+
+    /// The expansion each step leaves for the next one (formed inside its
+    /// last Gram–Schmidt pass) is `[Q U₁[:, k]; Q U₂[:, k]]` as `expand2`
+    /// computes it from scratch, with a locked column and through a
+    /// restart; sequential (n < 4096) and parallel.
+    #[test]
+    fn each_step_leaves_the_next_krylov_vector_expanded() {
+        for n in [300, 5000] {
+            let sys = chain(n);
+            let pencil = Pencil::new(&sys);
+            let operands = Operands::new(&sys);
+            let sym = SymbolicFactor::analyze_supernodal(&pencil.real(0.0)).expect("analysis");
+            let sigma = 0.05;
+            let mut op = ShiftInvert {
+                ops: &operands,
+                factor: factor_at(&pencil, &sym, sigma).expect("factor"),
+                sigma,
+                gamma: 0.2,
+                tmp: vec![0.0; n],
+                tmp2: vec![0.0; n],
+                scratch: Vec::new(),
+            };
+            let sigma_s = sigma / op.gamma;
+            // one locked column (any unit vector: the identity checked here
+            // does not need it invariant)
+            let lock = vec![1.0 / (n as f64).sqrt(); n];
+            let kmax = 24;
+            let mut toar = Toar::new(n, kmax, &pseudo_random(n, 7), &[lock], true);
+            let mut fresh = vec![0.0; 2 * n];
+            let mut checked = 0;
+            for step in 0..40 {
+                if toar.k == kmax {
+                    let w = DMatrix::<f64>::from_fn(kmax, 8, |i, j| if i == j { 1.0 } else { 0.0 });
+                    toar.restart(&w);
+                    assert!(!toar.expanded, "a restart drops the expansion");
+                }
+                if !matches!(toar.step(&mut op, sigma_s), Step::Ok) {
+                    break;
+                }
+                assert!(toar.expanded, "n = {n}, step {step}");
+                let (r, k) = (toar.r, toar.k);
+                let c1: Vec<f64> = (0..r).map(|i| toar.u1[(i, k)]).collect();
+                let c2: Vec<f64> = (0..r).map(|i| toar.u2[(i, k)]).collect();
+                toar.expand2(&c1, &c2, &mut fresh);
+                let scale = fresh.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let err = fresh
+                    .iter()
+                    .zip(&toar.a)
+                    .fold(0.0f64, |m, (f, a)| m.max((f - a).abs()));
+                assert!(
+                    err <= 1e-13 * scale,
+                    "n = {n}, step {step}: {err:e} of {scale:e}"
+                );
+                checked += 1;
+            }
+            assert!(checked >= 35, "n = {n}: {checked} steps checked");
+        }
+    }
 
     #[test]
     fn the_cross_check_is_the_exact_count_without_real_eigenvalues() {
