@@ -61,6 +61,7 @@
 //! assert!(null_subspace(&held, &m, &t, 1e-12, 1e-6).unwrap().vectors.is_empty());
 //! ```
 use dashpot_core::factor::SymmetricFactor;
+use dashpot_core::sparse::block::{sym_matmat, NodeRuns};
 use dashpot_core::sparse::{self, SparseMat};
 use faer::{Mat, Side};
 
@@ -105,11 +106,18 @@ fn orthonormalize(mut v: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     v
 }
 
-/// `y = A x` (both triangles stored).
-fn matvec(a: &SparseMat, x: &[f64]) -> Vec<f64> {
-    let mut y = vec![0.0; a.nrows()];
-    sparse::sym_matvec(a.as_ref(), x, &mut y);
-    y
+/// `y = A x` for each `x` of `xs` (both triangles stored), in one pass
+/// over `A` for the whole block (core's block product, reading the
+/// entries of a finite-element matrix by node runs).
+fn matvecs(a: &SparseMat, xs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = a.nrows();
+    if xs.is_empty() {
+        return Vec::new();
+    }
+    let x: Vec<f64> = xs.iter().flatten().copied().collect();
+    let mut y = vec![0.0; x.len()];
+    sym_matmat(&NodeRuns::new(a), &x, &mut y, xs.len(), &mut Vec::new());
+    y.chunks_exact(n).map(<[f64]>::to_vec).collect()
 }
 
 /// Pseudo-inverse of a small symmetric matrix (eigenvalues with
@@ -182,11 +190,16 @@ fn extend(a: &SparseMat, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
         }
     }
     let pinv = pinv_sym(&acc)?;
-    let mut out = Vec::with_capacity(candidates.len());
-    for v in candidates {
-        let mut x = v.clone();
-        x.resize(nt, 0.0);
-        let y = matvec(a, &x);
+    let mut out: Vec<Vec<f64>> = candidates
+        .iter()
+        .map(|v| {
+            let mut x = v.clone();
+            x.resize(nt, 0.0);
+            x
+        })
+        .collect();
+    let ys = matvecs(a, &out);
+    for (x, y) in out.iter_mut().zip(&ys) {
         for i in 0..nc {
             let mut s = 0.0;
             for j in 0..nc {
@@ -194,7 +207,6 @@ fn extend(a: &SparseMat, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
             }
             x[np + i] = -s;
         }
-        out.push(x);
     }
     Ok(out)
 }
@@ -261,16 +273,12 @@ pub fn null_subspace(
             }
         }
     }
-    let w: Vec<Vec<f64>> = qcols
-        .iter()
-        .map(|c| {
-            let mut y = matvec(a, c);
-            y.iter_mut().zip(&scale).for_each(|(yi, si)| {
-                *yi = if *si > 0.0 { *yi / si } else { 0.0 };
-            });
-            y
-        })
-        .collect();
+    let mut w = matvecs(a, &qcols);
+    for y in &mut w {
+        y.iter_mut().zip(&scale).for_each(|(yi, si)| {
+            *yi = if *si > 0.0 { *yi / si } else { 0.0 };
+        });
+    }
     let h = Mat::from_fn(k, k, |i, j| dot(&w[i], &w[j]));
     let evd = h
         .self_adjoint_eigen(Side::Lower)
@@ -295,8 +303,8 @@ pub fn null_subspace(
     // energy test: Ritz values θ of (A, Mt) on the accepted subspace; keep
     // the directions with |θ| <= rayleigh_bound
     let r = accepted.len();
-    let an: Vec<Vec<f64>> = accepted.iter().map(|v| matvec(a, v)).collect();
-    let mn: Vec<Vec<f64>> = accepted.iter().map(|v| matvec(mt, v)).collect();
+    let an = matvecs(a, &accepted);
+    let mn = matvecs(mt, &accepted);
     let ra = Mat::from_fn(r, r, |i, j| {
         0.5 * (dot(&accepted[i], &an[j]) + dot(&accepted[j], &an[i]))
     });
@@ -353,8 +361,7 @@ pub fn null_subspace(
 pub fn border(mt: &SparseMat, null: &[Vec<f64>]) -> Mat<f64> {
     let nt = mt.nrows();
     let mut c = Mat::<f64>::zeros(nt, null.len());
-    for (k, v) in null.iter().enumerate() {
-        let y = matvec(mt, v);
+    for (k, y) in matvecs(mt, null).into_iter().enumerate() {
         for (i, yi) in y.into_iter().enumerate() {
             c[(i, k)] = yi;
         }
