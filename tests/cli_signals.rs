@@ -7,43 +7,60 @@
 //! - An `export` stopped the same way leaves neither its staging folder
 //!   `.DIR.tmp-PID` (168 MB on the large station) nor a partial `DIR`,
 //!   and an existing `DIR` keeps its files.
+//! - A second signal ends a run at once, by its default action; a signal
+//!   the process was started with ignored (as under `nohup`) stays
+//!   ignored.
 //! - Output into a closed pipe (`dashpot frf … | head -1`) ends the
 //!   process quietly, as `cat` does, instead of panicking with "failed
 //!   printing to stdout: Broken pipe".
 #![cfg(unix)]
 mod cli_common;
 
-use std::os::unix::process::ExitStatusExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use cli_common::{file_names, root, write};
 
-#[test]
-fn a_terminated_simulation_removes_its_partial_outputs() {
-    let dir = tempfile::tempdir().unwrap();
+/// Starts a `simulate` of 5·10⁸ steps of a 1-DOF oscillator (minutes)
+/// in `dir` with its MCAP and CSV outputs, the signals in `dispositions`
+/// set to theirs (`SIG_DFL`, `SIG_IGN`) in the child before the `exec`,
+/// and returns it once it streams into its temporary `.run.mcap.tmp-PID`.
+fn long_simulation(
+    dir: &std::path::Path,
+    dispositions: &'static [(libc::c_int, libc::sighandler_t)],
+) -> Child {
     let model = root().join("models/paper_example1.toml");
-    // 5e8 steps of a 1-DOF oscillator: minutes, so it is stopped midway
     let scen = write(
-        dir.path(),
+        dir,
         "long.toml",
         "[time]\ndt = 1e-6\nduration = 500.0\n[output]\nnodes = [1]\n\
          [[case]]\nname = \"decay\"\n[case.initial]\n\
          displacement = [{ node = 1, dir = \"ux\", value = 0.1 }]\n",
     );
-    let mut child = Command::new(env!("CARGO_BIN_EXE_dashpot"))
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_dashpot"));
+    // SAFETY: `signal` is async-signal-safe, as a `pre_exec` closure must be
+    unsafe {
+        cmd.pre_exec(move || {
+            for &(sig, disposition) in dispositions {
+                libc::signal(sig, disposition);
+            }
+            Ok(())
+        });
+    }
+    let mut child = cmd
         .arg("simulate")
         .arg(&model)
         .arg("--scenario")
         .arg(&scen)
         .args(["-o", "run.mcap", "--csv", "csv"])
-        .current_dir(dir.path())
+        .current_dir(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     // wait until the run streams into its temporary files
-    let tmp = dir.path().join(format!(".run.mcap.tmp-{}", child.id()));
+    let tmp = dir.join(format!(".run.mcap.tmp-{}", child.id()));
     let t0 = Instant::now();
     while !tmp.exists() {
         assert!(
@@ -54,6 +71,38 @@ fn a_terminated_simulation_removes_its_partial_outputs() {
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
         std::thread::sleep(Duration::from_millis(20));
     }
+    child
+}
+
+/// Sends `sig` (`-TERM`, …) to `child`.
+fn send(child: &Child, sig: &str) {
+    let sent = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success(), "kill {sig}");
+}
+
+/// Waits up to 60 s for `child` to end (killing it after that).
+fn wait_end(mut child: Child) -> (std::process::ExitStatus, String) {
+    let t1 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t1.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("still running 60 s after the signal");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (out.status, stderr)
+}
+
+#[test]
+fn a_terminated_simulation_removes_its_partial_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = long_simulation(dir.path(), &[]);
     std::thread::sleep(Duration::from_millis(300));
     let stderr = terminate(child);
     assert!(
@@ -66,6 +115,46 @@ fn a_terminated_simulation_removes_its_partial_outputs() {
         .filter(|n| n != "long.toml" && n != "csv")
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// A signal the process ignored when it started (as `nohup` does with
+/// SIGHUP; here SIGTERM) stays ignored while a run catches the others:
+/// the run goes on.
+#[test]
+fn a_signal_ignored_at_start_stays_ignored_during_a_simulation() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = long_simulation(dir.path(), &[(libc::SIGTERM, libc::SIG_IGN)]);
+    send(&child, "-TERM");
+    std::thread::sleep(Duration::from_millis(500));
+    let still = child.try_wait().unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        still.is_none(),
+        "the run ended on an ignored SIGTERM: {still:?}"
+    );
+}
+
+/// A second signal ends the run at once, by its own default action: the
+/// run gets no chance to say where it stopped. The run is stopped
+/// (SIGSTOP) so that SIGINT and SIGTERM are both pending when it goes on
+/// (SIGINT set to its default in the child: a test runner started in the
+/// background ignores it, and its children would inherit that).
+#[test]
+fn a_second_signal_ends_a_simulation_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = long_simulation(dir.path(), &[(libc::SIGINT, libc::SIG_DFL)]);
+    for sig in ["-STOP", "-INT", "-TERM", "-CONT"] {
+        send(&child, sig);
+    }
+    let (status, stderr) = wait_end(child);
+    // Linux delivers the lower-numbered signal first; either way the
+    // second one ends it
+    assert!(
+        matches!(status.signal(), Some(2 | 15)),
+        "{status:?}: {stderr}"
+    );
+    assert!(!stderr.contains("interrupted after step"), "{stderr}");
 }
 
 #[test]
@@ -92,24 +181,9 @@ fn output_into_a_closed_pipe_ends_quietly() {
 /// the process to end, without a panic and by that signal; returns its
 /// stderr.
 fn terminate(child: Child) -> String {
-    let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let mut child = child;
-    let t1 = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if t1.elapsed() > Duration::from_secs(60) {
-            let _ = child.kill();
-            panic!("still running 60 s after SIGTERM");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(out.status.signal(), Some(15), "{:?}: {stderr}", out.status);
+    send(&child, "-TERM");
+    let (status, stderr) = wait_end(child);
+    assert_eq!(status.signal(), Some(15), "{status:?}: {stderr}");
     stderr
 }
 
