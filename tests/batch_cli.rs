@@ -711,3 +711,70 @@ fn merge_names_a_missing_or_non_folder_input() {
         assert!(!merged.exists(), "{}", input.display());
     }
 }
+
+/// `--merge` and `--list` run no case, so the options of a run are
+/// refused with them, by name and before anything is read or written
+/// (`--merge … --jobs 8`, `--list --resume` were silently ignored); the
+/// options each does use still work (`--list --shard`).
+#[test]
+fn merge_and_list_refuse_the_options_of_a_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = write_batch(dir.path(), "[1.0]", "[0.1]");
+    let b = batch.to_str().unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    // --merge of a folder that does not exist: the option is named first
+    let missing = dir.path().join("nodir");
+    let m = missing.to_str().unwrap();
+    for (extra, says) in [
+        (
+            &["--jobs", "2"][..],
+            "--jobs 2: applies to a run of the batch",
+        ),
+        (
+            &["--memory-gb", "4"][..],
+            "--memory-gb 4: applies to a run of the batch",
+        ),
+    ] {
+        run(["batch", "--merge", m, "--out", o]
+            .into_iter()
+            .chain(extra.iter().copied()))
+        .refused(&[
+            says,
+            "--merge merges the results of earlier runs and runs no case",
+        ])
+        .no_panic();
+    }
+    for (extra, says) in [
+        (
+            &["--jobs", "1"][..],
+            "--jobs 1: applies to a run of the batch",
+        ),
+        (
+            &["--memory-gb", "4"][..],
+            "--memory-gb 4: applies to a run of the batch",
+        ),
+        (&["--resume"][..], "--resume: applies to a run of the batch"),
+        (
+            &["--resume", "--retry-failed"][..],
+            "--resume: applies to a run of the batch",
+        ),
+        (
+            &["--out", o][..],
+            "applies to a run of the batch and --merge",
+        ),
+    ] {
+        run(["batch", b, "--list"]
+            .into_iter()
+            .chain(extra.iter().copied()))
+        .refused(&[
+            says,
+            "--list lists and checks the cases, runs none and writes nothing",
+        ])
+        .no_panic();
+    }
+    assert!(!out.exists());
+    // the defaults are not options given; --shard is --list's own
+    run(["batch", b, "--list", "--shard", "0/1"]).ok();
+    assert!(!out.exists());
+}

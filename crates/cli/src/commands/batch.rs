@@ -74,14 +74,16 @@ pub struct BatchArgs {
     /// List the cases of the shard (id and parameters) and exit. Checks
     /// each case's inputs as a run would before its analyses (overrides,
     /// model, controller, scenario): an invalid case is an error on stderr
-    /// and the exit status is non-zero.
+    /// and the exit status is non-zero. The options of a run (--jobs,
+    /// --memory-gb, --resume, --out) are refused with it.
     #[arg(long)]
     pub list: bool,
     /// Merge the results of these output folders into OUT's summary. The
     /// folders must hold one study (the same sweep keys and, where their
     /// plan.json records them, the same base files): folders of different
     /// studies are refused, naming what differs. The merge reads each
-    /// case's cases/ID/result.json, not the folders' summary files.
+    /// case's cases/ID/result.json, not the folders' summary files. The
+    /// options of a run (--jobs, --memory-gb) are refused with it.
     #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["batch", "resume", "list", "shard"])]
     pub merge: Vec<PathBuf>,
 }
@@ -247,8 +249,68 @@ fn check_args(spec: &BatchSpec, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Refuses an option given on the command line that `--merge` or
+/// `--list` ignores: neither runs a case, so `--jobs`, `--memory-gb`
+/// (and, with `--list`, `--resume` and `--out`) were silently ignored;
+/// their defaults are not options given.
+fn refuse_unused_options(args: &BatchArgs) -> anyhow::Result<()> {
+    use crate::given::given;
+    let merge = !args.merge.is_empty();
+    let (mode, does) = if merge {
+        (
+            "--merge",
+            "merges the results of earlier runs and runs no case",
+        )
+    } else if args.list {
+        (
+            "--list",
+            "lists and checks the cases, runs none and writes nothing",
+        )
+    } else {
+        return Ok(());
+    };
+    let out = args.out.as_ref().map(|p| format!(" {}", p.display()));
+    for (id, flag, value, applies, ignored) in [
+        (
+            "jobs",
+            "--jobs",
+            Some(format!(" {}", args.jobs)),
+            "a run of the batch (the cases running at once)",
+            true,
+        ),
+        (
+            "memory_gb",
+            "--memory-gb",
+            args.memory_gb.map(|gb| format!(" {gb}")),
+            "a run of the batch (the memory budget of the running cases)",
+            true,
+        ),
+        (
+            "resume",
+            "--resume",
+            None,
+            "a run of the batch (it skips the cases finished in OUT)",
+            !merge,
+        ),
+        (
+            "out",
+            "--out",
+            out,
+            "a run of the batch and --merge (the folder the results go into)",
+            !merge,
+        ),
+    ] {
+        if given(id) && ignored {
+            let value = value.unwrap_or_default();
+            bail!("{flag}{value}: applies to {applies}; {mode} {does}");
+        }
+    }
+    Ok(())
+}
+
 /// Runs `dashpot batch`.
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
+    refuse_unused_options(args)?;
     if !args.merge.is_empty() {
         let out = args.out.clone().unwrap_or_else(|| PathBuf::from("merged"));
         check_out_folder(&out)?;
