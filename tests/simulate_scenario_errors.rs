@@ -272,3 +272,53 @@ fn output_paths_are_checked_before_the_run() {
     assert!(dir.path().join("run.mcap").is_file());
     assert!(dir.path().join("csv/energy.csv").is_file());
 }
+
+/// With `scene_every = 0` the MCAP file has no scene, so the scene's other
+/// keys did nothing: they are refused at their line.
+#[test]
+fn scene_keys_without_a_scene_are_refused() {
+    let case = "[[case]]\nname = \"f\"\n";
+    for key in ["scene_scale = 10.0", "scene_max_segments = 100"] {
+        let name = key.split(' ').next().unwrap();
+        refused_at(
+            &format!("{TIME}[output]\nscene_every = 0\n{key}\n{case}"),
+            6,
+            &[
+                &format!("{name} applies to the MCAP file's 3D scene"),
+                "scene_every = 0 writes none",
+            ],
+        );
+    }
+    // with a scene they apply
+    let dir = tempfile::tempdir().unwrap();
+    simulate(
+        dir.path(),
+        &format!("{TIME}[output]\nscene_every = 1\nscene_scale = 10.0\n{case}"),
+        false,
+    )
+    .ok();
+}
+
+/// `controller = "digital"` without `--controller` is refused at its line
+/// before the model is read (here a model that does not exist).
+#[test]
+fn a_digital_form_without_a_controller_is_refused_before_the_model_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = write(
+        dir.path(),
+        "s.toml",
+        &format!(
+            "[time]\ndt = 0.01\nduration = 0.1\ncontroller = \"digital\"\n[[case]]\nname = \"f\"\n"
+        ),
+    );
+    dashpot()
+        .arg("simulate")
+        .arg(dir.path().join("missing.toml"))
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("-o")
+        .arg(dir.path().join("run.mcap"))
+        .run()
+        .refused(&["s.toml:4: digital controller form needs --controller"])
+        .no_panic();
+}

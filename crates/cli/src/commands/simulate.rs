@@ -608,6 +608,27 @@ fn parse(ctx: &Ctx) -> anyhow::Result<Parsed> {
             ));
         }
     }
+    // no scene is written with scene_every = 0: its other keys did nothing
+    if scen.output.scene_every == Some(0) {
+        let keys = [
+            (
+                "scene_scale",
+                scen.output.scene_scale.as_ref().map(|v| v.span()),
+            ),
+            (
+                "scene_max_segments",
+                scen.output.scene_max_segments.as_ref().map(|v| v.span()),
+            ),
+        ];
+        if let Some((key, span)) = keys.into_iter().find_map(|(k, s)| Some((k, s?))) {
+            return Err(ctx.at(
+                span,
+                format!(
+                    "{key} applies to the MCAP file's 3D scene, and scene_every = 0 writes none (remove {key}, or set scene_every >= 1)"
+                ),
+            ));
+        }
+    }
     Ok(Parsed {
         scen,
         scheme,
@@ -669,7 +690,6 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         steps,
     } = parse(&ctx)?;
     let base = args.scenario.parent().unwrap_or(Path::new("."));
-    let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let t = &scen.time;
     let digital = match &t.controller {
         None => false,
@@ -685,6 +705,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             ))
         }
     };
+    // before the model is loaded: the digital form samples a controller
+    if digital && args.controller.is_none() {
+        return Err(ctx.at(
+            t.controller.as_ref().unwrap().span(),
+            "digital controller form needs --controller",
+        ));
+    }
+    let (mesh, plant) = crate::model::load_system(&args.model, None)?;
     let sets: dashpot_control::spec::NodeSets = crate::model::node_sets(&mesh);
     // the simulated system, the plant (for digital form) and the outputs
     let mut damping_parts = Vec::new();
@@ -752,12 +780,6 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
         }
     };
-    if digital && ctrl.is_none() {
-        return Err(ctx.at(
-            t.controller.as_ref().unwrap().span(),
-            "digital controller form needs --controller",
-        ));
-    }
     let n = sys.n();
     // load cases
     let mut cases = Vec::new();
