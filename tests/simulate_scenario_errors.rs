@@ -307,9 +307,7 @@ fn a_digital_form_without_a_controller_is_refused_before_the_model_is_read() {
     let scen = write(
         dir.path(),
         "s.toml",
-        &format!(
-            "[time]\ndt = 0.01\nduration = 0.1\ncontroller = \"digital\"\n[[case]]\nname = \"f\"\n"
-        ),
+        "[time]\ndt = 0.01\nduration = 0.1\ncontroller = \"digital\"\n[[case]]\nname = \"f\"\n",
     );
     dashpot()
         .arg("simulate")
