@@ -29,7 +29,9 @@
 //! the default without raising it, so two `libc` calls remain: setting
 //! `SIGPIPE` to `SIG_DFL` and reading (never changing) whether a signal
 //! is ignored.
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+#[cfg(unix)]
+use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The signal a [`Catch`] received, 0 for none.
 static RECEIVED: AtomicUsize = AtomicUsize::new(0);
