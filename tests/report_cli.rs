@@ -142,8 +142,8 @@ fn a_report_whose_markdown_path_fails_writes_no_file() {
     assert!(left.is_empty(), "left behind: {left:?}");
 }
 
-/// The rigid-body rows and the others (flexible: elastic or overdamped)
-/// of a report's mode table.
+/// The rigid-body rows and the others (flexible: elastic; a closed loop's
+/// real poles are listed apart, in `overdamped`) of a report's mode table.
 fn kinds(rows: &[serde_json::Value]) -> (usize, usize) {
     let rigid = rows.iter().filter(|r| r["kind"] == "rigid_body").count();
     (rigid, rows.len() - rigid)
@@ -194,4 +194,94 @@ fn the_tables_hold_exactly_the_flexible_modes_asked_for() {
             "{name}: {completeness}"
         );
     }
+}
+
+/// A controller pole that is real (a virtual mass on a strong dashpot to
+/// ground, here λ ≈ −0.030 /s) does not take the place of a structural
+/// mode: with `--modes 3` the closed-loop table holds three oscillating
+/// modes, each the open-loop mode it damps, as the open-loop table does,
+/// and the real pole is listed apart, labelled and counted, in the JSON,
+/// the Markdown and the HTML. Before, the solve asked for three modes and
+/// the real pole was one of them: the closed-loop table held it and only
+/// two structural modes.
+#[test]
+fn a_real_controller_pole_is_listed_apart_from_the_n_structural_modes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = String::from(
+        "[chain]\nmasses = [1.0, 2.0, 1.0, 3.0, 1.0, 2.0, 1.0, 1.5]\n[[chain.link]]\na = 1\nk = 1.0\n",
+    );
+    for i in 1..8 {
+        spec.push_str(&format!(
+            "[[chain.link]]\na = {i}\nb = {}\nk = {}\nc = 0.01\n",
+            i + 1,
+            1.0 + 0.5 * i as f64
+        ));
+    }
+    let model = cli_common::write(dir.path(), "chain.toml", &spec);
+    // mc s² + c s + k on the chain's second mass: one slow real pole
+    // (≈ −k/c), one fast (≈ −c/mc, far above the tabulated band)
+    let ctrl = cli_common::write(
+        dir.path(),
+        "dashpot.toml",
+        "[[port]]\nname = \"m2\"\nnode_set = \"m2\"\ndir = \"ux\"\n\n\
+         [[mass]]\nname = \"mc\"\nmass = 0.1\n\n\
+         [[spring]]\nbetween = [\"m2\", \"mc\"]\nk = 0.2\n\n\
+         [[dashpot]]\nbetween = [\"mc\", \"ground\"]\nc = 5.0\n",
+    );
+    let out = dashpot()
+        .current_dir(dir.path())
+        .args(["report"])
+        .arg(&model)
+        .arg("--controller")
+        .arg(&ctrl)
+        .args(["--modes", "3", "--json", "r.json", "--md", "r.md", "-o", "r.html"])
+        .run()
+        .ok()
+        .no_panic();
+    assert!(
+        out.stdout
+            .contains("3 open / 3 closed modes + 1 real (overdamped) closed-loop pole"),
+        "{}",
+        out.stdout
+    );
+    let data = cli_common::read_json(&dir.path().join("r.json"));
+    let open = data["open_loop"]["rows"].as_array().unwrap();
+    let closed = &data["closed_loop"];
+    let rows = closed["rows"].as_array().unwrap();
+    assert_eq!(kinds(open), (0, 3), "open loop {open:?}");
+    // as many oscillating rows as the plant's, each paired with its
+    // open-loop mode (within 10 % in frequency) and damped more
+    assert_eq!(rows.len(), 3, "closed loop {rows:?}");
+    for (r, o) in rows.iter().zip(open) {
+        assert_eq!(r["kind"], "elastic", "{r}");
+        let (f, f_open) = (
+            r["frequency_hz"].as_f64().unwrap(),
+            o["frequency_hz"].as_f64().unwrap(),
+        );
+        assert!((f - f_open).abs() <= 0.1 * f_open, "{r} against {o}");
+        let z_open = r["open_loop_damping_ratio"].as_f64().expect("paired");
+        assert!(r["damping_ratio"].as_f64().unwrap() > z_open, "{r}");
+    }
+    // the real pole, apart: below the first mode, ζ = 1
+    let real = closed["overdamped"].as_array().unwrap();
+    assert_eq!(real.len(), 1, "{real:?}");
+    assert_eq!(real[0]["kind"], "overdamped");
+    assert_eq!(real[0]["damping_ratio"].as_f64(), Some(1.0));
+    let f_real = real[0]["frequency_hz"].as_f64().unwrap();
+    assert!(
+        f_real > 1e-3 && f_real < rows[0]["frequency_hz"].as_f64().unwrap(),
+        "{real:?}"
+    );
+    // every closed-loop pole found is in the s-plane plot
+    assert_eq!(data["closed_poles"].as_array().unwrap().len(), 4);
+    // labelled and counted in the documents, after the modes
+    let md = std::fs::read_to_string(dir.path().join("r.md")).unwrap();
+    let modes_at = md.find("## Closed-loop modes").unwrap();
+    let real_at = md.find("### Real (overdamped) poles: 1").expect(&md);
+    assert!(real_at > modes_at, "{md}");
+    assert!(md[real_at..].contains("| overdamped (real pole) |"), "{md}");
+    assert_eq!(md[modes_at..real_at].matches("| elastic |").count(), 3, "{md}");
+    assert!(!md[modes_at..real_at].contains("overdamped (real pole)"), "{md}");
+    let page = std::fs::read_to_string(dir.path().join("r.html")).unwrap();
+    assert!(page.contains("<h3>Real (overdamped) poles: 1</h3>"));
 }

@@ -32,6 +32,7 @@ fn sample() -> ReportData {
                 open_loop_damping_ratio: None,
                 kind: ModeKind::Elastic,
             }],
+            overdamped: Vec::new(),
             completeness: "found 1 of 1".into(),
         },
         closed_loop: ModeTable {
@@ -41,6 +42,14 @@ fn sample() -> ReportData {
                 damping_ratio: 0.05,
                 open_loop_damping_ratio: Some(0.0),
                 kind: ModeKind::Elastic,
+            }],
+            // a virtual mass on a strong dashpot: λ = −2π · 0.5 /s
+            overdamped: vec![ModeRow {
+                index: 1,
+                frequency_hz: 0.5,
+                damping_ratio: 1.0,
+                open_loop_damping_ratio: None,
+                kind: ModeKind::Overdamped,
             }],
             completeness: "searched |λ| < 10".into(),
         },
@@ -100,6 +109,15 @@ fn html_report_is_well_formed_and_self_contained() {
     assert!(page.contains("0.123456"));
     assert!(page.contains("0.050000"));
     assert!(page.contains("asymptotically stable"));
+    // the real pole is listed apart from the modes, with its count
+    let h3 = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("h3"))
+        .filter_map(|n| n.text())
+        .filter(|t| t.contains("overdamped"))
+        .collect::<Vec<_>>();
+    assert_eq!(h3, ["Real (overdamped) poles: 1"]);
+    assert!(page.contains("<td>-3.141593</td><td>0.500000</td><td>0.318310</td>"));
 }
 
 #[test]
@@ -107,4 +125,8 @@ fn markdown_report_has_the_mode_tables() {
     let md = markdown::render(&sample());
     assert!(md.contains("| 1 | 0.123456 | 0.000000 | elastic |"));
     assert!(md.contains("| 1 | 0.120001 | 0.050000 | 0.000000 | 0.050000 | elastic |"));
+    // the real pole in its own table under the closed-loop one, counted
+    let at = md.find("### Real (overdamped) poles: 1").expect("the real poles' heading");
+    assert!(at > md.find("## Closed-loop modes").unwrap());
+    assert!(md[at..].contains("| 1 | -3.141593e0 | 0.500000 | 3.183099e-1 | overdamped (real pole) |"));
 }

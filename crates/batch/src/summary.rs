@@ -44,12 +44,15 @@ impl Figures {
     /// Reads the figures from `(analysis name, JSON output)` pairs.
     pub fn from_outputs(outputs: &[(String, Value)]) -> Figures {
         let get = |name: &str| outputs.iter().find(|(n, _)| n == name).map(|(_, v)| v);
+        // a report table's modes and its real poles (listed apart from
+        // them; an unstable real pole, ζ = −1, is the least damped)
         let report_rows = |table: &str| -> Vec<&Value> {
-            get("report")
-                .and_then(|v| v.pointer(&format!("/{table}/rows")))
-                .and_then(Value::as_array)
-                .map(|a| a.iter().collect())
-                .unwrap_or_default()
+            ["rows", "overdamped"]
+                .iter()
+                .filter_map(|list| get("report")?.pointer(&format!("/{table}/{list}")))
+                .filter_map(Value::as_array)
+                .flatten()
+                .collect()
         };
         let first_flexible = |rows: Vec<&Value>| {
             rows.into_iter()

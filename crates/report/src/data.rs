@@ -47,7 +47,16 @@ pub struct CertificateSection {
 /// A table of modes with its completeness statement.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct ModeTable {
+    /// The rigid-body and the oscillating (elastic) modes: in the
+    /// closed-loop table as many elastic rows as in the open-loop one.
     pub rows: Vec<ModeRow>,
+    /// The real (overdamped) poles found among them (closed loop: the
+    /// controller's virtual masses on strong dashpots, which are not
+    /// structural modes), listed apart from `rows` so that they do not
+    /// take the place of a structural mode; kind
+    /// [`ModeKind::Overdamped`], `damping_ratio` 1 (−1 for an unstable
+    /// real pole), `λ = −ζ · 2π f`.
+    pub overdamped: Vec<ModeRow>,
     pub completeness: String,
 }
 
@@ -86,6 +95,24 @@ pub struct ModeRow {
     pub open_loop_damping_ratio: Option<f64>,
     pub kind: ModeKind,
 }
+
+impl ModeRow {
+    /// `|λ| = 2π f` (rad/s).
+    pub fn magnitude(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.frequency_hz
+    }
+
+    /// `Re λ = −ζ |λ|` (rad/s; for a real pole, λ itself).
+    pub fn real_part(&self) -> f64 {
+        -self.damping_ratio * self.magnitude()
+    }
+}
+
+/// What the closed-loop list of real poles ([`ModeTable::overdamped`])
+/// holds, in words (under its heading in the HTML and Markdown).
+pub const OVERDAMPED_NOTE: &str = "Not structural modes and not counted among the modes above \
+(typically the controller's virtual masses on strong dashpots): every real pole the damped-mode \
+solve found with |λ| up to the highest mode tabulated above.";
 
 /// One FRF magnitude curve, open versus closed loop.
 #[derive(Clone, Debug, Default, Serialize)]

@@ -77,6 +77,36 @@ fn mode_table(out: &mut String, t: &ModeTable, closed: bool) {
     }
     out.push_str("</table>");
     let _ = write!(out, "<p class=\"note\">{}</p>", escape(&t.completeness));
+    if closed {
+        overdamped_table(out, t);
+    }
+}
+
+/// The real (overdamped) poles of a closed-loop table, apart from its
+/// modes, with their count.
+fn overdamped_table(out: &mut String, t: &ModeTable) {
+    let _ = write!(
+        out,
+        "<h3>Real (overdamped) poles: {}</h3><p class=\"note\">{}</p>",
+        t.overdamped.len(),
+        escape(crate::data::OVERDAMPED_NOTE)
+    );
+    if t.overdamped.is_empty() {
+        return;
+    }
+    out.push_str("<table><tr><th>pole</th><th>λ (1/s)</th><th>|λ|/2π (Hz)</th><th>τ = 1/|λ| (s)</th><th class=\"l\">kind</th></tr>");
+    for r in &t.overdamped {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+            r.index,
+            num(r.real_part()),
+            num(r.frequency_hz),
+            num(1.0 / r.magnitude()),
+            r.kind.label()
+        );
+    }
+    out.push_str("</table>");
 }
 
 /// Renders the whole report as one HTML document with inline CSS and SVG.

@@ -30,6 +30,29 @@ fn table(o: &mut String, t: &ModeTable, closed: bool) {
         let _ = writeln!(o, " {} |", r.kind.label());
     }
     let _ = writeln!(o, "\n{}\n", t.completeness);
+    if closed {
+        let _ = writeln!(
+            o,
+            "### Real (overdamped) poles: {}\n\n{}",
+            t.overdamped.len(),
+            crate::data::OVERDAMPED_NOTE
+        );
+        if !t.overdamped.is_empty() {
+            o.push_str("\n| pole | λ (1/s) | \\|λ\\|/2π (Hz) | τ = 1/\\|λ\\| (s) | kind |\n|---:|---:|---:|---:|---|\n");
+            for r in &t.overdamped {
+                let _ = writeln!(
+                    o,
+                    "| {} | {:.6e} | {:.6} | {:.6e} | {} |",
+                    r.index,
+                    r.real_part(),
+                    r.frequency_hz,
+                    1.0 / r.magnitude(),
+                    r.kind.label()
+                );
+            }
+        }
+        o.push('\n');
+    }
 }
 
 /// Renders the report as Markdown.

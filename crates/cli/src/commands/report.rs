@@ -201,6 +201,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
             open.rigid_body_modes
         ),
         rows: open_rows,
+        overdamped: Vec::new(),
     };
 
     // closed loop: damped modes of (Mt, Dt, Kt) in second-order form
@@ -216,15 +217,16 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         .filter(|r| r.kind == ModeKind::Elastic)
         .collect();
     let mut closed_rows = Vec::new();
+    let mut overdamped_rows = Vec::new();
     let mut closed_poles = Vec::new();
-    for (k, m) in qep.modes.iter().enumerate() {
+    for m in &qep.modes {
         if m.imag >= 0.0 {
             closed_poles.push((m.real, m.imag));
         }
         // |λ| below 1 mHz, or within the mode's error bound of λ = 0 (not
         // resolved in double precision), is a rigid-body motion the
         // controller does not hold; a real pole is an overdamped
-        // (controller) mode
+        // (controller) mode, listed apart from the table's rows
         let kind = if is_rigid_pole(m) {
             ModeKind::RigidBody
         } else if m.kind == QepModeKind::Real {
@@ -246,8 +248,13 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
                     })
             })
             .flatten();
-        closed_rows.push(ModeRow {
-            index: k + 1,
+        let list = if kind == ModeKind::Overdamped {
+            &mut overdamped_rows
+        } else {
+            &mut closed_rows
+        };
+        list.push(ModeRow {
+            index: list.len() + 1,
             frequency_hz: m.frequency_hz,
             damping_ratio: m.damping_ratio,
             open_loop_damping_ratio: paired.map(|r| r.damping_ratio),
@@ -257,6 +264,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let closed_table = ModeTable {
         completeness: qep.info.completeness.statement.clone(),
         rows: closed_rows,
+        overdamped: overdamped_rows,
     };
     let open_poles: Vec<(f64, f64)> = open_table
         .rows
@@ -388,13 +396,14 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         )
     })?;
     println!(
-        "{}: {} — {} plant DOF + {} controller DOF, {} open / {} closed modes; wrote {}",
+        "{}: {} — {} plant DOF + {} controller DOF, {} open / {} closed modes + {} real (overdamped) closed-loop pole(s); wrote {}",
         source,
         cert.verdict,
         plant.n(),
         controller.nc(),
         data.open_loop.rows.len(),
         data.closed_loop.rows.len(),
+        data.closed_loop.overdamped.len(),
         args.output.display()
     );
     Ok(())
@@ -433,44 +442,74 @@ fn is_rigid_pole(m: &dashpot_frequency::DampedMode) -> bool {
     m.rigid_body || m.frequency_hz < RIGID_HZ || m.omega <= m.error_estimate
 }
 
-/// The lowest `flexible` closed-loop modes that are not rigid-body poles
-/// ([`is_rigid_pole`]) and the rigid-body poles below them: the deflated
-/// rigid motions `rigid_body` come out as that many poles at λ = 0, and
-/// when other poles are rigid too (a mechanism the controller leaves
-/// free), the solve is repeated for as many more.
+/// The lowest `flexible` oscillatory closed-loop modes that are not
+/// rigid-body poles ([`is_rigid_pole`]), with the rigid-body poles and
+/// the real (overdamped) poles below the highest of them. The deflated
+/// rigid motions `rigid_body` come out as that many poles at λ = 0; the
+/// solve counts a real pole as a mode, so when the lowest modes hold
+/// more rigid-body poles (a mechanism the controller leaves free) or real
+/// poles (a virtual mass on a strong dashpot) than asked for, it is
+/// repeated for that many more, until `flexible` oscillatory modes are
+/// found or the solve has no more. Before, the real poles were counted
+/// among the `flexible`, and the closed-loop table held fewer structural
+/// modes than the open-loop one.
 fn closed_loop_modes(
     closed: &SecondOrderSystem,
     flexible: usize,
     rigid_body: Vec<Vec<f64>>,
 ) -> anyhow::Result<dashpot_frequency::qep::QepResult> {
-    let mut zero = rigid_body.len();
+    let is_real = |m: &dashpot_frequency::DampedMode| {
+        !is_rigid_pole(m) && m.kind == QepModeKind::Real
+    };
+    let (mut zero, mut real) = (rigid_body.len(), 0);
     loop {
+        let asked = flexible + zero + real;
         let mut qep = damped_modes(
             closed,
             &QepParams {
-                n_modes: flexible + zero,
+                n_modes: asked,
                 rigid_body: rigid_body.clone(),
                 ..Default::default()
             },
         )
         .context("closed-loop damped modes")?;
-        let rigid = qep.modes.iter().filter(|m| is_rigid_pole(m)).count();
-        // enough flexible modes, or no more to be had; otherwise `rigid >
-        // zero`: ask again for more
-        if qep.modes.len() - rigid >= flexible || qep.modes.len() < flexible + zero {
-            // at most `flexible` modes that are not rigid (a conjugate
-            // pair counts once already)
+        let rigid_found = qep.modes.iter().filter(|m| is_rigid_pole(m)).count();
+        let real_found = qep.modes.iter().filter(|m| is_real(m)).count();
+        let oscillatory = qep.modes.len() - rigid_found - real_found;
+        // enough oscillatory modes, no more to be had (fewer than asked),
+        // or nothing to ask more for; otherwise ask again with the rigid
+        // and real poles found counted in (at least one count grows, as
+        // `oscillatory < flexible` with `asked` modes found)
+        if oscillatory >= flexible
+            || qep.modes.len() < asked
+            || (rigid_found <= zero && real_found <= real)
+        {
+            // the lowest `flexible` oscillatory modes (a conjugate pair
+            // counts once already), every rigid-body pole, and the real
+            // poles up to the highest oscillatory mode kept (above it the
+            // search is not complete); sorted by ω
+            let top = qep
+                .modes
+                .iter()
+                .filter(|m| !is_rigid_pole(m) && !is_real(m))
+                .take(flexible)
+                .last()
+                .map(|m| m.omega);
             let mut kept = 0;
             qep.modes.retain(|m| {
                 if is_rigid_pole(m) {
                     return true;
+                }
+                if is_real(m) {
+                    return oscillatory < flexible || top.is_some_and(|t| m.omega <= t);
                 }
                 kept += 1;
                 kept <= flexible
             });
             return Ok(qep);
         }
-        zero = rigid;
+        zero = zero.max(rigid_found);
+        real = real.max(real_found);
     }
 }
 
