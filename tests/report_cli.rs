@@ -234,7 +234,9 @@ fn a_real_controller_pole_is_listed_apart_from_the_n_structural_modes() {
         .arg(&model)
         .arg("--controller")
         .arg(&ctrl)
-        .args(["--modes", "3", "--json", "r.json", "--md", "r.md", "-o", "r.html"])
+        .args([
+            "--modes", "3", "--json", "r.json", "--md", "r.md", "-o", "r.html",
+        ])
         .run()
         .ok()
         .no_panic();
@@ -280,8 +282,15 @@ fn a_real_controller_pole_is_listed_apart_from_the_n_structural_modes() {
     let real_at = md.find("### Real (overdamped) poles: 1").expect(&md);
     assert!(real_at > modes_at, "{md}");
     assert!(md[real_at..].contains("| overdamped (real pole) |"), "{md}");
-    assert_eq!(md[modes_at..real_at].matches("| elastic |").count(), 3, "{md}");
-    assert!(!md[modes_at..real_at].contains("overdamped (real pole)"), "{md}");
+    assert_eq!(
+        md[modes_at..real_at].matches("| elastic |").count(),
+        3,
+        "{md}"
+    );
+    assert!(
+        !md[modes_at..real_at].contains("overdamped (real pole)"),
+        "{md}"
+    );
     let page = std::fs::read_to_string(dir.path().join("r.html")).unwrap();
     assert!(page.contains("<h3>Real (overdamped) poles: 1</h3>"));
 }

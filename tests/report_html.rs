@@ -126,7 +126,11 @@ fn markdown_report_has_the_mode_tables() {
     assert!(md.contains("| 1 | 0.123456 | 0.000000 | elastic |"));
     assert!(md.contains("| 1 | 0.120001 | 0.050000 | 0.000000 | 0.050000 | elastic |"));
     // the real pole in its own table under the closed-loop one, counted
-    let at = md.find("### Real (overdamped) poles: 1").expect("the real poles' heading");
+    let at = md
+        .find("### Real (overdamped) poles: 1")
+        .expect("the real poles' heading");
     assert!(at > md.find("## Closed-loop modes").unwrap());
-    assert!(md[at..].contains("| 1 | -3.141593e0 | 0.500000 | 3.183099e-1 | overdamped (real pole) |"));
+    assert!(
+        md[at..].contains("| 1 | -3.141593e0 | 0.500000 | 3.183099e-1 | overdamped (real pole) |")
+    );
 }

@@ -458,9 +458,8 @@ fn closed_loop_modes(
     flexible: usize,
     rigid_body: Vec<Vec<f64>>,
 ) -> anyhow::Result<dashpot_frequency::qep::QepResult> {
-    let is_real = |m: &dashpot_frequency::DampedMode| {
-        !is_rigid_pole(m) && m.kind == QepModeKind::Real
-    };
+    let is_real =
+        |m: &dashpot_frequency::DampedMode| !is_rigid_pole(m) && m.kind == QepModeKind::Real;
     let (mut zero, mut real) = (rigid_body.len(), 0);
     loop {
         let asked = flexible + zero + real;
