@@ -252,6 +252,18 @@ fn bad_input_is_refused_and_writes_nothing() {
             "--at 1:ux --mass 1e-200 --band 0.5:1.5",
             "is not finite",
         ),
+        // a band above 10¹⁵ Hz, as frf's grid: was "the closed-loop
+        // receptance of every design tried is not finite", blaming --mass
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:1e300",
+            "--band 0.5:1e300: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:2e15",
+            "--band 0.5:2e15: frequencies up to 1e15 Hz are accepted",
+        ),
         // three modes computed (0, 0.340, 0.668 Hz), band reaching 0.9 Hz
         (
             &free12,

@@ -495,6 +495,58 @@ fn a_frequency_whose_dynamic_stiffness_overflows_is_refused_by_name() {
     .ok();
 }
 
+/// A message that quotes an option's value back quotes it as typed,
+/// before the model is read (the model here does not exist). Before, the
+/// parsed number was formatted again: `--tol 1e-3` came back as `--tol
+/// 0.001`, `--from 1e-3 --to 1e-4` as `--from 0.001 --to 0.0001`, `--to
+/// 100000000000000000000` as `--to 1e20`, `--tol 1e0` as `--tol 1`.
+#[test]
+fn a_refused_value_is_quoted_as_typed() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = REFUSED_BEFORE_READING;
+    for (extra, says, not) in [
+        (
+            &["--tol", "1e-3"][..],
+            "--tol 1e-3: applies to --method krylov",
+            "0.001",
+        ),
+        (
+            &["--method", "krylov", "--tol", "1e0"][..],
+            "--tol 1e0: need 0 < tol < 1",
+            "--tol 1:",
+        ),
+        (
+            &["--from", "1e-3", "--to", "1e-4"][..],
+            "--from 1e-3 --to 1e-4: need 0 < from < to (Hz)",
+            "0.0001",
+        ),
+        (
+            &["--from=-2.50", "--points", "1"][..],
+            "--from -2.50: need 0 < from (Hz)",
+            "-2.5:",
+        ),
+        (
+            &["--to", "100000000000000000000"][..],
+            "--to 100000000000000000000: frequencies up to 1e15 Hz are accepted",
+            "--to 1e20",
+        ),
+        (
+            &["--method", "krylov", "--max-points", "0100001"][..],
+            "--max-points 0100001: must be 1 to 100000",
+            "--max-points 100001",
+        ),
+    ] {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        let out = dashpot(dir.path(), &args).refused(&[says]).no_panic();
+        assert!(!out.stderr.contains(not), "{extra:?}: {}", out.stderr);
+        assert!(
+            !out.stderr.contains("nowhere.toml"),
+            "model read: {}",
+            out.stderr
+        );
+    }
+}
+
 /// An option the chosen method does not use is refused when given,
 /// naming the option, the method it applies to and the method chosen,
 /// before the model is read (the model here does not exist). Before,
@@ -510,7 +562,7 @@ fn an_option_the_method_does_not_use_is_refused_by_name() {
         (
             &["--tol", "1e-3"][..],
             &[
-                "--tol 0.001: applies to --method krylov",
+                "--tol 1e-3: applies to --method krylov",
                 "--method direct (the default)",
             ][..],
         ),
@@ -538,7 +590,7 @@ fn an_option_the_method_does_not_use_is_refused_by_name() {
         (
             &["--method", "fast", "--tol", "1e-3"][..],
             &[
-                "--tol 0.001: applies to --method krylov",
+                "--tol 1e-3: applies to --method krylov",
                 "--method fast projects",
             ],
         ),

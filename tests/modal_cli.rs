@@ -371,6 +371,63 @@ fn a_zero_block_size_is_refused_by_name() {
     assert!(!r.stderr.contains("slice_modes"), "{}", r.stderr);
 }
 
+/// A band edge above 10¹⁵ Hz is refused by its option, as `frf --to` is,
+/// with the value as typed and before the model is read (the model here
+/// does not exist). Before, `--max-freq 1e300` failed after assembly with
+/// "modal solve failed: zero pivot in LDLᵀ at elimination step 0", and on
+/// the small station `--max-freq 1e20` with "incomplete modal solve: the
+/// Sturm count proves 42 eigenvalue(s) … but only 1 were found" (K − ω²M
+/// at ω² ≈ 4·10⁴¹ sees only M); a negative edge was quoted reformatted
+/// (`--min-freq -1e-3` as `-0.001`).
+#[test]
+fn a_band_edge_above_the_frequency_limit_is_refused_by_name() {
+    for (args, says) in [
+        (
+            &["--max-freq", "1e300"][..],
+            "--max-freq 1e300: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &["--max-freq", "1e20"][..],
+            "--max-freq 1e20: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &["--min-freq", "1e20"][..],
+            "--min-freq 1e20: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &["--min-freq", "0.1", "--max-freq", "2E16"][..],
+            "--max-freq 2E16: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            // `=`: clap takes a separate `-1e-3` for a flag (its negative
+            // numbers have no exponent)
+            &["--min-freq=-1e-3"][..],
+            "--min-freq -1e-3: must be a finite frequency ≥ 0 Hz",
+        ),
+    ] {
+        let r = cli_common::run(
+            ["modes", "nowhere.toml"]
+                .into_iter()
+                .chain(args.iter().copied()),
+        )
+        .refused(&[says])
+        .no_panic();
+        assert!(
+            !r.stderr.contains("nowhere.toml"),
+            "model read: {}",
+            r.stderr
+        );
+    }
+    // the limit itself is a valid band edge
+    cli_common::run([
+        "modes",
+        &workspace("models/paper_example1.toml"),
+        "--max-freq",
+        "1e15",
+    ])
+    .ok();
+}
+
 /// The conditioning line's "first flexible eigenvalue" is a proven
 /// eigenvalue or absent. With fewer modes asked for than the six
 /// rigid-body ones, a pair locked above the zero modes was printed as the

@@ -4,6 +4,7 @@ use clap::{CommandFactory, FromArgMatches};
 
 pub mod commands;
 pub mod given;
+pub mod hz;
 pub mod memory;
 pub mod model;
 pub mod output;

@@ -22,6 +22,8 @@ use dashpot_frequency::projected::{
 use dashpot_modal::ModalParams;
 use serde_json::json;
 
+use crate::given::shown;
+
 /// Which method(s) compute the response.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Method {
@@ -38,18 +40,6 @@ pub enum Method {
 /// Most frequencies of the grid, and most Krylov expansion points (as
 /// `report --frf-points` and `tune --check-points`).
 const MAX_POINTS: usize = 100_000;
-
-/// Highest frequency of the grid (Hz). At `--to 1e300` ω² overflowed to
-/// infinity and the first LDLᵀ of `K − ω²M + jωD` reported the model as
-/// "numerically singular". ω² itself is finite up to about 2·10¹⁵³ Hz,
-/// but `ω²·M`, the products of the factorization and the squared norms
-/// of its error estimate overflow long before, by the size of the mass
-/// entries. 10¹⁵ Hz keeps ω² ≈ 4·10³¹: its square (≈ 1.6·10⁶³) and its
-/// products with any mass or stiffness entry of a physical model in any
-/// unit system leave more than 200 decades below overflow; and it lies
-/// beyond every vibration a continuum structural model describes (optical
-/// frequencies), so no meaningful grid is refused.
-const MAX_HZ: f64 = 1e15;
 
 /// Arguments of `dashpot frf`.
 #[derive(Debug, Args)]
@@ -402,21 +392,21 @@ fn refuse_unused_options(args: &FrfArgs) -> anyhow::Result<()> {
         (
             "tol",
             "--tol",
-            args.tol.to_string(),
+            shown("tol", args.tol),
             "--method krylov (its residual target)",
             krylov,
         ),
         (
             "max_points",
             "--max-points",
-            args.max_points.to_string(),
+            shown("max_points", args.max_points),
             "--method krylov (its cap on expansion points)",
             krylov,
         ),
         (
             "modes",
             "--modes",
-            args.modes.to_string(),
+            shown("modes", args.modes),
             "--method fast and both (the modes in the basis)",
             modal,
         ),
@@ -437,50 +427,44 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
     ])?;
     crate::output::check_format_opt("--csv", args.csv.as_deref(), "CSV", &["csv"])?;
     crate::output::check_format_opt("--json", args.json.as_deref(), "JSON", &["json"])?;
+    // values quoted back as typed (`--tol 1e-3`, not `--tol 0.001`)
+    let from = shown("from", args.from);
     // one frequency is --from alone (its help says so): --to, whose
     // default is 10 Hz, refused `--from 20 --points 1`
     let to = if args.points == 1 { args.from } else { args.to };
     if args.points == 1 {
         if !(args.from > 0.0 && args.from.is_finite()) {
-            bail!("--from {}: need 0 < from (Hz)", args.from);
+            bail!("--from {from}: need 0 < from (Hz)");
         }
     } else if !(args.from > 0.0 && args.to > args.from && args.to.is_finite()) {
         bail!(
-            "--from {} --to {}: need 0 < from < to (Hz)",
-            args.from,
-            args.to
+            "--from {from} --to {}: need 0 < from < to (Hz)",
+            shown("to", args.to)
         );
     }
     // the grid's top (--from alone with one point), checked before the model
     // is read, by the option that set it
-    let (flag, top) = if args.points == 1 {
-        ("--from", args.from)
+    if args.points == 1 {
+        crate::hz::check_max("--from", &from, args.from)?;
     } else {
-        ("--to", args.to)
-    };
-    if top > MAX_HZ {
-        bail!(
-            "{flag} {top:e}: frequencies up to {MAX_HZ:e} Hz are accepted; above that ω² (ω = 2π·f) \
-             overflows double precision or ω²M swamps K in K − ω²M + jωD, and the response is \
-             meaningless"
-        );
+        crate::hz::check_max("--to", &shown("to", args.to), args.to)?;
     }
     if !(1..=MAX_POINTS).contains(&args.points) {
         bail!(
             "--points {}: must be 1 to {MAX_POINTS} (the direct method factors once per frequency)",
-            args.points
+            shown("points", args.points)
         );
     }
     if args.modes == 0 {
         bail!("--modes must be at least 1");
     }
     if !(args.tol > 0.0 && args.tol < 1.0) {
-        bail!("--tol {}: need 0 < tol < 1", args.tol);
+        bail!("--tol {}: need 0 < tol < 1", shown("tol", args.tol));
     }
     if !(1..=MAX_POINTS).contains(&args.max_points) {
         bail!(
             "--max-points {}: must be 1 to {MAX_POINTS} (one factorization per expansion point)",
-            args.max_points
+            shown("max_points", args.max_points)
         );
     }
     refuse_unused_options(args)?;
@@ -609,10 +593,10 @@ pub fn run(args: &FrfArgs) -> anyhow::Result<()> {
         );
         if k.info.status == KrylovStatus::PointLimit {
             tracing::warn!(
-                "frf: krylov stopped at --max-points {} with max residual {:.3e} > --tol {:e}: the result is not certified to the tolerance",
-                args.max_points,
+                "frf: krylov stopped at --max-points {} with max residual {:.3e} > --tol {}: the result is not certified to the tolerance",
+                shown("max_points", args.max_points),
                 k.info.max_residual,
-                args.tol
+                shown("tol", format_args!("{:e}", args.tol))
             );
         }
         Some(k)

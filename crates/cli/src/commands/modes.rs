@@ -48,10 +48,10 @@ pub struct ModesArgs {
     /// band is given). A cluster of equal eigenvalues at N is returned whole.
     #[arg(long, value_name = "N")]
     pub count: Option<usize>,
-    /// Lower band edge (Hz).
+    /// Lower band edge (Hz), at most 1e15.
     #[arg(long, value_name = "HZ")]
     pub min_freq: Option<f64>,
-    /// Upper band edge (Hz): every mode up to it.
+    /// Upper band edge (Hz), at most 1e15: every mode up to it.
     #[arg(long, value_name = "HZ")]
     pub max_freq: Option<f64>,
     /// Override the model's mass formulation.
@@ -229,20 +229,33 @@ impl Staged {
 /// invalid modal request: count must be at least 1", as if the model were
 /// at fault): the solver's own check, its field named as the option.
 fn check_request(args: &ModesArgs, params: &ModalParams) -> anyhow::Result<()> {
+    // values quoted back as typed (`--min-freq -1e-3`, not `-0.001`)
+    let shown = |id: &str, v: Option<f64>| {
+        crate::given::shown(id, v.map_or_else(String::new, |f| f.to_string()))
+    };
+    let (min, max) = (
+        shown("min_freq", args.min_freq),
+        shown("max_freq", args.max_freq),
+    );
     let Err(e) = dashpot_modal::check_params(params) else {
+        // finite and ordered: not above the frequencies K − ω²M resolves
+        if let Some(f) = args.min_freq {
+            crate::hz::check_max("--min-freq", &min, f)?;
+        }
+        if let Some(f) = args.max_freq {
+            crate::hz::check_max("--max-freq", &max, f)?;
+        }
         return Ok(());
     };
-    let shown = |v: Option<f64>| v.map_or_else(String::new, |f| f.to_string());
     let option = match e.field {
-        ParamField::Count => format!("--count {}", args.count.unwrap_or(0)),
-        ParamField::MinFreq => format!("--min-freq {}", shown(args.min_freq)),
-        ParamField::MaxFreq => format!("--max-freq {}", shown(args.max_freq)),
-        ParamField::Band => format!(
-            "--min-freq {} --max-freq {}",
-            shown(args.min_freq),
-            shown(args.max_freq)
+        ParamField::Count => format!(
+            "--count {}",
+            crate::given::shown("count", args.count.unwrap_or(0))
         ),
-        ParamField::Block => format!("--block {}", args.block),
+        ParamField::MinFreq => format!("--min-freq {min}"),
+        ParamField::MaxFreq => format!("--max-freq {max}"),
+        ParamField::Band => format!("--min-freq {min} --max-freq {max}"),
+        ParamField::Block => format!("--block {}", crate::given::shown("block", args.block)),
         // no option sets the others: the solver's own words
         _ => bail!("invalid modal request: {e}"),
     };

@@ -76,7 +76,7 @@ pub struct TuneArgs {
     /// are a few percent of the targeted mode's effective mass.
     #[arg(long, value_name = "KG")]
     pub mass: f64,
-    /// Frequency band LO:HI in Hz over which the peak is minimised.
+    /// Frequency band LO:HI in Hz over which the peak is minimised (HI at most 1e15).
     #[arg(long, value_name = "LO:HI")]
     pub band: String,
     /// Where the absorber's dashpot connects.
@@ -126,13 +126,18 @@ fn locate(
     Ok(Location { node, dir, index })
 }
 
-/// `LO:HI` in Hz, `0 < LO < HI`.
+/// `LO:HI` in Hz, `0 < LO < HI ≤ 10¹⁵` ([`crate::hz::MAX_HZ`]: above it
+/// `--band 0.1:1e300` was refused as "the closed-loop receptance of every
+/// design tried is not finite", blaming `--mass`).
 fn parse_band(text: &str) -> anyhow::Result<(f64, f64)> {
     let parsed = text
         .split_once(':')
         .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)));
     match parsed {
-        Some((lo, hi)) if lo > 0.0 && hi > lo && hi.is_finite() => Ok((lo, hi)),
+        Some((lo, hi)) if lo > 0.0 && hi > lo && hi.is_finite() => {
+            crate::hz::check_max("--band", text.trim(), hi)?;
+            Ok((lo, hi))
+        }
         _ => bail!("--band {text:?}: expected LO:HI in Hz with 0 < LO < HI, e.g. 0.1:0.3"),
     }
 }
