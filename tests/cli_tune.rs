@@ -218,11 +218,12 @@ fn bad_input_is_refused_and_writes_nothing() {
         (&sdof, "--at 1:uz --mass 0.1 --band 0.5:1.5", "no free uz"),
         (&sdof, "--at 1:ux --mass 0 --band 0.5:1.5", "mass"),
         (&sdof, "--at 1:ux --mass -1 --band 0.5:1.5", "mass"),
-        // heavier than the whole structure (2 kg)
+        // heavier than the whole structure (2 kg), quoted as typed (was
+        // `--mass 1000000000000000000000000000000 kg`)
         (
             &sdof,
             "--at 1:ux --mass 1e30 --band 0.5:1.5",
-            "--mass 1000000000000000000000000000000 kg exceeds the total mass",
+            "--mass 1e30 kg exceeds the total mass",
         ),
         (
             &sdof,

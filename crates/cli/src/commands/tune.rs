@@ -250,7 +250,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     if !(args.mass > 0.0 && args.mass.is_finite()) {
         bail!(
             "--mass {}: the absorber mass must be positive (kg)",
-            args.mass
+            crate::given::shown("mass", args.mass)
         );
     }
     let band_hz = parse_band(&args.band)?;
@@ -258,7 +258,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     if !(3..=MAX_CHECK_POINTS).contains(&args.check_points) {
         bail!(
             "--check-points {}: must be 3 to {MAX_CHECK_POINTS} (one sparse factorization per point and grid)",
-            args.check_points
+            crate::given::shown("check_points", args.check_points)
         );
     }
     if args.modes == Some(0) {
@@ -276,7 +276,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
             "--mass {} kg exceeds the total mass of {} ({total_mass:.6e} kg): \
              an absorber is a fraction of the structure it damps \
              (usually a few percent of the targeted mode's effective mass)",
-            args.mass,
+            crate::given::shown("mass", args.mass),
             args.model.display()
         );
     }
