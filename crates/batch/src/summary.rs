@@ -34,10 +34,15 @@ fn modes_of(v: &Value) -> impl Iterator<Item = &Value> {
         .flatten()
 }
 
+/// A rigid-body mode: `modes` and `damped` say `"rigid_body": true`, a
+/// `report` table's row `"kind": "rigid_body"` (before, a report's rows
+/// were never rigid here, and a free-floating model's f1 and least damping
+/// ratio were its rigid-body modes' 0 Hz and ζ = 0).
 fn is_rigid(m: &Value) -> bool {
     m.get("rigid_body")
         .and_then(Value::as_bool)
         .unwrap_or(false)
+        || m.get("kind").and_then(Value::as_str) == Some("rigid_body")
 }
 
 impl Figures {
@@ -847,4 +852,39 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeInfo> {
         &results,
     )?;
     Ok(info)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Figures;
+    use serde_json::json;
+
+    /// A report's figures skip its rigid-body rows and read the closed
+    /// loop's real poles too (listed apart from its rows).
+    #[test]
+    fn a_reports_figures_skip_rigid_rows_and_read_the_real_poles() {
+        let rigid = json!({"kind": "rigid_body", "frequency_hz": 0.0, "damping_ratio": 0.0});
+        let report = json!({
+            "open_loop": {"rows": [
+                rigid,
+                {"kind": "elastic", "frequency_hz": 0.5, "damping_ratio": 0.001},
+            ], "overdamped": []},
+            "closed_loop": {"rows": [
+                rigid,
+                {"kind": "elastic", "frequency_hz": 0.5, "damping_ratio": 0.02},
+            ], "overdamped": [
+                {"kind": "overdamped", "frequency_hz": 0.01, "damping_ratio": 1.0},
+            ]},
+            "certificate": {"verdict": "stable"},
+        });
+        let f = Figures::from_outputs(&[("report".into(), report.clone())]);
+        assert_eq!(f.f1_hz, Some(0.5));
+        assert_eq!(f.min_damping_ratio, Some(0.02));
+        assert_eq!(f.verdict.as_deref(), Some("stable"));
+        // an unstable real pole (ζ = −1) is the least damped
+        let mut unstable = report;
+        unstable["closed_loop"]["overdamped"][0]["damping_ratio"] = json!(-1.0);
+        let f = Figures::from_outputs(&[("report".into(), unstable)]);
+        assert_eq!(f.min_damping_ratio, Some(-1.0));
+    }
 }
