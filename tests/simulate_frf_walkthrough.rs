@@ -291,9 +291,11 @@ fn a_modal_request_that_cannot_be_met_is_refused_by_its_option_before_the_model_
     for (args, says) in [
         (&["--count", "0"][..], "--count 0: ask for at least 1 mode"),
         (&["--min-freq", "-1"][..], "--min-freq -1: must be a finite"),
+        // quoted as typed (was `--max-freq NaN`, the parsed value's
+        // formatting)
         (
             &["--max-freq", "nan"][..],
-            "--max-freq NaN: must be a finite",
+            "--max-freq nan: must be a finite",
         ),
         (
             &["--min-freq", "1", "--max-freq", "0.5"][..],
