@@ -218,11 +218,12 @@ fn bad_input_is_refused_and_writes_nothing() {
         (&sdof, "--at 1:uz --mass 0.1 --band 0.5:1.5", "no free uz"),
         (&sdof, "--at 1:ux --mass 0 --band 0.5:1.5", "mass"),
         (&sdof, "--at 1:ux --mass -1 --band 0.5:1.5", "mass"),
-        // heavier than the whole structure (2 kg)
+        // heavier than the whole structure (2 kg), quoted as typed (was
+        // `--mass 1000000000000000000000000000000 kg`)
         (
             &sdof,
             "--at 1:ux --mass 1e30 --band 0.5:1.5",
-            "--mass 1000000000000000000000000000000 kg exceeds the total mass",
+            "--mass 1e30 kg exceeds the total mass",
         ),
         (
             &sdof,
@@ -251,6 +252,18 @@ fn bad_input_is_refused_and_writes_nothing() {
             &sdof,
             "--at 1:ux --mass 1e-200 --band 0.5:1.5",
             "is not finite",
+        ),
+        // a band above 10¹⁵ Hz, as frf's grid: was "the closed-loop
+        // receptance of every design tried is not finite", blaming --mass
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:1e300",
+            "--band 0.5:1e300: frequencies up to 1e15 Hz are accepted",
+        ),
+        (
+            &sdof,
+            "--at 1:ux --mass 0.1 --band 0.5:2e15",
+            "--band 0.5:2e15: frequencies up to 1e15 Hz are accepted",
         ),
         // three modes computed (0, 0.340, 0.668 Hz), band reaching 0.9 Hz
         (

@@ -76,7 +76,7 @@ pub struct TuneArgs {
     /// are a few percent of the targeted mode's effective mass.
     #[arg(long, value_name = "KG")]
     pub mass: f64,
-    /// Frequency band LO:HI in Hz over which the peak is minimised.
+    /// Frequency band LO:HI in Hz over which the peak is minimised (HI at most 1e15).
     #[arg(long, value_name = "LO:HI")]
     pub band: String,
     /// Where the absorber's dashpot connects.
@@ -126,13 +126,18 @@ fn locate(
     Ok(Location { node, dir, index })
 }
 
-/// `LO:HI` in Hz, `0 < LO < HI`.
+/// `LO:HI` in Hz, `0 < LO < HI ≤ 10¹⁵` ([`crate::hz::MAX_HZ`]: above it
+/// `--band 0.1:1e300` was refused as "the closed-loop receptance of every
+/// design tried is not finite", blaming `--mass`).
 fn parse_band(text: &str) -> anyhow::Result<(f64, f64)> {
     let parsed = text
         .split_once(':')
         .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)));
     match parsed {
-        Some((lo, hi)) if lo > 0.0 && hi > lo && hi.is_finite() => Ok((lo, hi)),
+        Some((lo, hi)) if lo > 0.0 && hi > lo && hi.is_finite() => {
+            crate::hz::check_max("--band", text.trim(), hi)?;
+            Ok((lo, hi))
+        }
         _ => bail!("--band {text:?}: expected LO:HI in Hz with 0 < LO < HI, e.g. 0.1:0.3"),
     }
 }
@@ -245,7 +250,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     if !(args.mass > 0.0 && args.mass.is_finite()) {
         bail!(
             "--mass {}: the absorber mass must be positive (kg)",
-            args.mass
+            crate::given::shown("mass", args.mass)
         );
     }
     let band_hz = parse_band(&args.band)?;
@@ -253,7 +258,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     if !(3..=MAX_CHECK_POINTS).contains(&args.check_points) {
         bail!(
             "--check-points {}: must be 3 to {MAX_CHECK_POINTS} (one sparse factorization per point and grid)",
-            args.check_points
+            crate::given::shown("check_points", args.check_points)
         );
     }
     if args.modes == Some(0) {
@@ -271,7 +276,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
             "--mass {} kg exceeds the total mass of {} ({total_mass:.6e} kg): \
              an absorber is a fraction of the structure it damps \
              (usually a few percent of the targeted mode's effective mass)",
-            args.mass,
+            crate::given::shown("mass", args.mass),
             args.model.display()
         );
     }
