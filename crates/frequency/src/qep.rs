@@ -558,6 +558,9 @@ struct Toar {
     /// Gram–Schmidt pass), so the next step needs no pass over `Q` of its
     /// own; cleared by a restart.
     expanded: bool,
+    /// The last step's first Gram–Schmidt pass was its last (the DGKS
+    /// test passed at once).
+    first_pass_last: bool,
 }
 
 /// The second-level (coefficient) orthogonalization of a new Krylov
@@ -620,6 +623,7 @@ impl Toar {
             solve_seconds: 0.0,
             orth_seconds: 0.0,
             expanded: false,
+            first_pass_last: false,
         }
     }
 
@@ -740,9 +744,14 @@ impl Toar {
         // when the norm drops below 1/√2 of what it was (DGKS criterion).
         // Q is read once for the first projection, then once per pass:
         // each pass's update is fused with the next pass's projection,
-        // discarded when no pass follows, and with the expansion of the
-        // next Krylov vector should this pass be the last (`Level2`: its
-        // coefficients on the old columns of Q are known before the pass)
+        // discarded when no pass follows, and, in a pass expected to be
+        // the last, with the expansion of the next Krylov vector (`Level2`:
+        // its coefficients on the old columns of Q are known before the
+        // pass), which the next step then needs no pass of its own for.
+        // Medium station, 77 steps of two passes each: the expansion adds
+        // 0.7 ms to a 2.5 ms pass, a separate expansion took 2.5 ms; so it
+        // is formed in the first pass only when the last step's first pass
+        // was its last
         let cols = self.columns(r);
         let par = n >= 4096;
         let mut s = vec![0.0; r];
@@ -750,22 +759,27 @@ impl Toar {
         let x_norm = x2.sqrt();
         let (mut before, mut alpha) = (x_norm, x_norm);
         let mut l2 = None;
-        for _ in 0..3 {
+        for pass in 0..3 {
             for (si, ci) in s.iter_mut().zip(&c) {
                 *si += ci;
             }
-            let next_l2 = self.level2(&s, &c1, sigma_s);
+            let speculate = pass > 0 || self.first_pass_last;
+            let next_l2 = speculate.then(|| self.level2(&s, &c1, sigma_s));
             let (a, b) = ab.split_at_mut(n);
-            let (next, a2) = update_project(&cols, &c, &mut x, (&next_l2, a, b), par);
-            l2 = Some(next_l2);
+            let (next, a2) = update_project(&cols, &c, &mut x, (next_l2.as_ref(), a, b), par);
+            l2 = next_l2;
             alpha = a2.sqrt();
             if alpha > std::f64::consts::FRAC_1_SQRT_2 * before {
+                self.first_pass_last = pass == 0;
                 break;
             }
             before = alpha;
             c = next;
         }
-        let l2 = l2.expect("at least one pass");
+        // the final pass formed no expansion (the first, against the
+        // prediction): the coefficients now, the next step expands
+        let expanded_here = l2.is_some();
+        let l2 = l2.unwrap_or_else(|| self.level2(&s, &c1, sigma_s));
         // the new column of Q, and its coefficient α in the new vector
         let new_col = alpha > 1e-13 * x_norm && r < self.q.ncols();
         let a_r = if new_col { alpha } else { 0.0 };
@@ -806,8 +820,10 @@ impl Toar {
         // the next vector [Q U₁[:, k+1]; Q U₂[:, k+1]]: the final pass
         // left Q t₁, Q t₂ (old columns) in `ab`; the new column adds
         // α q_r = x (top) and σ̃ x (bottom)
-        finish_expansion(&mut ab, &x, new_col, sigma_s, beta, par);
-        self.expanded = true;
+        if expanded_here {
+            finish_expansion(&mut ab, &x, new_col, sigma_s, beta, par);
+            self.expanded = true;
+        }
         self.a = ab;
         self.x = x;
         self.orth_seconds += t1.elapsed().as_secs_f64();
@@ -974,12 +990,11 @@ fn update_project(
     q: &[&[f64]],
     c: &[f64],
     x: &mut [f64],
-    (l2, a, b): (&Level2, &mut [f64], &mut [f64]),
+    (l2, a, b): (Option<&Level2>, &mut [f64], &mut [f64]),
     par: bool,
 ) -> (Vec<f64>, f64) {
     use rayon::prelude::*;
     let r = q.len();
-    let (e1, e2) = (&l2.t1, &l2.t2);
     let parts = x
         .par_chunks_mut(ORTH_TASK_ROWS)
         .zip(a.par_chunks_mut(ORTH_TASK_ROWS))
@@ -996,33 +1011,22 @@ fn update_project(
             for (blk, ((xb, ab), bb)) in blocks.enumerate() {
                 let (s0, len) = (start + blk * ORTH_ROWS, xb.len());
                 let col = |j: usize| &q[j][s0..s0 + len];
-                ab.fill(0.0);
-                bb.fill(0.0);
-                let mut j = 0;
-                while j + 4 <= r {
-                    let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
-                    let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
-                    let (f0, f1, f2, f3) = (e1[j], e1[j + 1], e1[j + 2], e1[j + 3]);
-                    let (g0, g1, g2, g3) = (e2[j], e2[j + 1], e2[j + 2], e2[j + 3]);
-                    for i in 0..len {
-                        let (v0, v1, v2, v3) = (q0[i], q1[i], q2[i], q3[i]);
-                        xb[i] -= c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3;
-                        ab[i] += f0 * v0 + f1 * v1 + f2 * v2 + f3 * v3;
-                        bb[i] += g0 * v0 + g1 * v1 + g2 * v2 + g3 * v3;
+                if let Some(l2) = l2 {
+                    update_expand_block(q, (s0, len), c, (&l2.t1, &l2.t2), (xb, ab, bb));
+                } else {
+                    let mut j = 0;
+                    while j + 4 <= r {
+                        let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
+                        let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
+                        for i in 0..len {
+                            xb[i] -= c0 * q0[i] + c1 * q1[i] + c2 * q2[i] + c3 * q3[i];
+                        }
+                        j += 4;
                     }
-                    j += 4;
-                }
-                for jj in j..r {
-                    let (cj, fj, gj) = (c[jj], e1[jj], e2[jj]);
-                    for (((xi, ai), bi), qi) in xb
-                        .iter_mut()
-                        .zip(ab.iter_mut())
-                        .zip(bb.iter_mut())
-                        .zip(col(jj))
-                    {
-                        *xi -= cj * qi;
-                        *ai += fj * qi;
-                        *bi += gj * qi;
+                    for (qj, &cj) in q[j..].iter().zip(&c[j..]) {
+                        for (xi, qi) in xb.iter_mut().zip(&qj[s0..s0 + len]) {
+                            *xi -= cj * qi;
+                        }
                     }
                 }
                 for (p, qj) in part.iter_mut().zip(q) {
@@ -1036,6 +1040,49 @@ fn update_project(
     let mut h = sum_parts(parts, r + 1);
     let x2 = h.pop().expect("norm");
     (h, x2)
+}
+
+/// One row block of [`update_project`] with the expansion: `x -= Q c`,
+/// `a = Q e₁`, `b = Q e₂` on rows `s0..s0 + len`, each column of `Q`
+/// read once for the three.
+fn update_expand_block(
+    q: &[&[f64]],
+    (s0, len): (usize, usize),
+    c: &[f64],
+    (e1, e2): (&[f64], &[f64]),
+    (xb, ab, bb): (&mut [f64], &mut [f64], &mut [f64]),
+) {
+    let r = q.len();
+    let col = |j: usize| &q[j][s0..s0 + len];
+    ab.fill(0.0);
+    bb.fill(0.0);
+    let mut j = 0;
+    while j + 4 <= r {
+        let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
+        let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
+        let (f0, f1, f2, f3) = (e1[j], e1[j + 1], e1[j + 2], e1[j + 3]);
+        let (g0, g1, g2, g3) = (e2[j], e2[j + 1], e2[j + 2], e2[j + 3]);
+        for i in 0..len {
+            let (v0, v1, v2, v3) = (q0[i], q1[i], q2[i], q3[i]);
+            xb[i] -= c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3;
+            ab[i] += f0 * v0 + f1 * v1 + f2 * v2 + f3 * v3;
+            bb[i] += g0 * v0 + g1 * v1 + g2 * v2 + g3 * v3;
+        }
+        j += 4;
+    }
+    for jj in j..r {
+        let (cj, fj, gj) = (c[jj], e1[jj], e2[jj]);
+        for (((xi, ai), bi), qi) in xb
+            .iter_mut()
+            .zip(ab.iter_mut())
+            .zip(bb.iter_mut())
+            .zip(col(jj))
+        {
+            *xi -= cj * qi;
+            *ai += fj * qi;
+            *bi += gj * qi;
+        }
+    }
 }
 
 /// `[a; b] ← ([a; b] + [x; σ̃ x]) / β` (the new column's part, when there
@@ -2170,10 +2217,11 @@ mod tests {
         SecondOrderSystem::new(DofMap::scalar_chain(n), m, d, k)
     }
 
-    /// The expansion each step leaves for the next one (formed inside its
-    /// last Gram–Schmidt pass) is `[Q U₁[:, k]; Q U₂[:, k]]` as `expand2`
-    /// computes it from scratch, with a locked column and through a
-    /// restart; sequential (n < 4096) and parallel.
+    /// The expansion a step leaves for the next one (formed inside its
+    /// last Gram–Schmidt pass, when that pass was expected to be the last)
+    /// is `[Q U₁[:, k]; Q U₂[:, k]]` as `expand2` computes it from
+    /// scratch, with a locked column and through a restart; sequential
+    /// (n < 4096) and parallel.
     #[test]
     fn each_step_leaves_the_next_krylov_vector_expanded() {
         for n in [300, 5000] {
@@ -2198,7 +2246,7 @@ mod tests {
             let kmax = 24;
             let mut toar = Toar::new(n, kmax, &pseudo_random(n, 7), &[lock], true);
             let mut fresh = vec![0.0; 2 * n];
-            let mut checked = 0;
+            let (mut checked, mut unexpanded) = (0, 0);
             for step in 0..40 {
                 if toar.k == kmax {
                     let w = DMatrix::<f64>::from_fn(kmax, 8, |i, j| if i == j { 1.0 } else { 0.0 });
@@ -2208,7 +2256,11 @@ mod tests {
                 if !matches!(toar.step(&mut op, sigma_s), Step::Ok) {
                     break;
                 }
-                assert!(toar.expanded, "n = {n}, step {step}");
+                if !toar.expanded {
+                    // the first pass was the last, against the prediction
+                    unexpanded += 1;
+                    continue;
+                }
                 let (r, k) = (toar.r, toar.k);
                 let c1: Vec<f64> = (0..r).map(|i| toar.u1[(i, k)]).collect();
                 let c2: Vec<f64> = (0..r).map(|i| toar.u2[(i, k)]).collect();
@@ -2224,7 +2276,10 @@ mod tests {
                 );
                 checked += 1;
             }
-            assert!(checked >= 35, "n = {n}: {checked} steps checked");
+            assert!(
+                checked >= 30 && checked + unexpanded >= 38,
+                "n = {n}: {checked} steps checked, {unexpanded} not expanded"
+            );
         }
     }
 
