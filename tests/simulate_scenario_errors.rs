@@ -320,3 +320,46 @@ fn a_digital_form_without_a_controller_is_refused_before_the_model_is_read() {
         .refused(&["s.toml:4: digital controller form needs --controller"])
         .no_panic();
 }
+
+/// A load frequency above the Nyquist frequency 1/(2 dt) is sampled at
+/// fewer than two points per period (the run sees an aliased, lower
+/// frequency): the run goes ahead, with a warning at that key's line; a
+/// frequency below it gets none.
+#[test]
+fn a_load_frequency_above_the_nyquist_frequency_is_warned_about_at_its_line() {
+    // dt = 0.01 s: Nyquist 50 Hz
+    for (keys, line, warned) in [
+        ("function = \"harmonic\"\nfrequency = 80.0\n", 10, true),
+        ("function = \"harmonic\"\nfrequency = 5.0\n", 10, false),
+        (
+            "function = \"sine_sweep\"\nf0 = 1.0\nf1 = 120.0\nduration = 0.1\n",
+            11,
+            true,
+        ),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let text = force(&format!("node = 1\ndir = \"ux\"\n{keys}"));
+        let scen = write(dir.path(), "s.toml", &text);
+        let run = dashpot()
+            .arg("simulate")
+            .arg(root().join("models/paper_example1.toml"))
+            .arg("--scenario")
+            .arg(&scen)
+            .arg("-o")
+            .arg(dir.path().join("run.mcap"))
+            .run()
+            .no_panic()
+            .ok();
+        let at = format!("s.toml:{line}: ");
+        assert_eq!(
+            run.stderr.contains("Nyquist"),
+            warned,
+            "{keys}: {}",
+            run.stderr
+        );
+        if warned {
+            assert!(run.stderr.contains(&at), "{keys}: {}", run.stderr);
+        }
+        assert!(dir.path().join("run.mcap").exists(), "{keys}: no recording");
+    }
+}

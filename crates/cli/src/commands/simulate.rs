@@ -392,6 +392,28 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
         }
         Ok(x)
     };
+    // a frequency above the Nyquist frequency of dt: the load is sampled
+    // at fewer than two points per period, so the run sees an aliased,
+    // lower frequency (a warning: the run itself is well defined)
+    let sampled = |v: &Option<Spanned<f64>>, key: &str| -> anyhow::Result<f64> {
+        let x = positive(v, key)?;
+        let nyquist = 0.5 / dt;
+        if x > nyquist {
+            let span = v.as_ref().map_or(f.function.span(), |s| s.span());
+            tracing::warn!(
+                "{}",
+                ctx.at(
+                    span,
+                    format!(
+                        "{key} = {x} Hz is above the Nyquist frequency 1/(2 dt) = {nyquist} Hz of \
+                         dt = {dt} s: the load is sampled at fewer than two points per period and \
+                         the run sees an aliased, lower frequency (dt <= 1/(20 {key}) resolves it)"
+                    )
+                )
+            );
+        }
+        Ok(x)
+    };
     // a pulse or sweep starts at t >= 0 (before it would be cut off)
     let start = |cut: bool| -> anyhow::Result<f64> {
         let x = opt_number(ctx, "start", &f.start)?.unwrap_or(0.0);
@@ -420,13 +442,13 @@ fn time_function(ctx: &Ctx, f: &ForceSpec, dt: f64, base: &Path) -> anyhow::Resu
             },
         },
         "harmonic" => TimeFunction::Harmonic {
-            frequency: positive(&f.frequency, "frequency")?,
+            frequency: sampled(&f.frequency, "frequency")?,
             phase: opt_number(ctx, "phase", &f.phase)?.unwrap_or(0.0),
             start: start(false)?,
         },
         "sine_sweep" => TimeFunction::SineSweep {
-            f0: positive(&f.f0, "f0")?,
-            f1: positive(&f.f1, "f1")?,
+            f0: sampled(&f.f0, "f0")?,
+            f1: sampled(&f.f1, "f1")?,
             start: start(true)?,
             duration: positive(&f.duration, "duration")?,
         },
