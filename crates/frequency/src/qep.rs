@@ -1010,24 +1010,11 @@ fn update_project(
                 .zip(bt.chunks_mut(ORTH_ROWS));
             for (blk, ((xb, ab), bb)) in blocks.enumerate() {
                 let (s0, len) = (start + blk * ORTH_ROWS, xb.len());
-                let col = |j: usize| &q[j][s0..s0 + len];
-                if let Some(l2) = l2 {
-                    update_expand_block(q, (s0, len), c, (&l2.t1, &l2.t2), (xb, ab, bb));
-                } else {
-                    let mut j = 0;
-                    while j + 4 <= r {
-                        let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
-                        let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
-                        for i in 0..len {
-                            xb[i] -= c0 * q0[i] + c1 * q1[i] + c2 * q2[i] + c3 * q3[i];
-                        }
-                        j += 4;
+                match l2 {
+                    Some(l2) => {
+                        update_block::<true>(q, (s0, len), c, (&l2.t1, &l2.t2), (xb, ab, bb))
                     }
-                    for (qj, &cj) in q[j..].iter().zip(&c[j..]) {
-                        for (xi, qi) in xb.iter_mut().zip(&qj[s0..s0 + len]) {
-                            *xi -= cj * qi;
-                        }
-                    }
+                    None => update_block::<false>(q, (s0, len), c, (&[], &[]), (xb, ab, bb)),
                 }
                 for (p, qj) in part.iter_mut().zip(q) {
                     *p += dot8(&qj[s0..s0 + len], xb);
@@ -1042,10 +1029,11 @@ fn update_project(
     (h, x2)
 }
 
-/// One row block of [`update_project`] with the expansion: `x -= Q c`,
-/// `a = Q e₁`, `b = Q e₂` on rows `s0..s0 + len`, each column of `Q`
-/// read once for the three.
-fn update_expand_block(
+/// One row block of [`update_project`]: `x -= Q c` on rows
+/// `s0..s0 + len`, and with `EXPAND` also `a = Q e₁`, `b = Q e₂` from the
+/// same read of each column of `Q` (without it `e₁`, `e₂`, `a`, `b` are
+/// not touched).
+fn update_block<const EXPAND: bool>(
     q: &[&[f64]],
     (s0, len): (usize, usize),
     c: &[f64],
@@ -1054,33 +1042,45 @@ fn update_expand_block(
 ) {
     let r = q.len();
     let col = |j: usize| &q[j][s0..s0 + len];
-    ab.fill(0.0);
-    bb.fill(0.0);
+    if EXPAND {
+        ab.fill(0.0);
+        bb.fill(0.0);
+    }
     let mut j = 0;
     while j + 4 <= r {
         let (q0, q1, q2, q3) = (col(j), col(j + 1), col(j + 2), col(j + 3));
         let (c0, c1, c2, c3) = (c[j], c[j + 1], c[j + 2], c[j + 3]);
-        let (f0, f1, f2, f3) = (e1[j], e1[j + 1], e1[j + 2], e1[j + 3]);
-        let (g0, g1, g2, g3) = (e2[j], e2[j + 1], e2[j + 2], e2[j + 3]);
-        for i in 0..len {
-            let (v0, v1, v2, v3) = (q0[i], q1[i], q2[i], q3[i]);
-            xb[i] -= c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3;
-            ab[i] += f0 * v0 + f1 * v1 + f2 * v2 + f3 * v3;
-            bb[i] += g0 * v0 + g1 * v1 + g2 * v2 + g3 * v3;
+        if EXPAND {
+            let (f0, f1, f2, f3) = (e1[j], e1[j + 1], e1[j + 2], e1[j + 3]);
+            let (g0, g1, g2, g3) = (e2[j], e2[j + 1], e2[j + 2], e2[j + 3]);
+            for i in 0..len {
+                let (v0, v1, v2, v3) = (q0[i], q1[i], q2[i], q3[i]);
+                xb[i] -= c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3;
+                ab[i] += f0 * v0 + f1 * v1 + f2 * v2 + f3 * v3;
+                bb[i] += g0 * v0 + g1 * v1 + g2 * v2 + g3 * v3;
+            }
+        } else {
+            for i in 0..len {
+                xb[i] -= c0 * q0[i] + c1 * q1[i] + c2 * q2[i] + c3 * q3[i];
+            }
         }
         j += 4;
     }
     for jj in j..r {
-        let (cj, fj, gj) = (c[jj], e1[jj], e2[jj]);
-        for (((xi, ai), bi), qi) in xb
-            .iter_mut()
-            .zip(ab.iter_mut())
-            .zip(bb.iter_mut())
-            .zip(col(jj))
-        {
-            *xi -= cj * qi;
-            *ai += fj * qi;
-            *bi += gj * qi;
+        let qj = col(jj);
+        let cj = c[jj];
+        if EXPAND {
+            let (fj, gj) = (e1[jj], e2[jj]);
+            for (((xi, ai), bi), qi) in xb.iter_mut().zip(ab.iter_mut()).zip(bb.iter_mut()).zip(qj)
+            {
+                *xi -= cj * qi;
+                *ai += fj * qi;
+                *bi += gj * qi;
+            }
+        } else {
+            for (xi, qi) in xb.iter_mut().zip(qj) {
+                *xi -= cj * qi;
+            }
         }
     }
 }
