@@ -61,7 +61,7 @@
 //! assert!(null_subspace(&held, &m, &t, 1e-12, 1e-6).unwrap().vectors.is_empty());
 //! ```
 use dashpot_core::factor::SymmetricFactor;
-use dashpot_core::sparse::block::{sym_matmat, NodeRuns};
+use dashpot_core::sparse::block::{sym_matmat, NodeRuns, Operand};
 use dashpot_core::sparse::{self, SparseMat};
 use faer::{Mat, Side};
 
@@ -107,16 +107,16 @@ fn orthonormalize(mut v: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
 }
 
 /// `y = A x` for each `x` of `xs` (both triangles stored), in one pass
-/// over `A` for the whole block (core's block product, reading the
-/// entries of a finite-element matrix by node runs).
-fn matvecs(a: &SparseMat, xs: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let n = a.nrows();
+/// over `A` for the whole block (core's block product; `a` with its node
+/// runs, found once per matrix by the caller).
+fn matvecs(a: &NodeRuns<'_>, xs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = a.matrix().nrows();
     if xs.is_empty() {
         return Vec::new();
     }
     let x: Vec<f64> = xs.iter().flatten().copied().collect();
     let mut y = vec![0.0; x.len()];
-    sym_matmat(&NodeRuns::new(a), &x, &mut y, xs.len(), &mut Vec::new());
+    sym_matmat(a, &x, &mut y, xs.len(), &mut Vec::new());
     y.chunks_exact(n).map(<[f64]>::to_vec).collect()
 }
 
@@ -150,7 +150,8 @@ fn pinv_sym(a: &Mat<f64>) -> Result<Mat<f64>> {
 
 /// Extends plant-length candidates (length `np < nt`) over the trailing
 /// controller DOFs with `v_c = −A_cc⁺ A_cp v_p`.
-fn extend(a: &SparseMat, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
+fn extend(a_runs: &NodeRuns<'_>, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
+    let a = a_runs.matrix();
     let nt = a.nrows();
     let Some(np) = candidates.first().map(Vec::len) else {
         return Ok(Vec::new());
@@ -198,7 +199,7 @@ fn extend(a: &SparseMat, candidates: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
             x
         })
         .collect();
-    let ys = matvecs(a, &out);
+    let ys = matvecs(a_runs, &out);
     for (x, y) in out.iter_mut().zip(&ys) {
         for i in 0..nc {
             let mut s = 0.0;
@@ -222,7 +223,8 @@ pub fn null_subspace(
     rayleigh_bound: f64,
 ) -> Result<NullSubspace> {
     let nt = a.nrows();
-    let v = extend(a, candidates)?;
+    let (a_runs, mt_runs) = (NodeRuns::new(a), NodeRuns::new(mt));
+    let v = extend(&a_runs, candidates)?;
     let q = v.len();
     let threshold = tol * (nt as f64).sqrt();
     if q == 0 {
@@ -273,7 +275,7 @@ pub fn null_subspace(
             }
         }
     }
-    let mut w = matvecs(a, &qcols);
+    let mut w = matvecs(&a_runs, &qcols);
     for y in &mut w {
         y.iter_mut().zip(&scale).for_each(|(yi, si)| {
             *yi = if *si > 0.0 { *yi / si } else { 0.0 };
@@ -303,8 +305,8 @@ pub fn null_subspace(
     // energy test: Ritz values θ of (A, Mt) on the accepted subspace; keep
     // the directions with |θ| <= rayleigh_bound
     let r = accepted.len();
-    let an = matvecs(a, &accepted);
-    let mn = matvecs(mt, &accepted);
+    let an = matvecs(&a_runs, &accepted);
+    let mn = matvecs(&mt_runs, &accepted);
     let ra = Mat::from_fn(r, r, |i, j| {
         0.5 * (dot(&accepted[i], &an[j]) + dot(&accepted[j], &an[i]))
     });
@@ -361,7 +363,7 @@ pub fn null_subspace(
 pub fn border(mt: &SparseMat, null: &[Vec<f64>]) -> Mat<f64> {
     let nt = mt.nrows();
     let mut c = Mat::<f64>::zeros(nt, null.len());
-    for (k, y) in matvecs(mt, null).into_iter().enumerate() {
+    for (k, y) in matvecs(&NodeRuns::new(mt), null).into_iter().enumerate() {
         for (i, yi) in y.into_iter().enumerate() {
             c[(i, k)] = yi;
         }
